@@ -1,0 +1,3 @@
+name: none
+angles: [0]
+zooms: [1.0]

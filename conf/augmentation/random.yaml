@@ -1,0 +1,3 @@
+# GG-CNN-style continuous sampling: angle ~ U[0, 360), zoom ~ U[zoom_range]
+name: random
+zoom_range: [0.5, 1.0]

@@ -1,0 +1,4 @@
+# the paper's 8 rotations, k * 45 degrees
+name: rotate
+angles: [0, 45, 90, 135, 180, 225, 270, 315]
+zooms: [1.0]

@@ -1,0 +1,18 @@
+# The Cornell Grasp Dataset (see README "Getting the Cornell data set")
+source: cornell
+root: ${oc.env:CORNELL_ROOT,data/cornell}
+split: sequential      # sequential (paper) | image | object
+val_fraction: 0.1
+test_fraction: 0.0
+folds: 1               # k > 1: k-fold cross-validation, validating on fold `fold`
+fold: 0
+batch_size: 128
+batches_per_epoch: 100
+val_batch_size: 64
+input_size: 224
+crop_size: 300
+crop_center: gt        # gt: mean of the ground-truth centres (literature) | image: image centre (no labels)
+num_workers: 0         # DataLoader workers for online preprocessing
+decode_workers: 2      # threads decoding images at setup
+max_images: null       # use only the first N usable images (quick tests)
+synthetic: null

@@ -1,0 +1,2 @@
+# the paper: depth replaces the blue channel
+placement: blue

@@ -1,0 +1,2 @@
+# TensorBoard events in the run folder: tensorboard --logdir outputs/
+tensorboard: true

@@ -1,0 +1,35 @@
+# rectgrasp training: the paper's protocol (Hosseini et al., ICSPIS 2020) on the default data.
+# Every key can be overridden on the command line, e.g. `python -m src.train backbone=vgg19_bn`.
+defaults:
+  - _self_
+  - data: synthetic            # cornell | synthetic
+  - backbone: efficientnet_lite0   # alexnet | vgg19_bn | resnet50 | ... (conf/backbone/)
+  - augmentation: rotate_zoom  # none | rotate | zoom | rotate_zoom (paper) | random
+  - depth: blue                # blue (paper) | red | green | none | only | rgbd4
+  - model: paper
+  - trainer: default
+  - logger: tensorboard
+  - callbacks: default
+  - hydra: default
+  - experiment: null
+
+task_name: train
+seed: 0
+# Eq. 6: x, y, w, h divided by the input size and sin/cos mapped to (v + 1) / 2
+output_norm: true
+# sincos: the paper's (sin t, cos t); sincos2: (sin 2t, cos 2t), continuous over the half turn
+angle: sincos
+ckpt_path: null    # resume from this checkpoint
+resume: false      # resume from <run dir>/checkpoints/last.ckpt
+test: true         # evaluate best.ckpt on the test split after training, when there is one
+
+eval:
+  augment: false   # true: the paper's augmented validation (random variants, batches x batch_size views)
+  batches: 100
+  batch_size: 10
+
+optimizer:
+  _target_: torch.optim.Adam
+  _partial_: true
+  lr: 5.0e-4
+  weight_decay: 0.0

@@ -1,0 +1,94 @@
+"""Training callbacks: the per-epoch history and the TensorBoard image grid."""
+
+from __future__ import annotations
+
+import math
+
+import lightning as L
+import numpy as np
+import torch
+
+from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners
+
+
+class MetricsHistory(L.Callback):
+    """Keeps every epoch's logged scalars, for ``metrics.json`` and the report's curves."""
+
+    KEYS = ("train/loss", "val/loss", "val/acc", "val/acc_best", "lr")
+
+    def __init__(self):
+        self.history: list[dict] = []
+
+    # An epoch's scalars are all logged only once its training epoch has ended
+    # (validation runs inside it), so a row is written when the next epoch
+    # starts, and at the end of fitting for the last one.
+    def _record(self, trainer, epoch: int) -> None:
+        if epoch < 0 or any(r["epoch"] == epoch for r in self.history):
+            return
+        row = {"epoch": epoch, "step": int(trainer.global_step)}
+        for k in self.KEYS:
+            v = trainer.callback_metrics.get(k)
+            if v is not None:
+                row[k] = float(v)
+        self.history.append(row)
+
+    def on_train_epoch_start(self, trainer, pl_module):
+        self._record(trainer, trainer.current_epoch - 1)
+
+    def on_fit_end(self, trainer, pl_module):
+        self._record(trainer, trainer.current_epoch - 1)
+
+    def state_dict(self):
+        return {"history": self.history}
+
+    def load_state_dict(self, state_dict):
+        self.history = list(state_dict.get("history", []))
+
+
+def grasp_grid(rgb: np.ndarray, gts: torch.Tensor, preds: torch.Tensor, columns: int = 4) -> np.ndarray:
+    """Views with ground truths (green) and predictions (red), tiled; ``H x W x 3`` uint8."""
+    tiles = []
+    for img, g, p in zip(rgb, gts, preds):
+        g = g[torch.isfinite(g).all(-1)].cpu().numpy()
+        out = draw_rectangles(img, grasps_to_corners(g), GT_COLOUR, 1)
+        out = draw_rectangles(out, grasps_to_corners(p.cpu().numpy()[None]), PRED_COLOUR, 2)
+        tiles.append(out)
+    n = len(tiles)
+    cols = min(columns, n)
+    rows = math.ceil(n / cols)
+    h, w, _ = tiles[0].shape
+    grid = np.full((rows * h, cols * w, 3), 255, dtype=np.uint8)
+    for k, t in enumerate(tiles):
+        r, c = divmod(k, cols)
+        grid[r * h:(r + 1) * h, c * w:(c + 1) * w] = t
+    return grid
+
+
+class GraspImageLogger(L.Callback):
+    """Every ``every_n_epochs`` epochs, log a grid of validation views to TensorBoard."""
+
+    def __init__(self, every_n_epochs: int = 5, n: int = 8):
+        self.every_n_epochs, self.n = int(every_n_epochs), int(n)
+        self._batch = None
+
+    def on_validation_epoch_end(self, trainer, pl_module):
+        if trainer.sanity_checking or self.every_n_epochs <= 0 or self.n <= 0:
+            return
+        epoch = trainer.current_epoch
+        last = epoch + 1 >= (trainer.max_epochs or 0)
+        if epoch % self.every_n_epochs and not last:
+            return
+        experiment = getattr(trainer.logger, "experiment", None)
+        if experiment is None or not hasattr(experiment, "add_image"):
+            return
+        dm = trainer.datamodule
+        if self._batch is None:
+            self._batch = dm.display_batch("val", self.n)
+        b = self._batch
+        was_training = pl_module.training
+        pl_module.eval()
+        with torch.no_grad():
+            preds = pl_module.predict_grasps(b["x"].to(pl_module.device))
+        pl_module.train(was_training)
+        grid = grasp_grid(b["rgb"], b["gts"], preds)
+        experiment.add_image("val/predictions", grid, global_step=trainer.global_step, dataformats="HWC")

@@ -1,0 +1,332 @@
+"""Reading (and, for the synthetic set, writing) the Cornell Grasp Dataset's files.
+
+Layout: a sample is ``pcdNNNN`` (four-digit id), found anywhere under the root
+by its positive-label file ``pcdNNNNcpos.txt``. That accepts the official
+``01/`` .. ``10/`` folders, a flat folder, and mirrors that nest them deeper
+(``archive/01/...``). Beside it:
+
+* ``pcdNNNNr.png``: the RGB image (640 x 480);
+* ``pcdNNNNd.tiff``: depth in metres, float32 (written by ``python -m
+  src.data.prepare`` from the point cloud, as the GG-CNN preprocessing does);
+* ``pcdNNNN.txt``: the point cloud, PCD v0.7 ASCII, rows ``x y z rgb index``
+  where ``index`` is the pixel (row = index // 640, col = index % 640);
+* ``pcdNNNNcpos.txt`` / ``pcdNNNNcneg.txt``: rectangles, four ``x y`` lines
+  each (x = column, y = row).
+
+``z.txt`` files under the root map images to objects, one line per labelled
+rectangle: ``image_id object_id description background``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import re
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from ..utils import atomic_write_bytes
+
+log = logging.getLogger(__name__)
+
+IMAGE_SHAPE = (480, 640)  # rows, cols of every Cornell image
+_POS_RE = re.compile(r"^pcd(\d{4})cpos\.txt$")
+
+
+class CornellFormatError(ValueError):
+    """A Cornell file that cannot be read; the message names the file (and line)."""
+
+
+@dataclass(frozen=True)
+class CornellSample:
+    """One image of the data set: its id and the paths of its files."""
+
+    id: int
+    folder: Path
+
+    def _path(self, suffix: str) -> Path:
+        return self.folder / f"pcd{self.id:04d}{suffix}"
+
+    @property
+    def name(self) -> str:
+        return f"pcd{self.id:04d}"
+
+    @property
+    def pos(self) -> Path:
+        return self._path("cpos.txt")
+
+    @property
+    def neg(self) -> Path:
+        return self._path("cneg.txt")
+
+    @property
+    def rgb(self) -> Path:
+        return self._path("r.png")
+
+    @property
+    def depth_tiff(self) -> Path:
+        return self._path("d.tiff")
+
+    @property
+    def cloud(self) -> Path:
+        return self._path(".txt")
+
+
+def discover(root: str | os.PathLike) -> list[CornellSample]:
+    """All samples under ``root``, sorted by id.
+
+    Raises :class:`FileNotFoundError` when the root is missing or holds no
+    ``pcd*cpos.txt``, and :class:`CornellFormatError` when one id appears in
+    two folders (two copies of the data set under one root).
+    """
+    root = Path(root).expanduser()
+    if not root.is_dir():
+        raise FileNotFoundError(
+            f"Cornell root {str(root)!r} is not a folder. Point data.root (or $CORNELL_ROOT) at the "
+            f"folder that holds the 01/ .. 10/ folders; see README 'Getting the Cornell data set'")
+    found: dict[int, CornellSample] = {}
+    for path in root.rglob("pcd*cpos.txt"):
+        m = _POS_RE.match(path.name)
+        if not m:
+            continue
+        sample = CornellSample(int(m.group(1)), path.parent)
+        if sample.id in found and found[sample.id].folder != sample.folder:
+            raise CornellFormatError(
+                f"sample {sample.name} appears twice under {root}: in {found[sample.id].folder} and "
+                f"{sample.folder}. Keep one copy of the data set under data.root")
+        found[sample.id] = sample
+    if not found:
+        raise FileNotFoundError(
+            f"no pcdNNNNcpos.txt files under {str(root)!r}: this is not a Cornell data set folder. "
+            f"Point data.root at the unpacked data set, or use data=synthetic")
+    return [found[k] for k in sorted(found)]
+
+
+# --------------------------------------------------------------------------
+# Rectangles
+# --------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Rectangles:
+    """The rectangles of one label file: corners ``(N, 4, 2)`` and how many NaN ones were dropped."""
+
+    corners: np.ndarray
+    dropped_nan: int
+
+
+def read_rectangles(path: str | os.PathLike) -> Rectangles:
+    """Parse a ``pcdNNNNc{pos,neg}.txt`` file.
+
+    Blank lines and trailing or repeated whitespace are tolerated. A rectangle
+    with any NaN coordinate is dropped and counted (logged once per file). A
+    line count that is not a multiple of four, or a token that is not a
+    number, raises :class:`CornellFormatError` naming the file and line.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise CornellFormatError(f"cannot read rectangle file {path}: {exc.strerror or exc}") from exc
+    points: list[tuple[float, float]] = []
+    line_numbers: list[int] = []
+    for lineno, line in enumerate(text.splitlines(), 1):
+        tokens = line.split()
+        if not tokens:
+            continue
+        if len(tokens) != 2:
+            raise CornellFormatError(
+                f"{path}:{lineno}: expected two numbers 'x y', found {len(tokens)} fields: {line.strip()!r}")
+        try:
+            points.append((float(tokens[0]), float(tokens[1])))
+        except ValueError:
+            raise CornellFormatError(f"{path}:{lineno}: not a number in {line.strip()!r}") from None
+        line_numbers.append(lineno)
+    if len(points) % 4:
+        raise CornellFormatError(
+            f"{path}:{line_numbers[-1]}: {len(points)} point lines is not a multiple of 4 "
+            f"(each rectangle is four 'x y' lines); the last rectangle is incomplete")
+    corners = np.asarray(points, dtype=np.float64).reshape(-1, 4, 2)
+    ok = np.isfinite(corners).all(axis=(1, 2))
+    dropped = int((~ok).sum())
+    if dropped:
+        log.info("%s: dropped %d rectangle(s) with NaN coordinates", path, dropped)
+    return Rectangles(corners[ok], dropped)
+
+
+def write_rectangles(path: str | os.PathLike, corners: np.ndarray) -> None:
+    """Write rectangles in Cornell's format (four ``x y`` lines each), atomically."""
+    corners = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    text = "".join(f"{x:.6g} {y:.6g}\n" for x, y in corners.reshape(-1, 2))
+    atomic_write_bytes(path, text.encode())
+
+
+# --------------------------------------------------------------------------
+# Images
+# --------------------------------------------------------------------------
+
+def load_rgb(path: str | os.PathLike) -> np.ndarray:
+    """An RGB image as ``H x W x 3`` uint8; a missing or unreadable file names itself."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"RGB image {path} is missing")
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise CornellFormatError(f"RGB image {path} cannot be decoded (corrupt or not an image)")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+
+
+def read_depth_tiff(path: str | os.PathLike) -> np.ndarray:
+    """A float depth image in metres (``H x W`` float32)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"depth image {path} is missing")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None or img.ndim != 2:
+        raise CornellFormatError(f"depth image {path} cannot be decoded as a single-channel float tiff")
+    return img.astype(np.float32)
+
+
+def write_depth_tiff(path: str | os.PathLike, depth: np.ndarray) -> None:
+    """Write a float32 depth tiff atomically (temporary file, then rename)."""
+    path = Path(path)
+    ok, buf = cv2.imencode(".tiff", np.ascontiguousarray(depth, dtype=np.float32))
+    if not ok:
+        raise OSError(f"could not encode depth for {path}")
+    atomic_write_bytes(path, buf.tobytes())
+
+
+def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
+    """Depth image (metres, float32) from a Cornell PCD v0.7 ASCII point cloud.
+
+    Each point row ``x y z rgb index`` lands on pixel ``(index // W, index % W)``
+    with depth ``|(x, y, z)| / 1000`` (the cloud is in millimetres; the
+    Euclidean norm follows the widely used GG-CNN preprocessing). Pixels no
+    point reaches are holes, filled by :func:`inpaint_depth`.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"point cloud {path} is missing (and no pcdNNNNd.tiff beside it)")
+    fields: list[str] = []
+    data_start = None
+    with open(path, "r") as fh:
+        lines = fh.read().splitlines()
+    for i, line in enumerate(lines):
+        tokens = line.split()
+        if not tokens or tokens[0].startswith("#"):
+            continue
+        if tokens[0] == "FIELDS":
+            fields = tokens[1:]
+        if tokens[0] == "DATA":
+            if len(tokens) < 2 or tokens[1] != "ascii":
+                raise CornellFormatError(f"{path}:{i + 1}: only 'DATA ascii' point clouds are supported")
+            data_start = i + 1
+            break
+    if data_start is None:
+        raise CornellFormatError(f"{path}: no 'DATA ascii' line; not a PCD v0.7 ASCII point cloud")
+    if fields and fields[:3] != ["x", "y", "z"]:
+        raise CornellFormatError(f"{path}: expected FIELDS to start with 'x y z', found {' '.join(fields)}")
+    body = [ln for ln in lines[data_start:] if ln.strip()]
+    depth = np.zeros(shape, dtype=np.float32)
+    if body:
+        try:
+            pts = np.array([ln.split() for ln in body], dtype=np.float64)
+        except ValueError:
+            raise CornellFormatError(f"{path}: point rows must be 5 numbers 'x y z rgb index'") from None
+        if pts.ndim != 2 or pts.shape[1] < 4:
+            raise CornellFormatError(f"{path}: point rows must be 5 numbers 'x y z rgb index'")
+        index = pts[:, -1].astype(np.int64)
+        inside = (index >= 0) & (index < shape[0] * shape[1])
+        if not inside.all():
+            raise CornellFormatError(
+                f"{path}: {int((~inside).sum())} point index(es) fall outside a {shape[1]}x{shape[0]} image")
+        dist = np.sqrt((pts[:, :3] ** 2).sum(1)) / 1000.0
+        depth[index // shape[1], index % shape[1]] = dist
+    holes = ~np.isfinite(depth) | (depth <= 0)
+    if holes.all():
+        raise CornellFormatError(f"point cloud {path} has no valid point")
+    return inpaint_depth(depth, holes)
+
+
+def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, index: np.ndarray) -> None:
+    """Write a Cornell-style PCD v0.7 ASCII cloud (``x y z rgb index``), atomically."""
+    n = len(index)
+    header = (
+        "# .PCD v.7 - Point Cloud Data file format\nVERSION .7\nFIELDS x y z rgb index\n"
+        "SIZE 4 4 4 4 4\nTYPE F F F F U\nCOUNT 1 1 1 1 1\n"
+        f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n"
+    )
+    rows = "".join(f"{x:.4f} {y:.4f} {z:.4f} {c:.6e} {i}\n"
+                   for (x, y, z), c, i in zip(xyz_mm, rgb, index))
+    atomic_write_bytes(path, (header + rows).encode())
+
+
+def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
+    """Fill ``holes`` in a depth image with OpenCV's Navier-Stokes inpainting.
+
+    Depth is scaled to [0, 1] for inpainting and back, so the fill is
+    independent of units. An image with no valid pixel cannot be filled and
+    raises :class:`ValueError`.
+    """
+    depth = np.where(holes, 0.0, depth).astype(np.float32)
+    if not holes.any():
+        return depth
+    valid = depth[~holes]
+    if valid.size == 0:
+        raise ValueError("depth image has no valid pixel to inpaint from")
+    scale = float(valid.max()) or 1.0
+    # a 1-pixel border keeps the inpainting from treating the image edge as a hole edge
+    pad = cv2.copyMakeBorder(depth / scale, 1, 1, 1, 1, cv2.BORDER_DEFAULT)
+    mask = cv2.copyMakeBorder(holes.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
+    filled = cv2.inpaint(pad, mask, 1, cv2.INPAINT_NS)[1:-1, 1:-1]
+    return (filled * scale).astype(np.float32)
+
+
+def load_depth(sample: CornellSample) -> np.ndarray:
+    """Depth in metres: the ``d.tiff`` when present, else computed from the point cloud.
+
+    Non-finite or non-positive pixels of a tiff are holes and are inpainted too.
+    """
+    if sample.depth_tiff.is_file():
+        depth = read_depth_tiff(sample.depth_tiff)
+        holes = ~np.isfinite(depth) | (depth <= 0)
+        if holes.all():
+            raise CornellFormatError(f"depth image {sample.depth_tiff} has no valid (finite, positive) pixel")
+        return inpaint_depth(depth, holes) if holes.any() else depth
+    return read_pcd_depth(sample.cloud)
+
+
+# --------------------------------------------------------------------------
+# Objects (z.txt)
+# --------------------------------------------------------------------------
+
+def read_object_ids(root: str | os.PathLike) -> dict[int, int]:
+    """Image id -> object id from every ``z.txt`` under ``root`` (empty when there is none).
+
+    Each line is ``image_id object_id description background`` for one
+    labelled rectangle, so an image appears on several lines; its object is
+    the id most of its lines give.
+    """
+    votes: dict[int, Counter] = {}
+    for path in sorted(Path(root).rglob("z.txt")):
+        for lineno, line in enumerate(path.read_text().splitlines(), 1):
+            tokens = line.split()
+            if not tokens:
+                continue
+            try:
+                image_id, object_id = int(tokens[0]), int(tokens[1])
+            except (ValueError, IndexError):
+                raise CornellFormatError(
+                    f"{path}:{lineno}: expected 'image_id object_id description background', "
+                    f"found {line.strip()!r}") from None
+            votes.setdefault(image_id, Counter())[object_id] += 1
+    out = {}
+    for image_id, counter in votes.items():
+        if len(counter) > 1:
+            log.warning("z.txt gives image %d several object ids %s; using the most common",
+                        image_id, dict(counter))
+        out[image_id] = counter.most_common(1)[0][0]
+    return out

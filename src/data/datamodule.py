@@ -1,0 +1,319 @@
+"""The LightningDataModule: splits, in-memory images, the paper's sampling.
+
+Training (Section III-E and IV-A of the paper): an epoch is
+``batches_per_epoch x batch_size`` samples drawn with replacement; each
+draws a random training image, a random variant of the augmentation set and
+a random positive rectangle as the target (the paper's random label
+selection). The draws are made by :class:`EpochDraws` in the main process
+from ``(seed, epoch)``, so they are the same with or without workers, and the
+same for the feature-cache path as for the online one.
+
+Validation and test use the un-augmented view and score against all of an
+image's positive rectangles; ``eval_augment=true`` reproduces the paper's
+augmented validation (random variants, 100 batches of 10).
+
+Images are decoded once per process and kept in memory as uint8 RGB and
+float16 depth.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
+
+from ..grasp import corners_to_grasps
+from . import transforms as T
+from .sources import GraspSource, build_source
+from .splits import make_split
+
+log = logging.getLogger(__name__)
+
+
+class DataConfigError(ValueError):
+    """A data setting that cannot work; the message names the key."""
+
+
+@dataclass
+class ImageStore:
+    """Decoded images of a set of samples, in memory."""
+
+    names: list[str]
+    rgb: list[np.ndarray]            # uint8 H x W x 3
+    depth: list[np.ndarray]          # float16 H x W, metres
+    positives: list[np.ndarray]      # (M_i, 4, 2) corners
+    centers: list[tuple[float, float]] = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+
+def load_store(source: GraspSource, indices: Sequence[int], crop_center: str, workers: int = 2,
+               progress: bool = False) -> ImageStore:
+    """Decode ``indices`` of ``source`` (threads: OpenCV releases the GIL)."""
+    def one(i):
+        rgb = source.load_rgb(i)
+        depth = source.load_depth(i)
+        if rgb.shape[:2] != depth.shape[:2]:
+            raise DataConfigError(
+                f"sample {source.names[i]}: RGB is {rgb.shape[1]}x{rgb.shape[0]} but depth is "
+                f"{depth.shape[1]}x{depth.shape[0]}; both must have the same size")
+        return rgb, depth.astype(np.float16)
+
+    indices = list(indices)
+    with ThreadPoolExecutor(max(1, workers)) as pool:
+        decoded = list(pool.map(one, indices))
+    pos = [source.positives(i) for i in indices]
+    centers = [T.crop_center(crop_center, p, rgb.shape) for p, (rgb, _) in zip(pos, decoded)]
+    return ImageStore([source.names[i] for i in indices], [d[0] for d in decoded],
+                      [d[1] for d in decoded], pos, centers)
+
+
+def select_label(grasps: np.ndarray, u: float, input_size: int) -> np.ndarray:
+    """The paper's random label selection, made with the uniform draw ``u``.
+
+    Picks among the positives whose centre lies inside the view (a zoom can
+    push some out); when none does, among all of them.
+    """
+    inside = ((grasps[:, 0] >= 0) & (grasps[:, 0] < input_size) &
+              (grasps[:, 1] >= 0) & (grasps[:, 1] < input_size))
+    pool = grasps[inside] if inside.any() else grasps
+    return pool[min(int(u * len(pool)), len(pool) - 1)]
+
+
+def pad_grasps(grasps: np.ndarray, size: int) -> np.ndarray:
+    out = np.full((size, 5), np.nan, dtype=np.float32)
+    out[: len(grasps)] = grasps[:size]
+    return out
+
+
+class EpochDraws(Sampler):
+    """Per epoch: ``n`` draws of (image, variant, label) from ``(seed, epoch)``.
+
+    Yields tuples ``(image, variant_index, angle, zoom, u)``; ``u`` picks the
+    label once the variant is known (:func:`select_label`).
+    """
+
+    def __init__(self, n_images: int, n: int, augmentation: T.Augmentation, seed: int):
+        self.n_images, self.n, self.augmentation, self.seed = n_images, n, augmentation, seed
+        self.epoch = 0
+        self._explicit = False
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch, self._explicit = int(epoch), True
+
+    def draws(self, epoch: int) -> list[tuple[int, int, float, float, float]]:
+        rng = np.random.default_rng([self.seed, epoch])
+        images = rng.integers(self.n_images, size=self.n)
+        out = []
+        for i in images:
+            k, angle, z = self.augmentation.sample(rng)
+            out.append((int(i), k, angle, z, float(rng.random())))
+        return out
+
+    def __iter__(self):
+        epoch = self.epoch
+        if not self._explicit:
+            self.epoch += 1
+        self._explicit = False
+        return iter(self.draws(epoch))
+
+    def __len__(self) -> int:
+        return self.n
+
+
+class TrainViews(Dataset):
+    """Online training samples: a view of the drawn image and its drawn label."""
+
+    def __init__(self, store: ImageStore, crop_size: int, input_size: int, depth: str):
+        self.store, self.crop_size, self.input_size, self.depth = store, crop_size, input_size, depth
+
+    def __len__(self) -> int:
+        return len(self.store)
+
+    def __getitem__(self, draw):
+        i, k, angle, z, u = draw
+        s = self.store
+        x, corners, _ = T.make_view(s.rgb[i], s.depth[i], s.positives[i], s.centers[i],
+                                    self.crop_size, self.input_size, self.depth, angle, z)
+        grasp = select_label(corners_to_grasps(corners), u, self.input_size)
+        return {"x": torch.from_numpy(x), "grasp": torch.from_numpy(grasp.astype(np.float32))}
+
+
+class EvalViews(Dataset):
+    """Validation / test views with all of each image's positives (NaN-padded)."""
+
+    def __init__(self, store: ImageStore, crop_size: int, input_size: int, depth: str,
+                 items: list[tuple[int, float, float]], max_gts: int):
+        self.store, self.crop_size, self.input_size, self.depth = store, crop_size, input_size, depth
+        self.items, self.max_gts = items, max_gts
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, k):
+        i, angle, z = self.items[k]
+        s = self.store
+        x, corners, _ = T.make_view(s.rgb[i], s.depth[i], s.positives[i], s.centers[i],
+                                    self.crop_size, self.input_size, self.depth, angle, z)
+        gts = pad_grasps(corners_to_grasps(corners), self.max_gts)
+        return {"x": torch.from_numpy(x), "gts": torch.from_numpy(gts), "image": i}
+
+
+class GraspDataModule(L.LightningDataModule):
+    """Cornell-format grasp data (or any registered source) for training and evaluation."""
+
+    def __init__(self, source: str = "cornell", root: str | os.PathLike = "", split: str = "sequential",
+                 val_fraction: float = 0.1, test_fraction: float = 0.0, folds: int = 1, fold: int = 0,
+                 batch_size: int = 128, batches_per_epoch: int = 100, val_batch_size: int = 64,
+                 input_size: int = 224, crop_size: int = 300, crop_center: str = "gt",
+                 num_workers: int = 0, augmentation: T.Augmentation | None = None, depth: str = "blue",
+                 eval_augment: bool = False, eval_augment_batches: int = 100,
+                 eval_augment_batch_size: int = 10, seed: int = 0, max_images: int | None = None,
+                 source_options: dict | None = None, synthetic: dict | None = None,
+                 decode_workers: int = 2):
+        super().__init__()
+        self.source_name, self.root = source, str(root)
+        self.split, self.val_fraction, self.test_fraction = split, val_fraction, test_fraction
+        self.folds, self.fold = int(folds), int(fold)
+        self.batch_size, self.batches_per_epoch = int(batch_size), int(batches_per_epoch)
+        self.val_batch_size = int(val_batch_size)
+        self.input_size, self.crop_size, self.crop_center = int(input_size), int(crop_size), crop_center
+        self.num_workers = int(num_workers)
+        self.augmentation = augmentation or T.make_augmentation("none")
+        self.depth = depth
+        self.eval_augment = bool(eval_augment)
+        self.eval_augment_batches, self.eval_augment_batch_size = eval_augment_batches, eval_augment_batch_size
+        self.seed, self.max_images = int(seed), max_images
+        self.source_options = dict(source_options or {})
+        self.synthetic = dict(synthetic) if synthetic else None
+        self.decode_workers = decode_workers
+        self.source: GraspSource | None = None
+        self.stores: dict[str, ImageStore] = {}
+        self.sample_indices: dict[str, np.ndarray] = {}
+        self._check()
+
+    def _check(self) -> None:
+        for key in ("batch_size", "batches_per_epoch", "val_batch_size", "input_size", "crop_size"):
+            if getattr(self, key) < 1:
+                raise DataConfigError(f"data.{key} must be a positive integer, got {getattr(self, key)}")
+        if self.num_workers < 0:
+            raise DataConfigError(f"data.num_workers must be >= 0, got {self.num_workers}")
+        if self.crop_center not in T.CROP_CENTERS:
+            raise DataConfigError(
+                f"unknown data.crop_center {self.crop_center!r}; choose one of {', '.join(T.CROP_CENTERS)}")
+        if self.depth not in T.DEPTH_MODES:
+            raise DataConfigError(
+                f"unknown depth placement {self.depth!r}; choose one of {', '.join(T.DEPTH_MODES)}")
+
+    # ------------------------------------------------------------------ setup
+    def prepare_data(self) -> None:
+        if self.synthetic is not None:
+            from .synthetic import ensure_synthetic
+            ensure_synthetic(self.root, images=int(self.synthetic["images"]), seed=int(self.synthetic["seed"]))
+
+    def build_source(self) -> GraspSource:
+        if self.source is None:
+            self.prepare_data()
+            self.source = build_source(self.source_name, self.root, **self.source_options)
+        return self.source
+
+    def setup(self, stage: str | None = None) -> None:
+        if self.stores:
+            return
+        src = self.build_source()
+        n_all = len(src)
+        usable = [i for i in range(n_all) if len(src.positives(i)) > 0]
+        if len(usable) < n_all:
+            log.warning("%d of %d samples have no positive rectangle and are excluded",
+                        n_all - len(usable), n_all)
+        if self.max_images:
+            usable = usable[: int(self.max_images)]
+        dropped = sum(getattr(src, "dropped_nan", lambda i: 0)(i) for i in usable)
+        if dropped:
+            log.info("%d rectangle(s) with NaN coordinates were dropped", dropped)
+        objects = [src.object_id(i) for i in usable] if self.split == "object" else None
+        try:
+            split = make_split(len(usable), self.split, self.val_fraction, self.test_fraction,
+                               self.folds, self.fold, objects, self.seed)
+        except ValueError as exc:
+            raise DataConfigError(f"{exc} (data.root={self.root})") from exc
+        usable = np.asarray(usable)
+        for part in ("train", "val", "test"):
+            idx = usable[getattr(split, part)]
+            self.sample_indices[part] = idx
+            if len(idx):
+                self.stores[part] = load_store(src, idx, self.crop_center, self.decode_workers)
+        log.info("data %s: %d train / %d val / %d test images (split=%s%s)", self.root,
+                 len(split.train), len(split.val), len(split.test), self.split,
+                 f", fold {self.fold}/{self.folds}" if self.folds > 1 else "")
+        self.max_gts = max(len(p) for s in self.stores.values() for p in s.positives)
+
+    # ------------------------------------------------------------- samplers
+    def train_draws(self) -> EpochDraws:
+        return EpochDraws(len(self.stores["train"]), self.batches_per_epoch * self.batch_size,
+                          self.augmentation, self.seed)
+
+    def eval_items(self, part: str) -> list[tuple[int, float, float]]:
+        """(image, angle, zoom) of every evaluation view of ``part``."""
+        n = len(self.stores[part])
+        if not self.eval_augment:
+            return [(i, 0.0, 1.0) for i in range(n)]
+        rng = np.random.default_rng([self.seed, 7919])
+        items = []
+        for _ in range(self.eval_augment_batches * self.eval_augment_batch_size):
+            i = int(rng.integers(n))
+            _, angle, z = self.augmentation.sample(rng)
+            items.append((i, angle, z))
+        return items
+
+    # ---------------------------------------------------------- dataloaders
+    def _loader(self, ds, batch_size, sampler=None):
+        return DataLoader(ds, batch_size=batch_size, sampler=sampler, shuffle=False,
+                          num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
+                          pin_memory=torch.cuda.is_available())
+
+    def train_dataloader(self):
+        ds = TrainViews(self.stores["train"], self.crop_size, self.input_size, self.depth)
+        return self._loader(ds, self.batch_size, self.train_draws())
+
+    def _eval_dataloader(self, part):
+        if part not in self.stores:
+            raise DataConfigError(f"there is no {part} split: set data.{part}_fraction > 0")
+        ds = EvalViews(self.stores[part], self.crop_size, self.input_size, self.depth,
+                       self.eval_items(part), self.max_gts)
+        bs = self.eval_augment_batch_size if self.eval_augment else self.val_batch_size
+        return self._loader(ds, bs)
+
+    def val_dataloader(self):
+        return self._eval_dataloader("val")
+
+    def test_dataloader(self):
+        return self._eval_dataloader("test")
+
+    # -------------------------------------------------------------- display
+    def display_batch(self, part: str = "val", n: int = 8) -> dict[str, Any]:
+        """A fixed batch for image logging: inputs, RGB views and ground truths."""
+        store = self.stores[part]
+        items = [(i, 0.0, 1.0) for i in range(min(n, len(store)))]
+        ds = EvalViews(store, self.crop_size, self.input_size, self.depth, items, self.max_gts)
+        batch = [ds[k] for k in range(len(ds))]
+        rgb = [T.view_rgb(store.rgb[i], store.centers[i], self.crop_size, self.input_size)
+               for i, _, _ in items]
+        return {"x": torch.stack([b["x"] for b in batch]), "gts": torch.stack([b["gts"] for b in batch]),
+                "rgb": np.stack(rgb)}
+
+    def describe(self) -> dict[str, Any]:
+        """The data set facts a report needs: name, root, image counts."""
+        return {"source": self.source_name, "root": str(Path(self.root)),
+                "images": {k: int(len(v)) for k, v in self.sample_indices.items()},
+                "split": self.split, "crop_center": self.crop_center}

@@ -1,0 +1,268 @@
+"""Grasp-rectangle geometry: the one source of truth.
+
+Every part of rectgrasp (the Cornell reader, the synthetic generator, the
+preprocessing, the rectangle metric, drawing and prediction) calls this module;
+none of them re-derives a corner, an angle or a transform.
+
+Conventions
+-----------
+* Image coordinates: ``x`` is the column, growing to the right; ``y`` is the
+  row, growing downwards. Units are pixels, floats.
+* A rectangle is four corners ``p0, p1, p2, p3`` in the order Cornell's
+  ``pcdNNNNcpos.txt`` lists them, stored as an array of shape ``(..., 4, 2)``
+  holding ``(x, y)``.
+* A grasp is the paper's five numbers ``(x, y, theta, w, h)`` (Eq. 1):
+
+  - ``(x, y)`` is the centre, the mean of the four corners;
+  - ``theta`` is the angle of the edge ``p0 -> p1`` from the ``+x`` axis,
+    ``atan2(dy, dx)`` in y-down coordinates (so a positive angle turns
+    clockwise on screen), wrapped to ``[-pi/2, pi/2)`` because a parallel-jaw
+    grasp is the same grasp after a half turn;
+  - ``w = |p1 - p0|`` is the gripper opening (the direction the jaws close);
+  - ``h = |p2 - p1|`` is the jaw (plate) size.
+
+  :func:`grasps_to_corners` lays the corners out as
+  ``p0 = c - w/2 u - h/2 v``, ``p1 = c + w/2 u - h/2 v``,
+  ``p2 = c + w/2 u + h/2 v``, ``p3 = c - w/2 u + h/2 v`` with
+  ``u = (cos theta, sin theta)`` and ``v = (-sin theta, cos theta)``.
+* A transform is a 2x3 affine matrix ``M`` that maps a source pixel
+  coordinate to a destination one, ``p' = M[:, :2] @ p + M[:, 2]``. This is
+  the matrix :func:`cv2.warpAffine` takes (without ``WARP_INVERSE_MAP``), so
+  :func:`warp_sample` moves an image and its rectangles with the same numbers.
+
+Functions accept numpy arrays or torch tensors and return the same kind,
+vectorised over any leading dimensions.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import cv2
+import numpy as np
+import torch
+
+ANGLE_ENCODINGS = ("sincos", "sincos2")
+
+
+def _xp(a):
+    return torch if isinstance(a, torch.Tensor) else np
+
+
+def wrap_angle(theta):
+    """Wrap angles to ``[-pi/2, pi/2)``: a grasp is unchanged by a half turn."""
+    return (theta + math.pi / 2) % math.pi - math.pi / 2
+
+
+def angle_difference(a, b):
+    """Smallest difference between two grasp angles, in ``[0, pi/2]`` radians.
+
+    Taken modulo pi (theta and theta + pi are the same grasp) and folded, so
+    that 170 degrees apart counts as 10.
+    """
+    d = (a - b) % math.pi
+    xp = _xp(d)
+    return xp.minimum(d, math.pi - d)
+
+
+def corners_to_grasps(corners):
+    """``(..., 4, 2)`` corners -> ``(..., 5)`` grasps ``(x, y, theta, w, h)``."""
+    xp = _xp(corners)
+    centre = corners.mean(-2)
+    d01 = corners[..., 1, :] - corners[..., 0, :]
+    d12 = corners[..., 2, :] - corners[..., 1, :]
+    theta = wrap_angle(xp.arctan2(d01[..., 1], d01[..., 0]))
+    w = xp.hypot(d01[..., 0], d01[..., 1])
+    h = xp.hypot(d12[..., 0], d12[..., 1])
+    return xp.stack([centre[..., 0], centre[..., 1], theta, w, h], -1)
+
+
+def grasps_to_corners(grasps):
+    """``(..., 5)`` grasps -> ``(..., 4, 2)`` corners, in the layout of the module docstring."""
+    xp = _xp(grasps)
+    x, y, theta, w, h = (grasps[..., i] for i in range(5))
+    c, s = xp.cos(theta), xp.sin(theta)
+    # half-extent vectors along the opening (u) and along the jaws (v)
+    ux, uy = c * w / 2, s * w / 2
+    vx, vy = -s * h / 2, c * h / 2
+    xs = xp.stack([x - ux - vx, x + ux - vx, x + ux + vx, x - ux + vx], -1)
+    ys = xp.stack([y - uy - vy, y + uy - vy, y + uy + vy, y - uy + vy], -1)
+    return xp.stack([xs, ys], -1)
+
+
+# --------------------------------------------------------------------------
+# Affine transforms (2x3, source -> destination)
+# --------------------------------------------------------------------------
+
+def _as3(m: np.ndarray) -> np.ndarray:
+    return np.vstack([np.asarray(m, dtype=np.float64), [0.0, 0.0, 1.0]])
+
+
+def chain(*matrices: np.ndarray) -> np.ndarray:
+    """Compose transforms, applied in the order given (the first acts first)."""
+    out = np.eye(3)
+    for m in matrices:
+        out = _as3(m) @ out
+    return out[:2]
+
+
+def translation(dx: float, dy: float) -> np.ndarray:
+    return np.array([[1.0, 0.0, dx], [0.0, 1.0, dy]])
+
+
+def rotation(angle: float, center: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+    """Rotate by ``angle`` radians about ``center``; a grasp's theta grows by ``angle``."""
+    c, s = math.cos(angle), math.sin(angle)
+    cx, cy = center
+    return np.array([[c, -s, cx - c * cx + s * cy], [s, c, cy - s * cx - c * cy]])
+
+
+def scaling(factor: float, center: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+    """Scale lengths by ``factor`` about ``center`` (factor > 1 enlarges)."""
+    cx, cy = center
+    return np.array([[factor, 0.0, cx * (1 - factor)], [0.0, factor, cy * (1 - factor)]])
+
+
+def zoom(factor: float, center: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+    """The paper's zoom: keep the central ``factor`` of the field of view.
+
+    ``zoom(0.5)`` shows half the width and height, so lengths double.
+    """
+    if factor <= 0:
+        raise ValueError(f"zoom factor must be positive, got {factor}")
+    return scaling(1.0 / factor, center)
+
+
+def view_matrix(center: Sequence[float], crop_size: float, out_size: int,
+                angle: float = 0.0, zoom_factor: float = 1.0) -> np.ndarray:
+    """The preprocessing view: crop, rotate, zoom and resize, in one transform.
+
+    Takes the ``crop_size`` square centred on ``center``, rotates it by
+    ``angle`` about its centre, keeps the central ``zoom_factor`` of it and
+    resizes that to ``out_size`` pixels. Written as one chain so that the
+    image is resampled once and never rotated with a corner cut off: the
+    rotated window reads real pixels from the full image where they exist.
+    """
+    cx, cy = center
+    half = crop_size / 2.0
+    return chain(
+        translation(half - cx, half - cy),
+        rotation(angle, (half, half)),
+        zoom(zoom_factor, (half, half)),
+        scaling(out_size / crop_size),
+    )
+
+
+def invert(m: np.ndarray) -> np.ndarray:
+    """The inverse transform (destination -> source)."""
+    return np.linalg.inv(_as3(m))[:2]
+
+
+def transform_points(points, m: np.ndarray):
+    """Apply a 2x3 transform to ``(..., 2)`` points (numpy or torch)."""
+    if isinstance(points, torch.Tensor):
+        mt = torch.as_tensor(m, dtype=points.dtype, device=points.device)
+        return points @ mt[:, :2].T + mt[:, 2]
+    m = np.asarray(m, dtype=np.float64)
+    return points @ m[:, :2].T + m[:, 2]
+
+
+def transform_grasps(grasps, m: np.ndarray):
+    """Apply a 2x3 transform to ``(..., 5)`` grasps, through their corners."""
+    return corners_to_grasps(transform_points(grasps_to_corners(grasps), m))
+
+
+def warp_image(image: np.ndarray, m: np.ndarray, out_size: int,
+               interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+    """Resample ``image`` (H x W or H x W x C) through ``m`` into an ``out_size`` square.
+
+    Pixels that fall outside the source replicate its nearest border pixel
+    (``cv2.BORDER_REPLICATE``): no black wedges for the network to learn from,
+    and depth keeps the table's value rather than a fake zero-distance edge.
+    """
+    return cv2.warpAffine(image, np.asarray(m, dtype=np.float64), (out_size, out_size),
+                          flags=interpolation, borderMode=cv2.BORDER_REPLICATE)
+
+
+def warp_sample(images: Sequence[np.ndarray], corners, m: np.ndarray, out_size: int):
+    """Move images and their rectangles with the same transform, so they cannot disagree.
+
+    Returns ``(warped_images, warped_corners)``.
+    """
+    return ([warp_image(im, m, out_size) for im in images],
+            transform_points(corners, m))
+
+
+# --------------------------------------------------------------------------
+# The network's target: (x, y, sin, cos, w, h), Eq. 2 and Eq. 6 of the paper
+# --------------------------------------------------------------------------
+
+def encode_grasps(grasps, input_size: int, output_norm: bool = True, angle: str = "sincos"):
+    """``(..., 5)`` grasps in input pixels -> ``(..., 6)`` regression targets.
+
+    ``angle='sincos'`` is the paper's ``(sin theta, cos theta)``; with theta in
+    ``[-pi/2, pi/2)`` its cos is never negative, and a grasp near +-90 degrees
+    has two distant codes. ``'sincos2'`` uses ``(sin 2theta, cos 2theta)``,
+    which is continuous over the half turn. With ``output_norm`` (Eq. 6), x, y,
+    w and h are divided by the input size and the angle pair maps to
+    ``(v + 1) / 2``; without it they stay in pixels and in ``[-1, 1]``.
+    """
+    xp = _xp(grasps)
+    k = _angle_multiplier(angle)
+    x, y, theta, w, h = (grasps[..., i] for i in range(5))
+    s, c = xp.sin(k * theta), xp.cos(k * theta)
+    if output_norm:
+        x, y, w, h = x / input_size, y / input_size, w / input_size, h / input_size
+        s, c = (s + 1) / 2, (c + 1) / 2
+    return xp.stack([x, y, s, c, w, h], -1)
+
+
+def decode_grasps(targets, input_size: int, output_norm: bool = True, angle: str = "sincos"):
+    """Inverse of :func:`encode_grasps`: ``(..., 6)`` network outputs -> ``(..., 5)`` grasps.
+
+    The angle comes from ``atan2`` of the (possibly unnormalised) pair, so a
+    prediction off the unit circle still decodes to the nearest angle.
+    """
+    xp = _xp(targets)
+    k = _angle_multiplier(angle)
+    x, y, s, c, w, h = (targets[..., i] for i in range(6))
+    if output_norm:
+        x, y, w, h = x * input_size, y * input_size, w * input_size, h * input_size
+        s, c = 2 * s - 1, 2 * c - 1
+    theta = wrap_angle(xp.arctan2(s, c) / k)
+    return xp.stack([x, y, theta, w, h], -1)
+
+
+def _angle_multiplier(angle: str) -> int:
+    if angle not in ANGLE_ENCODINGS:
+        raise ValueError(f"unknown angle encoding {angle!r}; choose one of {', '.join(ANGLE_ENCODINGS)}")
+    return 1 if angle == "sincos" else 2
+
+
+# --------------------------------------------------------------------------
+# Drawing (the one place rectangles are drawn)
+# --------------------------------------------------------------------------
+
+GT_COLOUR = (0, 200, 0)       # green, RGB
+PRED_COLOUR = (230, 0, 0)     # red, RGB
+
+
+def draw_rectangles(image: np.ndarray, corners, colour=PRED_COLOUR, thickness: int = 1) -> np.ndarray:
+    """Draw rectangles on a copy of an RGB uint8 image.
+
+    The jaw edges (p1-p2 and p3-p0, where the plates sit) are drawn in
+    ``colour``; the opening edges (p0-p1, p2-p3) half as bright, so the grasp
+    direction is readable at a glance.
+    """
+    out = np.ascontiguousarray(image.copy())
+    pts = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    dim = tuple(int(v * 0.5) for v in colour)
+    for rect in pts:
+        if not np.all(np.isfinite(rect)):
+            continue
+        p = np.round(rect).astype(np.int32)
+        for i in range(4):
+            col = colour if i in (1, 3) else dim
+            cv2.line(out, tuple(map(int, p[i])), tuple(map(int, p[(i + 1) % 4])), col, thickness, cv2.LINE_AA)
+    return out

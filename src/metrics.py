@@ -1,0 +1,148 @@
+"""The rectangle metric (Jiang et al. 2011; the paper's Section IV-C).
+
+A predicted grasp succeeds when at least one ground-truth rectangle of the
+same image has
+
+* a Jaccard index (intersection over union of the two rectangles, computed
+  exactly as polygons with shapely, not rasterised) above ``iou_threshold``
+  (0.25), and
+* an angle difference, taken modulo pi and folded into ``[0, 90]`` degrees,
+  below ``angle_threshold`` (30 degrees).
+
+The functional core works on whole batches at once: every (prediction,
+ground truth) pair is scored in one vectorised shapely call.
+:class:`RectangleAccuracy` is the thin :class:`torchmetrics.Metric` over it.
+Ground truths may come as a list of ``(M_i, 5)`` arrays or as one
+``(N, M, 5)`` array padded with NaN rows.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import shapely
+import torch
+from torchmetrics import Metric
+
+from .grasp import angle_difference, grasps_to_corners
+
+IOU_THRESHOLD = 0.25
+ANGLE_THRESHOLD_DEG = 30.0
+
+
+def _to_numpy(a) -> np.ndarray:
+    if isinstance(a, torch.Tensor):
+        return a.detach().to("cpu", torch.float64).numpy()
+    return np.asarray(a, dtype=np.float64)
+
+
+def _split_gts(gts, n: int) -> list[np.ndarray]:
+    """Ground truths as a list of ``(M_i, 5)`` arrays with NaN padding rows removed."""
+    if isinstance(gts, (torch.Tensor, np.ndarray)):
+        arr = _to_numpy(gts)
+        if arr.ndim != 3 or arr.shape[-1] != 5:
+            raise ValueError(f"padded ground truths must have shape (N, M, 5), got {arr.shape}")
+        gts = list(arr)
+    if len(gts) != n:
+        raise ValueError(f"{n} predictions but ground truths for {len(gts)} images")
+    out = []
+    for g in gts:
+        g = _to_numpy(g).reshape(-1, 5)
+        out.append(g[np.isfinite(g).all(1)])
+    return out
+
+
+@dataclass(frozen=True)
+class PairScores:
+    """IoU and angle difference (radians) of every (prediction, ground truth) pair."""
+
+    iou: np.ndarray        # (P,)
+    angle: np.ndarray      # (P,) in [0, pi/2]
+    owner: np.ndarray      # (P,) index of the prediction each pair belongs to
+    n: int                 # number of predictions
+
+
+def pair_scores(preds, gts) -> PairScores:
+    """Score every prediction against every ground truth of its image.
+
+    ``preds`` is ``(N, 5)`` grasps ``(x, y, theta, w, h)``; ``gts`` gives each
+    image's ground-truth grasps. A degenerate prediction (non-finite, or a
+    side of length <= 0) has IoU 0 with everything.
+    """
+    p = _to_numpy(preds).reshape(-1, 5)
+    g_list = _split_gts(gts, len(p))
+    counts = np.array([len(g) for g in g_list], dtype=np.int64)
+    owner = np.repeat(np.arange(len(p)), counts)
+    if owner.size == 0:
+        empty = np.zeros(0)
+        return PairScores(empty, empty, owner, len(p))
+    g = np.concatenate(g_list, 0)
+    pp = p[owner]
+    angle = angle_difference(pp[:, 2], g[:, 2])
+    ok = np.isfinite(pp).all(1) & (pp[:, 3] > 0) & (pp[:, 4] > 0) & (g[:, 3] > 0) & (g[:, 4] > 0)
+    iou = np.zeros(len(owner))
+    if ok.any():
+        poly_p = shapely.polygons(grasps_to_corners(pp[ok]))
+        poly_g = shapely.polygons(grasps_to_corners(g[ok]))
+        inter = shapely.area(shapely.intersection(poly_p, poly_g))
+        union = pp[ok, 3] * pp[ok, 4] + g[ok, 3] * g[ok, 4] - inter
+        iou[ok] = inter / np.maximum(union, 1e-12)
+    angle = np.where(np.isfinite(angle), angle, math.pi / 2)
+    return PairScores(iou, angle, owner, len(p))
+
+
+def success_from_pairs(scores: PairScores, iou_threshold: float = IOU_THRESHOLD,
+                       angle_threshold: float = ANGLE_THRESHOLD_DEG) -> np.ndarray:
+    """Per prediction: does any ground truth pass both thresholds? ``(N,)`` bool."""
+    hit = (scores.iou > iou_threshold) & (scores.angle < math.radians(angle_threshold))
+    out = np.zeros(scores.n, dtype=bool)
+    np.logical_or.at(out, scores.owner[hit], True)
+    return out
+
+
+def rectangle_success(preds, gts, iou_threshold: float = IOU_THRESHOLD,
+                      angle_threshold: float = ANGLE_THRESHOLD_DEG) -> np.ndarray:
+    """The rectangle metric per prediction: ``(N,)`` bool."""
+    return success_from_pairs(pair_scores(preds, gts), iou_threshold, angle_threshold)
+
+
+def best_iou_and_angle(scores: PairScores) -> tuple[np.ndarray, np.ndarray]:
+    """Per prediction: the highest IoU with any ground truth, and the smallest
+    angle difference (radians) to any ground truth. NaN where an image has none."""
+    best_iou = np.full(scores.n, np.nan)
+    best_ang = np.full(scores.n, np.nan)
+    if scores.owner.size:
+        has = np.zeros(scores.n, dtype=bool)
+        has[scores.owner] = True
+        best_iou[has] = -np.inf
+        best_ang[has] = np.inf
+        np.maximum.at(best_iou, scores.owner, scores.iou)
+        np.minimum.at(best_ang, scores.owner, scores.angle)
+    return best_iou, best_ang
+
+
+class RectangleAccuracy(Metric):
+    """Share of predictions that pass the rectangle metric, summed over batches."""
+
+    full_state_update = False
+    higher_is_better = True
+    is_differentiable = False
+
+    def __init__(self, iou_threshold: float = IOU_THRESHOLD,
+                 angle_threshold: float = ANGLE_THRESHOLD_DEG, **kwargs):
+        super().__init__(**kwargs)
+        self.iou_threshold = iou_threshold
+        self.angle_threshold = angle_threshold
+        self.add_state("correct", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
+        self.add_state("total", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
+
+    def update(self, preds: torch.Tensor, gts: torch.Tensor | Sequence) -> None:
+        ok = rectangle_success(preds, gts, self.iou_threshold, self.angle_threshold)
+        self.correct += int(ok.sum())
+        self.total += len(ok)
+
+    def compute(self) -> torch.Tensor:
+        return self.correct.float() / self.total.clamp(min=1)

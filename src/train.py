@@ -1,0 +1,245 @@
+"""Train a grasp detector: ``python -m src.train [overrides]``, sweeps with ``-m``.
+
+``train(cfg)`` does the work and returns the metrics; ``main()`` is the
+``@hydra.main`` entry point and returns ``val/acc_best`` for sweepers. Each
+job writes into its own folder (Hydra's run or sweep subdir): ``.hydra/``,
+TensorBoard events, ``checkpoints/best.ckpt`` and ``last.ckpt``, and
+``metrics.json`` (final and best metrics, config essentials, wall time,
+status). A failing job inside a multirun records ``status: failed`` and its
+error, and the sweep goes on.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
+from omegaconf import DictConfig, OmegaConf
+
+from .utils import atomic_write_json
+
+log = logging.getLogger("src.train")
+
+OPTIMISED_METRIC = "val/acc_best"
+
+
+class ConfigError(ValueError):
+    """A configuration a user can fix; the message says which key and how."""
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """Exceptions whose message tells the user what to fix (no traceback needed)."""
+    from .data.cornell import CornellFormatError
+    from .data.datamodule import DataConfigError
+    from .data.splits import SplitError
+    from .models.backbones import BackboneError
+
+    return (ConfigError, CornellFormatError, DataConfigError, SplitError, BackboneError,
+            FileNotFoundError)
+
+
+def run_dir_of(cfg: DictConfig) -> Path:
+    """The job's folder: Hydra's output dir, or ``cfg.run_dir`` when composed outside Hydra."""
+    if cfg.get("run_dir"):
+        return Path(cfg.run_dir)
+    if HydraConfig.initialized():
+        return Path(HydraConfig.get().runtime.output_dir)
+    raise ConfigError("no run folder: call through `python -m src.train` or set run_dir")
+
+
+def _abs(path: str) -> str:
+    return hydra.utils.to_absolute_path(str(path)) if HydraConfig.initialized() else os.path.abspath(str(path))
+
+
+def _is_multirun() -> bool:
+    return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
+
+
+def essentials(cfg: DictConfig) -> dict[str, Any]:
+    """The settings a report groups and labels by."""
+    return {
+        "backbone": cfg.backbone.name, "pretrained": bool(cfg.backbone.pretrained),
+        "freeze": bool(cfg.backbone.freeze), "bn": cfg.backbone.bn, "pool": cfg.backbone.pool,
+        "depth": cfg.depth.placement, "augmentation": cfg.augmentation.name,
+        "output_norm": bool(cfg.output_norm), "angle": cfg.angle,
+        "out_activation": cfg.model.head.out_activation, "seed": int(cfg.seed),
+        "split": cfg.data.split, "fold": int(cfg.data.fold), "folds": int(cfg.data.folds),
+        "crop_center": cfg.data.crop_center, "eval_augment": bool(cfg.eval.augment),
+        "lr": float(cfg.optimizer.lr), "max_epochs": int(cfg.trainer.max_epochs),
+        "batch_size": int(cfg.data.batch_size), "batches_per_epoch": int(cfg.data.batches_per_epoch),
+    }
+
+
+def build_module(cfg: DictConfig):
+    from .data.transforms import in_channels
+    from .models.module import GraspModule
+
+    b, m = cfg.backbone, cfg.model
+    return GraspModule(
+        backbone=b.name, pretrained=bool(b.pretrained), freeze=bool(b.freeze), bn=b.bn, pool=b.pool,
+        pool_size=int(b.pool_size), in_channels=in_channels(cfg.depth.placement),
+        hidden=int(m.head.hidden), dropout=float(m.head.dropout),
+        hidden_activation=m.head.hidden_activation, out_activation=m.head.out_activation,
+        output_norm=bool(cfg.output_norm), angle=cfg.angle, input_size=int(cfg.data.input_size),
+        loss=m.loss, optimizer=OmegaConf.to_container(cfg.optimizer, resolve=True),
+        backbone_lr_mult=float(b.get("lr_mult", 0.1)), backbone_autocast=str(m.backbone_autocast),
+        channels_last=bool(m.channels_last))
+
+
+def build_augmentation(cfg: DictConfig):
+    from .data.transforms import make_augmentation
+
+    a = cfg.augmentation
+    return make_augmentation(a.name, a.get("angles"), a.get("zooms"), a.get("zoom_range", (0.5, 1.0)))
+
+
+def build_datamodule(cfg: DictConfig):
+    from .data.datamodule import GraspDataModule
+
+    d = OmegaConf.to_container(cfg.data, resolve=True)
+    d["root"] = _abs(d["root"])
+    return GraspDataModule(
+        augmentation=build_augmentation(cfg), depth=cfg.depth.placement, seed=int(cfg.seed),
+        eval_augment=bool(cfg.eval.augment), eval_augment_batches=int(cfg.eval.batches),
+        eval_augment_batch_size=int(cfg.eval.batch_size), **d)
+
+
+def _resume_path(cfg: DictConfig, run_dir: Path) -> str | None:
+    if cfg.get("ckpt_path"):
+        p = Path(_abs(cfg.ckpt_path))
+        if not p.is_file():
+            raise ConfigError(f"ckpt_path={cfg.ckpt_path}: no such checkpoint file")
+        return str(p)
+    if cfg.get("resume"):
+        p = run_dir / "checkpoints" / "last.ckpt"
+        if not p.is_file():
+            raise ConfigError(
+                f"resume=true but {p} does not exist; pass hydra.run.dir=<the run folder to resume> "
+                f"or ckpt_path=<checkpoint>")
+        return str(p)
+    return None
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    """Fit one configuration; returns the metrics written to ``metrics.json``."""
+    run_dir = run_dir_of(cfg)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    record: dict[str, Any] = {"status": "running", "run_dir": str(run_dir)}
+    try:
+        record.update(_fit(cfg, run_dir))
+        record["status"] = "completed"
+    except KeyboardInterrupt:
+        record.update(status="interrupted", error="KeyboardInterrupt")
+        raise
+    except Exception as exc:
+        record.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                      traceback=traceback.format_exc())
+        raise
+    finally:
+        record["wall_time_s"] = round(time.time() - started, 3)
+        try:
+            record["config"] = essentials(cfg)
+        except Exception:  # a config so broken that even its essentials fail
+            record["config"] = {}
+        atomic_write_json(run_dir / "metrics.json", record)
+    return record
+
+
+def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+    import lightning as L
+    import torch
+    from lightning.pytorch.callbacks import ModelCheckpoint
+    from lightning.pytorch.loggers import TensorBoardLogger
+
+    from .callbacks import GraspImageLogger, MetricsHistory
+
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    threads = os.environ.get("RECTGRASP_THREADS")
+    if threads:
+        torch.set_num_threads(int(threads))
+    model = build_module(cfg)           # fails fast on a bad backbone or missing weights
+    dm = build_datamodule(cfg)
+    dm.build_source()                   # a wrong data.root fails here, before any training
+    ckpt_dir = run_dir / "checkpoints"
+    history = MetricsHistory()
+    cb = cfg.callbacks
+    callbacks = [
+        ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor=cb.checkpoint.monitor,
+                        mode=cb.checkpoint.mode, save_last=True, auto_insert_metric_name=False,
+                        enable_version_counter=False),
+        history,
+        GraspImageLogger(cb.image_grid.every_n_epochs, cb.image_grid.n),
+    ]
+    logger = False
+    if cfg.logger.get("tensorboard", False):
+        logger = TensorBoardLogger(save_dir=str(run_dir), name="", version="tensorboard",
+                                   default_hp_metric=False)
+    trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
+    trainer = L.Trainer(default_root_dir=str(run_dir), callbacks=callbacks, logger=logger,
+                        **trainer_kwargs)
+    resume = _resume_path(cfg, run_dir)
+    trainer.fit(model, datamodule=dm, ckpt_path=resume)
+    if trainer.interrupted:
+        raise KeyboardInterrupt
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
+    best_path = callbacks[0].best_model_path or None
+    if cfg.get("test", True) and "test" in dm.stores:
+        out = trainer.test(model, datamodule=dm, ckpt_path=best_path or None, verbose=False)
+        metrics.update({k: float(v) for k, v in (out[0] if out else {}).items()})
+    final = {
+        "val/acc": metrics.get("val/acc", math.nan),
+        "val/acc_best": metrics.get("val/acc_best", math.nan),
+        "val/loss": metrics.get("val/loss", math.nan),
+        "train/loss": metrics.get("train/loss", math.nan),
+    }
+    if "test/acc" in metrics:
+        final["test/acc"] = metrics["test/acc"]
+    best_epoch = None
+    if history.history:
+        best_row = max(history.history, key=lambda r: r.get("val/acc", -1))
+        best_epoch = best_row["epoch"]
+    if logger:
+        flat = {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in essentials(cfg).items()}
+        logger.log_hyperparams(flat, metrics={k: v for k, v in final.items() if not math.isnan(v)})
+        logger.finalize("success")
+    summary = (f"val/acc {final['val/acc']:.3f} (best {final['val/acc_best']:.3f}"
+               f"{f' at epoch {best_epoch}' if best_epoch is not None else ''})"
+               + (f", test/acc {final['test/acc']:.3f}" if "test/acc" in final else "")
+               + f" | logs: {run_dir} | checkpoints: {ckpt_dir}")
+    log.info(summary)
+    print(summary, flush=True)
+    return {"metrics": final, "best_epoch": best_epoch, "epochs": int(trainer.current_epoch),
+            "checkpoints": {"best": best_path, "last": str(ckpt_dir / "last.ckpt")},
+            "data": dm.describe(), "history": history.history}
+
+
+@hydra.main(version_base="1.3", config_path="../conf", config_name="train")
+def main(cfg: DictConfig) -> float:
+    try:
+        record = train(cfg)
+    except Exception as exc:
+        if isinstance(exc, user_errors()) and not _is_multirun():
+            # a mistake the user can fix: say what and where, without a traceback
+            log.error("%s", exc)
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            raise SystemExit(2) from None
+        if _is_multirun():
+            # one failing job must not abort the sweep: metrics.json records the failure
+            log.error("job failed: %s: %s", type(exc).__name__, exc)
+            return float("nan")
+        raise
+    return float(record["metrics"].get(OPTIMISED_METRIC, math.nan))
+
+
+if __name__ == "__main__":
+    main()
