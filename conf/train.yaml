@@ -19,6 +19,12 @@ seed: 0
 output_norm: true
 # sincos: the paper's (sin t, cos t); sincos2: (sin 2t, cos 2t), continuous over the half turn
 angle: sincos
+# frozen-backbone feature cache: auto (where it applies) | on (error where it cannot) | off
+cache: auto
+cache_dir: outputs/cache
+cache_dtype: float16     # float16 | float32 (exactly the online pipeline's features)
+cache_batch_size: 64
+cache_workers: 1         # DataLoader workers preprocessing views while the backbone runs
 ckpt_path: null    # resume from this checkpoint
 resume: false      # resume from <run dir>/checkpoints/last.ckpt
 test: true         # evaluate best.ckpt on the test split after training, when there is one

@@ -38,13 +38,14 @@ class ConfigError(ValueError):
 
 def user_errors() -> tuple[type[BaseException], ...]:
     """Exceptions whose message tells the user what to fix (no traceback needed)."""
+    from .data.cache import CacheError
     from .data.cornell import CornellFormatError
     from .data.datamodule import DataConfigError
     from .data.splits import SplitError
     from .models.backbones import BackboneError
 
     return (ConfigError, CornellFormatError, DataConfigError, SplitError, BackboneError,
-            FileNotFoundError)
+            CacheError, FileNotFoundError)
 
 
 def run_dir_of(cfg: DictConfig) -> Path:
@@ -113,6 +114,36 @@ def build_datamodule(cfg: DictConfig):
         eval_augment_batch_size=int(cfg.eval.batch_size), **d)
 
 
+def _attach_cache(cfg: DictConfig, model, dm) -> None:
+    """Train the head on cached features where the cache applies (``cache=auto|on|off``)."""
+    import torch
+
+    from .data.cache import resolve_cache, weights_digest
+
+    if not resolve_cache(str(cfg.get("cache", "auto")), model.freeze, model.hparams.bn, dm.augmentation):
+        return
+    use_cuda = torch.cuda.is_available() and str(cfg.trainer.get("accelerator", "auto")) in ("auto", "gpu", "cuda")
+    device = torch.device("cuda" if use_cuda else "cpu")
+    cuda_bf16 = use_cuda and "bf16" in str(cfg.trainer.get("precision", ""))
+    precision = "bf16" if (cuda_bf16 or (model.autocast and not use_cuda)) else "fp32"
+    model.backbone.to(device)
+
+    def features_fn(x):
+        x = x.to(device, non_blocking=True)
+        if cuda_bf16:
+            with torch.autocast("cuda", dtype=torch.bfloat16):
+                return model.features(x)
+        return model.features(x)
+
+    hp = model.hparams
+    spec = {"name": hp.backbone, "pool": hp.pool, "pool_size": hp.pool_size, "in_channels": hp.in_channels,
+            "weights": weights_digest(model.backbone), "precision": precision,
+            "channels_last": hp.channels_last}
+    dm.use_feature_cache(features_fn, model.feature_dim, spec, _abs(cfg.get("cache_dir", "outputs/cache")),
+                         str(cfg.get("cache_dtype", "float16")), int(cfg.get("cache_batch_size", 64)),
+                         int(cfg.get("cache_workers", 1)))
+
+
 def _resume_path(cfg: DictConfig, run_dir: Path) -> str | None:
     if cfg.get("ckpt_path"):
         p = Path(_abs(cfg.ckpt_path))
@@ -170,6 +201,7 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     model = build_module(cfg)           # fails fast on a bad backbone or missing weights
     dm = build_datamodule(cfg)
     dm.build_source()                   # a wrong data.root fails here, before any training
+    _attach_cache(cfg, model, dm)
     ckpt_dir = run_dir / "checkpoints"
     history = MetricsHistory()
     cb = cfg.callbacks

@@ -131,6 +131,23 @@ class EpochDraws(Sampler):
         return self.n
 
 
+class DrawBatches:
+    """The draws of :class:`EpochDraws` in batches (for datasets that fetch whole batches)."""
+
+    def __init__(self, draws: EpochDraws, batch_size: int):
+        self.draws, self.batch_size = draws, batch_size
+
+    def set_epoch(self, epoch: int) -> None:
+        self.draws.set_epoch(epoch)
+
+    def __iter__(self):
+        it = list(iter(self.draws))
+        return (it[j:j + self.batch_size] for j in range(0, len(it), self.batch_size))
+
+    def __len__(self) -> int:
+        return -(-len(self.draws) // self.batch_size)
+
+
 class TrainViews(Dataset):
     """Online training samples: a view of the drawn image and its drawn label."""
 
@@ -200,6 +217,8 @@ class GraspDataModule(L.LightningDataModule):
         self.source: GraspSource | None = None
         self.stores: dict[str, ImageStore] = {}
         self.sample_indices: dict[str, np.ndarray] = {}
+        self._cache_cfg: dict | None = None
+        self.caches: dict = {}
         self._check()
 
     def _check(self) -> None:
@@ -257,24 +276,63 @@ class GraspDataModule(L.LightningDataModule):
                  len(split.train), len(split.val), len(split.test), self.split,
                  f", fold {self.fold}/{self.folds}" if self.folds > 1 else "")
         self.max_gts = max(len(p) for s in self.stores.values() for p in s.positives)
+        if self._cache_cfg is not None:
+            self._build_caches()
 
     # ------------------------------------------------------------- samplers
     def train_draws(self) -> EpochDraws:
         return EpochDraws(len(self.stores["train"]), self.batches_per_epoch * self.batch_size,
                           self.augmentation, self.seed)
 
-    def eval_items(self, part: str) -> list[tuple[int, float, float]]:
-        """(image, angle, zoom) of every evaluation view of ``part``."""
+    def eval_variants(self) -> list[tuple[float, float]]:
+        """Variants an evaluation part is seen in: the plain view, or the augmentation set."""
+        if self.eval_augment:
+            if not self.augmentation.discrete:
+                raise DataConfigError("eval.augment=true needs a discrete augmentation set, not random")
+            return list(self.augmentation.variants)
+        return [(0.0, 1.0)]
+
+    def eval_items(self, part: str) -> list[tuple[int, int]]:
+        """(image, variant index into :meth:`eval_variants`) of every evaluation view of ``part``."""
         n = len(self.stores[part])
         if not self.eval_augment:
-            return [(i, 0.0, 1.0) for i in range(n)]
+            return [(i, 0) for i in range(n)]
         rng = np.random.default_rng([self.seed, 7919])
-        items = []
-        for _ in range(self.eval_augment_batches * self.eval_augment_batch_size):
-            i = int(rng.integers(n))
-            _, angle, z = self.augmentation.sample(rng)
-            items.append((i, angle, z))
-        return items
+        n_var = len(self.eval_variants())
+        count = self.eval_augment_batches * self.eval_augment_batch_size
+        return [(int(i), int(k)) for i, k in zip(rng.integers(n, size=count), rng.integers(n_var, size=count))]
+
+    # ---------------------------------------------------------- feature cache
+    def use_feature_cache(self, features_fn, feature_dim: int, backbone_spec: dict, cache_root,
+                          dtype: str = "float16", batch_size: int = 64, num_workers: int = 1,
+                          verify: bool = True) -> None:
+        """Train and evaluate the head on cached backbone features (see :mod:`src.data.cache`)."""
+        self._cache_cfg = dict(fn=features_fn, dim=int(feature_dim), spec=backbone_spec,
+                               root=Path(cache_root), dtype=dtype, batch_size=int(batch_size),
+                               num_workers=int(num_workers), verify=verify)
+
+    def _build_caches(self) -> None:
+        from . import cache as C
+
+        cc = self._cache_cfg
+        self.caches, self.cache_grasps = {}, {}
+        for part, store in self.stores.items():
+            variants = list(self.augmentation.variants) if part == "train" else self.eval_variants()
+            idx = self.sample_indices[part]
+            files = [f for i in idx for f in self.source.files(int(i))]
+            spec = {"backbone": cc["spec"], "part_files": C.file_fingerprint(files),
+                    "names": store.names, "crop_size": self.crop_size, "crop_center": self.crop_center,
+                    "input_size": self.input_size, "depth": self.depth,
+                    "normalisation": "per-channel min-max to [-1, 1] (Eq. 4)",
+                    "border": "replicate", "source": self.source_name}
+
+            def build(out, store=store, variants=variants):
+                C.build_features(cc["fn"], store, variants, self.crop_size, self.input_size, self.depth,
+                                 out, cc["batch_size"], cc["num_workers"])
+
+            self.caches[part] = C.get_or_build(cc["root"], spec, len(store), cc["dim"], variants,
+                                               store.names, build, cc["dtype"], cc["verify"])
+            self.cache_grasps[part] = C.view_grasps(store, variants, self.crop_size, self.input_size)
 
     # ---------------------------------------------------------- dataloaders
     def _loader(self, ds, batch_size, sampler=None):
@@ -283,15 +341,26 @@ class GraspDataModule(L.LightningDataModule):
                           pin_memory=torch.cuda.is_available())
 
     def train_dataloader(self):
+        draws = self.train_draws()
+        if self.caches:
+            from .cache import CachedTrainBatches
+            ds = CachedTrainBatches(self.caches["train"], self.cache_grasps["train"], self.input_size)
+            return DataLoader(ds, sampler=DrawBatches(draws, self.batch_size), batch_size=None)
         ds = TrainViews(self.stores["train"], self.crop_size, self.input_size, self.depth)
-        return self._loader(ds, self.batch_size, self.train_draws())
+        return self._loader(ds, self.batch_size, draws)
 
     def _eval_dataloader(self, part):
         if part not in self.stores:
             raise DataConfigError(f"there is no {part} split: set data.{part}_fraction > 0")
-        ds = EvalViews(self.stores[part], self.crop_size, self.input_size, self.depth,
-                       self.eval_items(part), self.max_gts)
         bs = self.eval_augment_batch_size if self.eval_augment else self.val_batch_size
+        if self.caches:
+            from .cache import CachedEvalViews
+            ds = CachedEvalViews(self.caches[part], self.eval_items(part), self.cache_grasps[part],
+                                 self.max_gts)
+            return DataLoader(ds, batch_size=bs, shuffle=False)
+        variants = self.eval_variants()
+        items = [(i, *variants[k]) for i, k in self.eval_items(part)]
+        ds = EvalViews(self.stores[part], self.crop_size, self.input_size, self.depth, items, self.max_gts)
         return self._loader(ds, bs)
 
     def val_dataloader(self):

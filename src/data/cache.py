@@ -1,0 +1,295 @@
+"""The frozen-backbone feature cache.
+
+With a frozen backbone (``bn=eval``) and a discrete augmentation set, every
+(image, variant) pair has exactly one feature vector. The paper's protocol
+pushes 25 x 100 x 128 = 320,000 views through the backbone; the cache
+computes each of the ``images x variants`` features once and trains the head
+from them. Training from the cache draws the same (image, variant, label)
+triples as the online pipeline (:class:`~src.data.datamodule.EpochDraws`) and
+keeps dropout, so with the same seed it reaches the same metrics.
+
+On disk: ``<cache root>/<key>/features.npy`` (an ``images x variants x F``
+array, float16 by default, memory-mapped) and ``index.json`` (shape, dtype,
+sample names, variants, a BLAKE2 checksum of the array, and everything the
+key was made from). The key hashes everything that changes a feature; any
+change gives a new key, never a stale hit. A build goes to a temporary
+folder that is renamed into place when complete, under a file lock, so
+concurrent jobs neither corrupt nor duplicate it; a truncated or corrupt
+cache fails its size or checksum test and is rebuilt.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import logging
+import os
+import shutil
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+
+from ..grasp import corners_to_grasps, transform_points, view_matrix
+from ..utils import atomic_write_json
+from . import transforms as T
+
+log = logging.getLogger(__name__)
+
+CACHE_FORMAT_VERSION = 1
+CACHE_MODES = ("auto", "on", "off")
+STORE_DTYPES = {"float16": np.float16, "float32": np.float32}
+
+
+class CacheError(ValueError):
+    """``cache=on`` where the cache cannot apply, or a bad cache setting."""
+
+
+def cache_applies(freeze: bool, bn: str, augmentation: T.Augmentation) -> tuple[bool, str]:
+    """Whether features are a function of (image, variant) alone, and why not if not."""
+    if not freeze:
+        return False, "the backbone is fine-tuned (backbone.freeze=false)"
+    if bn != "eval":
+        return False, "BatchNorm statistics drift (backbone.bn=train)"
+    if not augmentation.discrete:
+        return False, f"augmentation={augmentation.name} draws continuous variants"
+    return True, ""
+
+
+def resolve_cache(mode: str, freeze: bool, bn: str, augmentation: T.Augmentation) -> bool:
+    if mode not in CACHE_MODES:
+        raise CacheError(f"cache must be one of {', '.join(CACHE_MODES)}, got {mode!r}")
+    ok, why = cache_applies(freeze, bn, augmentation)
+    if mode == "on" and not ok:
+        raise CacheError(f"cache=on, but the feature cache cannot apply: {why}. "
+                         f"Use cache=auto (online where it cannot apply) or cache=off")
+    if mode == "auto":
+        log.info("feature cache: %s", "on (frozen backbone, discrete augmentation)" if ok
+                 else f"off, because {why}")
+    return ok and mode != "off"
+
+
+def weights_digest(module: torch.nn.Module) -> str:
+    """BLAKE2 of every parameter and buffer: the identity of the weights themselves."""
+    h = hashlib.blake2b(digest_size=16)
+    for name, t in module.state_dict().items():
+        h.update(name.encode())
+        h.update(str(tuple(t.shape)).encode())
+        h.update(t.detach().cpu().contiguous().numpy().tobytes())
+    return h.hexdigest()
+
+
+def file_fingerprint(paths: Sequence[Path]) -> list[list]:
+    out = []
+    for p in paths:
+        st = os.stat(p)
+        out.append([str(p), st.st_size, st.st_mtime_ns])
+    return out
+
+
+def make_key(spec: dict[str, Any]) -> str:
+    blob = json.dumps(spec, sort_keys=True, default=str).encode()
+    return hashlib.sha256(blob).hexdigest()[:20]
+
+
+def _checksum(path: Path) -> str:
+    h = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 22), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+@dataclass
+class FeatureCache:
+    path: Path
+    features: np.ndarray            # memmap, (images, variants, F)
+    index: dict[str, Any]
+
+    @property
+    def variants(self) -> list[tuple[float, float]]:
+        return [tuple(v) for v in self.index["variants"]]
+
+
+def _load(path: Path, verify: bool = True) -> FeatureCache | None:
+    """A complete, intact cache at ``path``, or None (missing, partial, truncated or corrupt)."""
+    index_file, feat_file = path / "index.json", path / "features.npy"
+    try:
+        index = json.loads(index_file.read_text())
+        if index.get("version") != CACHE_FORMAT_VERSION or not index.get("complete"):
+            return None
+        feats = np.load(feat_file, mmap_mode="r")
+        if list(feats.shape) != index["shape"] or str(feats.dtype) != index["dtype"]:
+            return None
+        if feat_file.stat().st_size != index["bytes"]:
+            return None
+        if verify and _checksum(feat_file) != index["checksum"]:
+            log.warning("feature cache %s fails its checksum; rebuilding it", path)
+            return None
+    except (OSError, ValueError, KeyError, json.JSONDecodeError):
+        return None
+    return FeatureCache(path, feats, index)
+
+
+@contextlib.contextmanager
+def _lock(path: Path):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+class _VariantViews(Dataset):
+    """Every (image, variant) view of a store, image-major, for the build."""
+
+    def __init__(self, store, variants, crop_size: int, input_size: int, depth: str):
+        self.store, self.variants = store, list(variants)
+        self.crop_size, self.input_size, self.depth = crop_size, input_size, depth
+
+    def __len__(self):
+        return len(self.store) * len(self.variants)
+
+    def __getitem__(self, j):
+        i, k = divmod(j, len(self.variants))
+        angle, z = self.variants[k]
+        s = self.store
+        x, _, _ = T.make_view(s.rgb[i], s.depth[i], s.positives[i][:0], s.centers[i],
+                              self.crop_size, self.input_size, self.depth, angle, z)
+        return torch.from_numpy(x)
+
+
+def build_features(features_fn, store, variants, crop_size: int, input_size: int, depth: str,
+                   out: np.ndarray, batch_size: int = 64, num_workers: int = 1,
+                   progress: bool = True) -> None:
+    """Fill ``out`` (images x variants x F) with ``features_fn`` of every view."""
+    from tqdm import tqdm
+
+    ds = _VariantViews(store, variants, crop_size, input_size, depth)
+    # own generator: the build must not consume the global torch RNG, so that
+    # training afterwards draws the same dropout masks as the online pipeline
+    loader = DataLoader(ds, batch_size=batch_size, shuffle=False, num_workers=num_workers,
+                        generator=torch.Generator().manual_seed(0),
+                        persistent_workers=False, prefetch_factor=4 if num_workers else None)
+    flat = out.reshape(-1, out.shape[-1])
+    pos = 0
+    with torch.inference_mode(), tqdm(total=len(ds), desc="feature cache", unit="img",
+                                      disable=not progress, leave=False) as bar:
+        for x in loader:
+            f = features_fn(x).float().cpu().numpy()
+            flat[pos:pos + len(f)] = f
+            pos += len(f)
+            bar.update(len(f))
+
+
+def get_or_build(cache_root: Path, spec: dict[str, Any], n_images: int, feature_dim: int,
+                 variants: Sequence[tuple[float, float]], names: Sequence[str], build_fn,
+                 dtype: str = "float16", verify: bool = True) -> FeatureCache:
+    """The cache for ``spec``: loaded when complete and intact, else built (once, under a lock)."""
+    if dtype not in STORE_DTYPES:
+        raise CacheError(f"cache_dtype must be one of {', '.join(STORE_DTYPES)}, got {dtype!r}")
+    spec = {**spec, "version": CACHE_FORMAT_VERSION, "dtype": dtype,
+            "variants": [list(map(float, v)) for v in variants]}
+    key = make_key(spec)
+    final = cache_root / key
+    hit = _load(final, verify)
+    if hit is not None:
+        log.info("feature cache hit: %s", final)
+        return hit
+    with _lock(cache_root / f".{key}.lock"):
+        hit = _load(final, verify)      # another job may have built it while we waited
+        if hit is not None:
+            log.info("feature cache hit (built by another job): %s", final)
+            return hit
+        if final.exists():
+            log.warning("feature cache %s is incomplete or corrupt; rebuilding it", final)
+            shutil.rmtree(final)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", suffix=".building", dir=cache_root))
+        try:
+            shape = (n_images, len(variants), feature_dim)
+            feat_file = tmp / "features.npy"
+            arr = np.lib.format.open_memmap(feat_file, mode="w+", dtype=STORE_DTYPES[dtype], shape=shape)
+            t0 = time.time()
+            build_fn(arr)
+            arr.flush()
+            del arr
+            with open(feat_file, "rb+") as fh:
+                os.fsync(fh.fileno())
+            seconds = time.time() - t0
+            index = {"version": CACHE_FORMAT_VERSION, "complete": True, "key": key, "shape": list(shape),
+                     "dtype": str(np.dtype(STORE_DTYPES[dtype])), "bytes": feat_file.stat().st_size,
+                     "checksum": _checksum(feat_file), "names": list(names),
+                     "variants": spec["variants"], "build_seconds": round(seconds, 3),
+                     "images_per_second": round(shape[0] * shape[1] / max(seconds, 1e-9), 2),
+                     "spec": spec}
+            atomic_write_json(tmp / "index.json", index)
+            os.replace(tmp, final)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        log.info("feature cache built: %s (%d views in %.1f s, %.1f views/s)", final,
+                 shape[0] * shape[1], seconds, shape[0] * shape[1] / max(seconds, 1e-9))
+    return _load(final, verify=False)
+
+
+# --------------------------------------------------------------------------
+# Datasets over cached features
+# --------------------------------------------------------------------------
+
+def view_grasps(store, variants, crop_size: int, input_size: int) -> list[list[np.ndarray]]:
+    """Each image's positives, as grasps in each variant's view (what make_view would give)."""
+    out = []
+    for i in range(len(store)):
+        row = []
+        for angle, z in variants:
+            m = view_matrix(store.centers[i], crop_size, input_size, angle, z)
+            row.append(corners_to_grasps(transform_points(store.positives[i], m)))
+        out.append(row)
+    return out
+
+
+class CachedTrainBatches(Dataset):
+    """Whole training batches from the cache: ``ds[list_of_draws] -> batch``."""
+
+    def __init__(self, cache: FeatureCache, grasps: list[list[np.ndarray]], input_size: int):
+        from .datamodule import select_label
+        self._select = select_label
+        self.cache, self.grasps, self.input_size = cache, grasps, input_size
+
+    def __len__(self):
+        return len(self.grasps)
+
+    def __getitem__(self, draws):
+        i = np.fromiter((d[0] for d in draws), dtype=np.int64, count=len(draws))
+        k = np.fromiter((d[1] for d in draws), dtype=np.int64, count=len(draws))
+        feats = torch.from_numpy(np.asarray(self.cache.features[i, k], dtype=np.float32))
+        labels = np.stack([self._select(self.grasps[a][b], d[4], self.input_size)
+                           for a, b, d in zip(i, k, draws)]).astype(np.float32)
+        return {"features": feats, "grasp": torch.from_numpy(labels)}
+
+
+class CachedEvalViews(Dataset):
+    """Validation / test items from the cache: features and all ground truths."""
+
+    def __init__(self, cache: FeatureCache, items: list[tuple[int, int]], grasps, max_gts: int):
+        from .datamodule import pad_grasps
+        self._pad = pad_grasps
+        self.cache, self.items, self.grasps, self.max_gts = cache, items, grasps, max_gts
+
+    def __len__(self):
+        return len(self.items)
+
+    def __getitem__(self, j):
+        i, k = self.items[j]
+        feats = torch.from_numpy(np.asarray(self.cache.features[i, k], dtype=np.float32))
+        return {"features": feats, "gts": torch.from_numpy(self._pad(self.grasps[i][k], self.max_gts)),
+                "image": i}
