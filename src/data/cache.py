@@ -271,7 +271,7 @@ class CachedTrainBatches(Dataset):
     def __getitem__(self, draws):
         i = np.fromiter((d[0] for d in draws), dtype=np.int64, count=len(draws))
         k = np.fromiter((d[1] for d in draws), dtype=np.int64, count=len(draws))
-        feats = torch.from_numpy(np.asarray(self.cache.features[i, k], dtype=np.float32))
+        feats = torch.from_numpy(np.array(self.cache.features[i, k], dtype=np.float32))
         labels = np.stack([self._select(self.grasps[a][b], d[4], self.input_size)
                            for a, b, d in zip(i, k, draws)]).astype(np.float32)
         return {"features": feats, "grasp": torch.from_numpy(labels)}
@@ -290,6 +290,6 @@ class CachedEvalViews(Dataset):
 
     def __getitem__(self, j):
         i, k = self.items[j]
-        feats = torch.from_numpy(np.asarray(self.cache.features[i, k], dtype=np.float32))
+        feats = torch.from_numpy(np.array(self.cache.features[i, k], dtype=np.float32))
         return {"features": feats, "gts": torch.from_numpy(self._pad(self.grasps[i][k], self.max_gts)),
                 "image": i}
