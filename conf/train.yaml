@@ -14,7 +14,9 @@ defaults:
   - experiment: null
 
 task_name: train
+experiment_name: null   # set by conf/experiment/*; groups jobs in the report
 seed: 0
+threads: null      # torch threads per job; null: all cores, shared out among parallel joblib jobs
 # Eq. 6: x, y, w, h divided by the input size and sin/cos mapped to (v + 1) / 2
 output_norm: true
 # sincos: the paper's (sin t, cos t); sincos2: (sin 2t, cos 2t), continuous over the half turn

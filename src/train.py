@@ -68,6 +68,7 @@ def _is_multirun() -> bool:
 def essentials(cfg: DictConfig) -> dict[str, Any]:
     """The settings a report groups and labels by."""
     return {
+        "experiment": cfg.get("experiment_name"),
         "backbone": cfg.backbone.name, "pretrained": bool(cfg.backbone.pretrained),
         "freeze": bool(cfg.backbone.freeze), "bn": cfg.backbone.bn, "pool": cfg.backbone.pool,
         "depth": cfg.depth.placement, "augmentation": cfg.augmentation.name,
@@ -144,6 +145,24 @@ def _attach_cache(cfg: DictConfig, model, dm) -> None:
                          int(cfg.get("cache_workers", 1)))
 
 
+def threads_per_job(cfg: DictConfig) -> int:
+    """Torch threads for this job: ``threads`` when set, else the cores shared among
+    the jobs a parallel launcher (joblib's ``n_jobs``) runs at once, so that they
+    don't oversubscribe the machine."""
+    import torch
+
+    if cfg.get("threads"):
+        return max(1, int(cfg.threads))
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    parallel = 1
+    if HydraConfig.initialized():
+        launcher = HydraConfig.get().launcher
+        if "joblib" in str(launcher.get("_target_", "")):
+            n_jobs = int(launcher.get("n_jobs", -1) or -1)
+            parallel = cores if n_jobs < 0 else n_jobs
+    return max(1, min(torch.get_num_threads(), cores) // max(1, parallel)) if parallel > 1 else torch.get_num_threads()
+
+
 def _resume_path(cfg: DictConfig, run_dir: Path) -> str | None:
     if cfg.get("ckpt_path"):
         p = Path(_abs(cfg.ckpt_path))
@@ -195,9 +214,7 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     from .callbacks import GraspImageLogger, MetricsHistory
 
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
-    threads = os.environ.get("RECTGRASP_THREADS")
-    if threads:
-        torch.set_num_threads(int(threads))
+    torch.set_num_threads(threads_per_job(cfg))
     model = build_module(cfg)           # fails fast on a bad backbone or missing weights
     dm = build_datamodule(cfg)
     dm.build_source()                   # a wrong data.root fails here, before any training
