@@ -52,7 +52,10 @@ def _xp(a):
 
 def wrap_angle(theta):
     """Wrap angles to ``[-pi/2, pi/2)``: a grasp is unchanged by a half turn."""
-    return (theta + math.pi / 2) % math.pi - math.pi / 2
+    r = (theta + math.pi / 2) % math.pi
+    # a tiny negative value modulo pi rounds up to exactly pi; fold it back to 0
+    r = r * (r < math.pi)
+    return r - math.pi / 2
 
 
 def angle_difference(a, b):
@@ -162,6 +165,8 @@ def invert(m: np.ndarray) -> np.ndarray:
 def transform_points(points, m: np.ndarray):
     """Apply a 2x3 transform to ``(..., 2)`` points (numpy or torch)."""
     if isinstance(points, torch.Tensor):
+        if not points.is_floating_point():
+            points = points.to(torch.get_default_dtype())
         mt = torch.as_tensor(m, dtype=points.dtype, device=points.device)
         return points @ mt[:, :2].T + mt[:, 2]
     m = np.asarray(m, dtype=np.float64)

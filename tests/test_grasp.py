@@ -1,0 +1,561 @@
+"""Grasp-rectangle geometry (src/grasp.py).
+
+Every expected number below is worked out by hand (the arithmetic is in the
+comments) or by a method independent of the code under test: a corner layout
+built edge by edge, a rotation written out with cos/sin, a filled polygon
+measured in pixels.
+"""
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from src import grasp as G
+
+S3 = math.sqrt(3.0)
+KINDS = ("numpy", "torch")
+
+
+def as_kind(a, kind, dtype=torch.float64):
+    a = np.asarray(a, dtype=np.float64)
+    return torch.tensor(a, dtype=dtype) if kind == "torch" else a
+
+
+def to_np(a):
+    return a.detach().cpu().numpy().astype(np.float64) if isinstance(a, torch.Tensor) else np.asarray(a, np.float64)
+
+
+def check_kind(out, kind):
+    assert isinstance(out, torch.Tensor) if kind == "torch" else isinstance(out, np.ndarray)
+
+
+def corners_by_edges(x, y, phi, w, h):
+    """Independent corner layout: start at p0, walk w along the opening, h along the jaws.
+
+    The centre is (x, y); the edge p0 -> p1 points at phi (any angle, not wrapped).
+    """
+    u = np.stack([np.cos(phi), np.sin(phi)], -1)
+    v = np.stack([-np.sin(phi), np.cos(phi)], -1)
+    c = np.stack([x, y], -1)
+    w = np.asarray(w)[..., None]
+    h = np.asarray(h)[..., None]
+    p0 = c - 0.5 * w * u - 0.5 * h * v
+    p1 = p0 + w * u
+    p2 = p1 + h * v
+    p3 = p0 + h * v
+    return np.stack([p0, p1, p2, p3], -2)
+
+
+def random_grasps(rng, n, margin=1e-6):
+    return np.stack([rng.uniform(0, 224, n), rng.uniform(0, 224, n),
+                     rng.uniform(-math.pi / 2 + margin, math.pi / 2 - margin, n),
+                     rng.uniform(5, 80, n), rng.uniform(5, 40, n)], -1)
+
+
+# --------------------------------------------------------------------------
+# corners <-> 5-D
+# --------------------------------------------------------------------------
+
+# axis-aligned: centre = mean = ((10+50+50+10)/4, (20+20+30+30)/4) = (30, 25);
+# p0->p1 = (40, 0): theta = atan2(0, 40) = 0, w = 40; p1->p2 = (0, 10): h = 10
+AXIS_CORNERS = [[10, 20], [50, 20], [50, 30], [10, 30]]
+AXIS_GRASP = [30, 25, 0, 40, 10]
+
+# 30 degrees, centre (100, 50), w = 40, h = 20:
+#   w/2 u = 20 (cos30, sin30) = (10 sqrt3, 10);  h/2 v = 10 (-sin30, cos30) = (-5, 5 sqrt3)
+#   p0 = c - w/2 u - h/2 v = (100 - 10 sqrt3 + 5, 50 - 10 - 5 sqrt3)
+#   p1 = c + w/2 u - h/2 v = (100 + 10 sqrt3 + 5, 50 + 10 - 5 sqrt3)
+#   p2 = c + w/2 u + h/2 v = (100 + 10 sqrt3 - 5, 50 + 10 + 5 sqrt3)
+#   p3 = c - w/2 u + h/2 v = (100 - 10 sqrt3 - 5, 50 - 10 + 5 sqrt3)
+# back: p1 - p0 = (20 sqrt3, 20): atan2(20, 20 sqrt3) = atan(1/sqrt3) = 30 deg,
+#       |p1 - p0| = sqrt(1200 + 400) = 40; p2 - p1 = (-10, 10 sqrt3): sqrt(100 + 300) = 20
+DEG30_CORNERS = [[105 - 10 * S3, 40 - 5 * S3], [105 + 10 * S3, 60 - 5 * S3],
+                 [95 + 10 * S3, 60 + 5 * S3], [95 - 10 * S3, 40 + 5 * S3]]
+DEG30_GRASP = [100, 50, math.pi / 6, 40, 20]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("corners,grasp", [(AXIS_CORNERS, AXIS_GRASP), (DEG30_CORNERS, DEG30_GRASP)])
+def test_hand_cases_corners_to_grasps_and_back(kind, corners, grasp):
+    g = G.corners_to_grasps(as_kind(corners, kind))
+    check_kind(g, kind)
+    np.testing.assert_allclose(to_np(g), grasp, atol=1e-12)
+    c = G.grasps_to_corners(as_kind(grasp, kind))
+    check_kind(c, kind)
+    assert tuple(c.shape) == (4, 2)
+    # same order, not just the same set: p0 first
+    np.testing.assert_allclose(to_np(c), corners, atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_edge_pointing_left_wraps_to_zero_and_shifts_corner_order_by_two(kind):
+    # Cornell order starting at the other end: p0->p1 = (10-50, 30-30) = (-40, 0), 180 degrees,
+    # which wraps to 0; w = 40, h = |(10,20)-(10,30)| = 10, centre (30, 25) as before.
+    left = np.array(AXIS_CORNERS, float)[[2, 3, 0, 1]]
+    g = G.corners_to_grasps(as_kind(left, kind))
+    np.testing.assert_allclose(to_np(g), AXIS_GRASP, atol=1e-12)
+    back = to_np(G.grasps_to_corners(g))
+    # laid out again from theta = 0, p0 is the original p2: order shifted by two
+    np.testing.assert_allclose(back, left[[2, 3, 0, 1]], atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_random_corners_round_trip_as_polygons(kind):
+    rng = np.random.default_rng(1)
+    n = 500
+    x, y = rng.uniform(0, 224, n), rng.uniform(0, 224, n)
+    phi = rng.uniform(-math.pi, math.pi, n)          # any direction of p0 -> p1
+    w, h = rng.uniform(5, 80, n), rng.uniform(5, 40, n)
+    corners = corners_by_edges(x, y, phi, w, h)
+    g = G.corners_to_grasps(as_kind(corners, kind))
+    check_kind(g, kind)
+    gn = to_np(g)
+    np.testing.assert_allclose(gn[:, [0, 1, 3, 4]], np.stack([x, y, w, h], -1), atol=1e-9)
+    assert np.all(gn[:, 2] >= -math.pi / 2) and np.all(gn[:, 2] < math.pi / 2)
+    # theta = phi, or phi -/+ pi when phi is outside [-pi/2, pi/2)
+    wrapped = (phi < -math.pi / 2) | (phi >= math.pi / 2)
+    expect_theta = np.where(phi >= math.pi / 2, phi - math.pi, np.where(phi < -math.pi / 2, phi + math.pi, phi))
+    np.testing.assert_allclose(gn[:, 2], expect_theta, atol=1e-9)
+    back = to_np(G.grasps_to_corners(g))
+    shift0 = np.abs(back - corners).max((-1, -2)) < 1e-9
+    shift2 = np.abs(back - corners[:, [2, 3, 0, 1]]).max((-1, -2)) < 1e-9
+    assert np.all(shift0 | shift2)
+    # the order shifts by two exactly when the angle wrapped
+    np.testing.assert_array_equal(shift2 & ~shift0, wrapped)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_random_grasps_round_trip_exactly(kind):
+    rng = np.random.default_rng(2)
+    g = random_grasps(rng, 1000).reshape(10, 100, 5)       # any leading dims
+    c = G.grasps_to_corners(as_kind(g, kind))
+    assert tuple(c.shape) == (10, 100, 4, 2)
+    # the layout is the one built edge by edge
+    np.testing.assert_allclose(to_np(c), corners_by_edges(*np.moveaxis(g, -1, 0)), atol=1e-9)
+    back = G.corners_to_grasps(c)
+    check_kind(back, kind)
+    np.testing.assert_allclose(to_np(back), g, atol=1e-9)
+
+
+def test_round_trip_float32_torch():
+    rng = np.random.default_rng(3)
+    g = random_grasps(rng, 200, margin=1e-3)
+    back = G.corners_to_grasps(G.grasps_to_corners(torch.tensor(g, dtype=torch.float32)))
+    assert back.dtype == torch.float32
+    np.testing.assert_allclose(back.numpy(), g, atol=2e-3)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_theta_minus_half_pi_is_kept_exactly(kind):
+    # theta = -pi/2: u = (cos, sin) = (0, -1), p0 -> p1 points straight up (y down), atan2(-w, 0) = -pi/2
+    g = [50, 60, -math.pi / 2, 30, 10]
+    back = to_np(G.corners_to_grasps(G.grasps_to_corners(as_kind(g, kind))))
+    assert back[2] == -math.pi / 2
+    np.testing.assert_allclose(back, g, atol=1e-12)
+
+
+# --------------------------------------------------------------------------
+# theta convention and wrapping
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("d,theta", [
+    ((10, 10), math.pi / 4),         # down-right (y down), atan2(10, 10) = +45 deg
+    ((10, -10), -math.pi / 4),       # up-right: -45 deg
+    ((-10, 0), 0.0),                 # left: 180 deg -> 180 - 180 = 0
+    ((-10, 10), -math.pi / 4),       # down-left: 135 deg -> 135 - 180 = -45 deg
+    ((-10, -10), math.pi / 4),       # up-left: -135 deg -> -135 + 180 = +45 deg
+    ((0, -10), -math.pi / 2),        # straight up: -90 deg, the closed end, stays
+    ((0, 10), -math.pi / 2),         # straight down: +90 deg, the open end, maps to -90
+    ((10, 10 * S3), math.pi / 3),    # atan(sqrt3) = 60 deg
+])
+def test_theta_convention(kind, d, theta):
+    p0 = np.array([100.0, 100.0])
+    p1 = p0 + d
+    n = np.array([-d[1], d[0]], float) / math.hypot(*d) * 7    # any jaw side
+    corners = np.stack([p0, p1, p1 + n, p0 + n])
+    g = to_np(G.corners_to_grasps(as_kind(corners, kind)))
+    assert g[2] == pytest.approx(theta, abs=1e-12)
+    assert g[3] == pytest.approx(math.hypot(*d), abs=1e-12)
+    assert g[4] == pytest.approx(7, abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_wrap_angle_hand_values(kind):
+    t = as_kind([-math.pi / 2, math.pi / 2, 0.0, math.pi, -math.pi, 3 * math.pi / 4,
+                 -3 * math.pi / 4, 2.0, 5 * math.pi / 2 + 0.1], kind)
+    # 2.0 - pi = -1.14159...; 5pi/2 + 0.1 - 3pi = -pi/2 + 0.1
+    expect = [-math.pi / 2, -math.pi / 2, 0.0, 0.0, 0.0, -math.pi / 4, math.pi / 4, 2.0 - math.pi,
+              -math.pi / 2 + 0.1]
+    out = G.wrap_angle(t)
+    check_kind(out, kind)
+    np.testing.assert_allclose(to_np(out), expect, atol=1e-12)
+    assert to_np(out)[0] == -math.pi / 2 and to_np(out)[1] == -math.pi / 2
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_wrap_angle_is_half_open_just_below_minus_half_pi(kind):
+    # one ulp below -pi/2: theta + pi/2 = -2.2e-16, and (-2.2e-16) % pi rounds to pi exactly,
+    # so a bare modulo returns +pi/2, outside [-pi/2, pi/2). The right answer is the
+    # nearest representable angle of the interval, -pi/2 (one ulp away, mod pi).
+    t = np.nextafter(-math.pi / 2, -math.inf)
+    out = to_np(G.wrap_angle(as_kind([t], kind)))[0]
+    assert -math.pi / 2 <= out < math.pi / 2
+    assert out == pytest.approx(-math.pi / 2, abs=1e-15)
+
+
+def test_corners_with_near_vertical_edge_give_theta_in_interval():
+    # p0 -> p1 points up with dx one ulp below zero: dx = -1.4e-14, dy = -80, so
+    # atan2 = -pi/2 - 1.8e-16, which rounds to one ulp below -pi/2; theta must still be < pi/2.
+    x1 = np.nextafter(100.0, -math.inf)
+    corners = np.array([[100.0, 100.0], [x1, 20.0], [x1 + 10, 20.0], [110.0, 100.0]])
+    for c in (corners, torch.tensor(corners)):
+        theta = float(G.corners_to_grasps(c)[2])
+        assert -math.pi / 2 <= theta < math.pi / 2
+        assert theta == pytest.approx(-math.pi / 2, abs=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_angle_difference_hand_values(kind):
+    deg = math.radians
+    a = as_kind([deg(170), deg(10), deg(89), deg(0), deg(45), deg(0), deg(200)], kind)
+    b = as_kind([deg(0), deg(-10), deg(-89), deg(180), deg(-45), deg(90), deg(-20)], kind)
+    # 170 -> 10; 20; 178 -> 2; 180 -> 0; 90; 90; 220 mod 180 = 40
+    expect = [deg(10), deg(20), deg(2), 0.0, deg(90), deg(90), deg(40)]
+    out = G.angle_difference(a, b)
+    check_kind(out, kind)
+    np.testing.assert_allclose(to_np(out), expect, atol=1e-12)
+
+
+# --------------------------------------------------------------------------
+# transforms
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_rotation_hand_points(kind):
+    # y down: +90 deg takes +x to +y (clockwise on screen), (10, 0) -> (0, 10)
+    p = as_kind([[10, 0], [0, 10], [1, 0]], kind)
+    np.testing.assert_allclose(to_np(G.transform_points(p, G.rotation(math.pi / 2))),
+                               [[0, 10], [-10, 0], [0, 1]], atol=1e-12)
+    # about (80, 50) by 90 deg: (100, 50) is 20 to the right -> 20 below: (80, 70)
+    out = G.transform_points(as_kind([[100, 50], [80, 50]], kind), G.rotation(math.pi / 2, (80, 50)))
+    check_kind(out, kind)
+    np.testing.assert_allclose(to_np(out), [[80, 70], [80, 50]], atol=1e-12)
+    # 45 deg about the origin: (1, 0) -> (sqrt2/2, sqrt2/2)
+    np.testing.assert_allclose(G.transform_points(np.array([1.0, 0.0]), G.rotation(math.pi / 4)),
+                               [math.sqrt(0.5), math.sqrt(0.5)], atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_rotation_of_a_grasp_hand_case(kind):
+    # (100, 50, 30 deg, 40, 20) rotated 90 deg about (80, 50): centre offset (20, 0) -> (0, 20),
+    # so the centre goes to (80, 70); theta 30 + 90 = 120 deg -> wraps to -60 deg; w, h unchanged
+    out = G.transform_grasps(as_kind(DEG30_GRASP, kind), G.rotation(math.pi / 2, (80, 50)))
+    check_kind(out, kind)
+    np.testing.assert_allclose(to_np(out), [80, 70, -math.pi / 3, 40, 20], atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_rotation_random_matches_hand_formula(kind):
+    rng = np.random.default_rng(4)
+    g = random_grasps(rng, 300)
+    for alpha, centre in [(0.3, (112, 112)), (-1.2, (0, 0)), (2.9, (40, 180))]:
+        out = to_np(G.transform_grasps(as_kind(g, kind), G.rotation(alpha, centre)))
+        cx, cy = centre
+        dx, dy = g[:, 0] - cx, g[:, 1] - cy
+        # x' = cx + cos(a) dx - sin(a) dy,  y' = cy + sin(a) dx + cos(a) dy
+        np.testing.assert_allclose(out[:, 0], cx + math.cos(alpha) * dx - math.sin(alpha) * dy, atol=1e-9)
+        np.testing.assert_allclose(out[:, 1], cy + math.sin(alpha) * dx + math.cos(alpha) * dy, atol=1e-9)
+        # theta grows by alpha, modulo pi
+        d = np.abs((out[:, 2] - g[:, 2] - alpha + math.pi / 2) % math.pi - math.pi / 2)
+        assert d.max() < 1e-9
+        assert np.all((out[:, 2] >= -math.pi / 2) & (out[:, 2] < math.pi / 2))
+        np.testing.assert_allclose(out[:, 3:], g[:, 3:], atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_zoom_doubles_sizes_and_distances(kind):
+    c = (100, 100)
+    m = G.zoom(0.5, c)
+    # (110, 90) is (+10, -10) from c; doubled: (+20, -20) -> (120, 80)
+    np.testing.assert_allclose(to_np(G.transform_points(as_kind([[110, 90], [100, 100]], kind), m)),
+                               [[120, 80], [100, 100]], atol=1e-12)
+    out = to_np(G.transform_grasps(as_kind([110, 90, 0.3, 40, 20], kind), m))
+    np.testing.assert_allclose(out, [120, 80, 0.3, 80, 40], atol=1e-9)
+    # zoom(2) keeps twice the field of view: lengths halve, (120, 80) -> (110, 90)
+    np.testing.assert_allclose(G.transform_points(np.array([120.0, 80.0]), G.zoom(2.0, c)), [110, 90], atol=1e-12)
+    with pytest.raises(ValueError):
+        G.zoom(0.0)
+    with pytest.raises(ValueError):
+        G.zoom(-1.0)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_scaling_and_translation_by_hand(kind):
+    # scaling(3) about (10, 10): (20, 10) is +10 in x -> +30: (40, 10); (10, 14) -> (10, 22)
+    np.testing.assert_allclose(to_np(G.transform_points(as_kind([[20, 10], [10, 14]], kind), G.scaling(3, (10, 10)))),
+                               [[40, 10], [10, 22]], atol=1e-12)
+    # grasp (30, 25, 0, 40, 10) scaled by 0.5 about the origin -> (15, 12.5, 0, 20, 5)
+    np.testing.assert_allclose(to_np(G.transform_grasps(as_kind(AXIS_GRASP, kind), G.scaling(0.5))),
+                               [15, 12.5, 0, 20, 5], atol=1e-12)
+    # translation(5, -3): (1, 1) -> (6, -2); a grasp only moves its centre
+    np.testing.assert_allclose(to_np(G.transform_points(as_kind([1, 1], kind), G.translation(5, -3))), [6, -2])
+    np.testing.assert_allclose(to_np(G.transform_grasps(as_kind(DEG30_GRASP, kind), G.translation(5, -3))),
+                               [105, 47, math.pi / 6, 40, 20], atol=1e-9)
+
+
+def test_chain_order_first_acts_first():
+    p = np.array([1.0, 0.0])
+    # translate (+10, 0) then scale 2: (11, 0) -> (22, 0)
+    np.testing.assert_allclose(G.transform_points(p, G.chain(G.translation(10, 0), G.scaling(2))), [22, 0])
+    # scale 2 then translate: (2, 0) -> (12, 0)
+    np.testing.assert_allclose(G.transform_points(p, G.chain(G.scaling(2), G.translation(10, 0))), [12, 0])
+    # rotate 90 deg then translate: (0, 1) -> (10, 1); translate then rotate: (11, 0) -> (0, 11)
+    np.testing.assert_allclose(G.transform_points(p, G.chain(G.rotation(math.pi / 2), G.translation(10, 0))),
+                               [10, 1], atol=1e-12)
+    np.testing.assert_allclose(G.transform_points(p, G.chain(G.translation(10, 0), G.rotation(math.pi / 2))),
+                               [0, 11], atol=1e-12)
+    # no matrices: identity
+    np.testing.assert_array_equal(G.chain(), np.eye(3)[:2])
+
+
+# center (320, 240), crop 300 (half 150), out 224 (scale 224/300):
+#   translation moves (320, 240) to (150, 150), i.e. p -> p - (170, 90)
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("angle,zoom_factor,src,dst", [
+    # (320,240) -> (150,150) -> 150*224/300 = 112; (170,90) -> (0,0); (470,390) -> (300,300) -> 224
+    (0.0, 1.0, [[320, 240], [170, 90], [470, 390]], [[112, 112], [0, 0], [224, 224]]),
+    # zoom 0.5 doubles about (150,150): (245,165) -> (75,75) -> 150 + 2(75-150) = 0 -> 0;
+    # (395,315) -> (225,225) -> 150 + 2*75 = 300 -> 224
+    (0.0, 0.5, [[320, 240], [245, 165], [395, 315]], [[112, 112], [0, 0], [224, 224]]),
+    # angle pi/2 about (150,150): offset (dx, dy) -> (-dy, dx)
+    # (470,240) -> (300,150), offset (150,0) -> (0,150) -> (150,300) -> (112, 224)
+    # (320,90) -> (150,0), offset (0,-150) -> (150,0) -> (300,150) -> (224, 112)
+    (math.pi / 2, 1.0, [[320, 240], [470, 240], [320, 90]], [[112, 112], [112, 224], [224, 112]]),
+    # angle pi/2 then zoom 0.5: (470,240) -> (150,300) -> 150 + 2*150 = 450 -> 450*224/300 = 336
+    # (395,240) -> (225,150) -> offset (75,0) -> (0,75) -> (150,225) -> zoom (150,300) -> (112,224)
+    (math.pi / 2, 0.5, [[470, 240], [395, 240]], [[112, 336], [112, 224]]),
+])
+def test_view_matrix_hand_cases(kind, angle, zoom_factor, src, dst):
+    m = G.view_matrix((320, 240), 300, 224, angle, zoom_factor)
+    assert m.shape == (2, 3)
+    out = G.transform_points(as_kind(src, kind), m)
+    check_kind(out, kind)
+    np.testing.assert_allclose(to_np(out), dst, atol=1e-9)
+
+
+def test_view_matrix_moves_a_grasp():
+    # a grasp at the crop centre, theta 0, 30 x 15; angle pi/6 and zoom 0.5:
+    # centre -> (112, 112); theta -> pi/6; sizes x 2 (zoom) x 224/300: w = 44.8, h = 22.4
+    m = G.view_matrix((320, 240), 300, 224, math.pi / 6, 0.5)
+    np.testing.assert_allclose(G.transform_grasps(np.array([320, 240, 0, 30, 15.0]), m),
+                               [112, 112, math.pi / 6, 44.8, 22.4], atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_invert_round_trips_points(kind):
+    rng = np.random.default_rng(5)
+    pts = rng.uniform(-50, 500, (100, 2))
+    m = G.view_matrix((300, 200), 280, 224, 0.7, 0.6)
+    inv = G.invert(m)
+    assert inv.shape == (2, 3)
+    back = G.transform_points(G.transform_points(as_kind(pts, kind), m), inv)
+    check_kind(back, kind)
+    np.testing.assert_allclose(to_np(back), pts, atol=1e-9)
+    # hand inverses: translation(5, 7)^-1 = translation(-5, -7); rotation(a, c)^-1 = rotation(-a, c);
+    # zoom(0.5, c)^-1 = zoom(2, c)
+    np.testing.assert_allclose(G.invert(G.translation(5, 7)), G.translation(-5, -7), atol=1e-12)
+    np.testing.assert_allclose(G.invert(G.rotation(0.4, (30, 60))), G.rotation(-0.4, (30, 60)), atol=1e-12)
+    np.testing.assert_allclose(G.invert(G.zoom(0.5, (30, 60))), G.zoom(2.0, (30, 60)), atol=1e-12)
+
+
+def test_transform_points_float32_torch_keeps_dtype():
+    p = torch.tensor([[320.0, 240.0], [170.0, 90.0]], dtype=torch.float32)
+    out = G.transform_points(p, G.view_matrix((320, 240), 300, 224))
+    assert out.dtype == torch.float32
+    np.testing.assert_allclose(out.numpy(), [[112, 112], [0, 0]], atol=1e-4)
+
+
+def test_transform_points_integer_torch_points_are_not_truncated():
+    # integer pixel coordinates: rotating (10, 0) by 30 deg gives (10 cos30, 10 sin30) = (5 sqrt3, 5),
+    # as the numpy path does; the matrix must not be cast to the points' integer dtype
+    m = G.rotation(math.pi / 6)
+    np.testing.assert_allclose(G.transform_points(np.array([[10, 0]]), m), [[5 * S3, 5]], atol=1e-12)
+    out = G.transform_points(torch.tensor([[10, 0]]), m)
+    assert out.is_floating_point()
+    np.testing.assert_allclose(out.double().numpy(), [[5 * S3, 5]], atol=1e-5)
+
+
+def _fill(shape, corners):
+    img = np.zeros(shape, np.uint8)
+    # shift=4: sub-pixel corners, 1/16 px
+    cv2.fillPoly(img, [np.round(np.asarray(corners) * 16).astype(np.int32)], 255, cv2.LINE_8, shift=4)
+    return img
+
+
+def _mass(img):
+    img = img.astype(np.float64)
+    ys, xs = np.mgrid[:img.shape[0], :img.shape[1]]
+    m = img.sum()
+    return m / 255.0, np.array([(img * xs).sum() / m, (img * ys).sum() / m])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_warp_sample_moves_image_and_rectangle_together(kind):
+    h, w = 240, 320
+    grasp = np.array([150.0, 110.0, 0.35, 90.0, 40.0])
+    corners = corners_by_edges(*grasp)
+    img = _fill((h, w), corners)
+    rgb = np.dstack([img, img // 2, np.zeros_like(img)])
+    m = G.chain(G.rotation(0.6, (160, 120)), G.zoom(0.8, (160, 120)), G.translation(-40, -10))
+    (out, out_rgb), out_corners = G.warp_sample([img, rgb], as_kind(corners, kind), m, 224)
+    check_kind(out_corners, kind)
+    assert out.shape == (224, 224) and out_rgb.shape == (224, 224, 3)
+    np.testing.assert_array_equal(out_rgb[..., 0], out)
+    oc = to_np(out_corners)
+    # the corners moved by the hand rotation/zoom formula: c' = 160 + 1.25 R(0.6)(c - 160) - (40, 10)
+    r = np.array([[math.cos(0.6), -math.sin(0.6)], [math.sin(0.6), math.cos(0.6)]])
+    np.testing.assert_allclose(oc, (corners - [160, 120]) @ r.T * 1.25 + [160, 120] - [40, 10], atol=1e-9)
+    # the image moved the same way: mass centroid = centre of the moved corners, mass scaled by det = 1.25^2
+    src_area, _ = _mass(img)
+    dst_area, dst_c = _mass(out)
+    np.testing.assert_allclose(dst_c, oc.mean(0), atol=0.3)
+    assert dst_area == pytest.approx(src_area * 1.25 ** 2, rel=0.01)
+    # and the same orientation: just inside each moved corner is white, just outside is black
+    centre = oc.mean(0)
+    for p in oc:
+        inward = (centre - p) / np.linalg.norm(centre - p)
+        xi, yi = np.round(p + 4 * inward).astype(int)
+        xo, yo = np.round(p - 4 * inward).astype(int)
+        assert out[yi, xi] > 200 and out[yo, xo] < 50
+    # the rectangle drawn from the moved corners covers the moved image
+    redraw = _fill((224, 224), oc)
+    assert np.mean(np.abs(redraw.astype(int) - out.astype(int)) > 127) < 0.01
+
+
+# --------------------------------------------------------------------------
+# regression targets
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_encode_hand_values(kind):
+    g = as_kind([[112, 56, 0, 224, 22.4], [112, 56, -math.pi / 6, 224, 22.4], [0, 0, math.pi / 4, 0, 0]], kind)
+    out = G.encode_grasps(g, 224, output_norm=True, angle="sincos")
+    check_kind(out, kind)
+    # x 112/224 = 0.5, y 56/224 = 0.25, (sin 0 + 1)/2 = 0.5, (cos 0 + 1)/2 = 1, w 224/224 = 1, h 22.4/224 = 0.1
+    # sin(-30) = -0.5 -> 0.25, cos(-30) = sqrt3/2 -> (1 + sqrt3/2)/2; sin 45 = cos 45 = sqrt(1/2)
+    q = (1 + math.sqrt(0.5)) / 2
+    np.testing.assert_allclose(to_np(out), [[0.5, 0.25, 0.5, 1.0, 1.0, 0.1],
+                                            [0.5, 0.25, 0.25, (1 + S3 / 2) / 2, 1.0, 0.1],
+                                            [0, 0, q, q, 0, 0]], atol=1e-12)
+    raw = G.encode_grasps(g, 224, output_norm=False, angle="sincos")
+    np.testing.assert_allclose(to_np(raw)[:2], [[112, 56, 0, 1, 224, 22.4], [112, 56, -0.5, S3 / 2, 224, 22.4]],
+                               atol=1e-12)
+    # sincos2: 2 * 45 deg = 90: sin 1, cos 0 -> normalised (1, 0.5); 2 * -30 = -60: sin -sqrt3/2, cos 0.5
+    two = to_np(G.encode_grasps(g, 224, output_norm=True, angle="sincos2"))
+    np.testing.assert_allclose(two[2, 2:4], [1.0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(two[1, 2:4], [(1 - S3 / 2) / 2, 0.75], atol=1e-12)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("angle", G.ANGLE_ENCODINGS)
+@pytest.mark.parametrize("norm", [True, False])
+def test_encode_decode_round_trip(kind, angle, norm):
+    rng = np.random.default_rng(6)
+    g = random_grasps(rng, 400)
+    edge = np.array([[100, 80, t, 40, 20] for t in
+                     (-math.pi / 2, -math.pi / 2 + 1e-7, math.pi / 2 - 1e-7, math.pi / 2 - 1e-3, 0.0)])
+    g = np.concatenate([g, edge]).reshape(5, 81, 5)
+    enc = G.encode_grasps(as_kind(g, kind), 224, output_norm=norm, angle=angle)
+    assert tuple(enc.shape) == (5, 81, 6)
+    dec = G.decode_grasps(enc, 224, output_norm=norm, angle=angle)
+    check_kind(dec, kind)
+    d = to_np(dec)
+    np.testing.assert_allclose(d[..., [0, 1, 3, 4]], g[..., [0, 1, 3, 4]], atol=1e-9)
+    assert np.all((d[..., 2] >= -math.pi / 2) & (d[..., 2] < math.pi / 2))
+    # theta back to within 1e-9 modulo pi (-pi/2 and pi/2 - 1e-7 are 1e-7 apart)
+    diff = np.abs((d[..., 2] - g[..., 2] + math.pi / 2) % math.pi - math.pi / 2)
+    assert diff.max() < 1e-9
+
+
+def test_sincos2_is_continuous_across_half_pi_and_sincos_is_not():
+    # theta = pi/2 - 1e-6 and -pi/2 are the same grasp 1e-6 apart
+    g = np.array([[0, 0, math.pi / 2 - 1e-6, 0, 0], [0, 0, -math.pi / 2, 0, 0]])
+    two = G.encode_grasps(g, 224, output_norm=False, angle="sincos2")
+    one = G.encode_grasps(g, 224, output_norm=False, angle="sincos")
+    # sincos2: (sin(pi - 2e-6), cos(...)) = (2e-6, -1) vs (sin(-pi), cos(-pi)) = (0, -1): 2e-6 apart
+    assert np.abs(two[0, 2:4] - two[1, 2:4]).max() < 3e-6
+    # sincos: (1, 1e-6) vs (-1, 0): the sines differ by 2
+    assert np.abs(one[0, 2] - one[1, 2]) == pytest.approx(2.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_decode_off_circle_pair_uses_atan2(kind):
+    # unnormalised sincos (3, 3): atan2(3, 3) = 45 deg; (-0.2, 0.2) -> -45 deg;
+    # (1, -1) -> 135 deg -> wraps to -45 deg
+    t = as_kind([[10, 20, 3, 3, 40, 20], [10, 20, -0.2, 0.2, 40, 20], [10, 20, 1, -1, 40, 20]], kind)
+    out = to_np(G.decode_grasps(t, 224, output_norm=False, angle="sincos"))
+    np.testing.assert_allclose(out, [[10, 20, math.pi / 4, 40, 20], [10, 20, -math.pi / 4, 40, 20],
+                                     [10, 20, -math.pi / 4, 40, 20]], atol=1e-12)
+    # normalised sincos (0.9, 0.9): 2 * 0.9 - 1 = 0.8 for both -> atan2(0.8, 0.8) = 45 deg;
+    # x 0.5 * 224 = 112, w 0.25 * 224 = 56
+    t = as_kind([[0.5, 0.5, 0.9, 0.9, 0.25, 0.25]], kind)
+    np.testing.assert_allclose(to_np(G.decode_grasps(t, 224, output_norm=True, angle="sincos")),
+                               [[112, 112, math.pi / 4, 56, 56]], atol=1e-12)
+    # sincos2 (2, 0): atan2 = 90 deg -> theta 45 deg; (0, -5): atan2 = 180 -> 90 -> wraps to -90
+    t = as_kind([[0, 0, 2, 0, 1, 1], [0, 0, 0, -5, 1, 1]], kind)
+    out = to_np(G.decode_grasps(t, 224, output_norm=False, angle="sincos2"))
+    np.testing.assert_allclose(out[:, 2], [math.pi / 4, -math.pi / 2], atol=1e-12)
+
+
+def test_unknown_angle_encoding_raises_naming_the_choices():
+    g = np.zeros((2, 5))
+    for call in (lambda: G.encode_grasps(g, 224, angle="euler"),
+                 lambda: G.decode_grasps(np.zeros((2, 6)), 224, angle="euler")):
+        with pytest.raises(ValueError, match="euler") as info:
+            call()
+        assert "sincos" in str(info.value) and "sincos2" in str(info.value)
+
+
+# --------------------------------------------------------------------------
+# drawing
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_draw_rectangles_colours_edges_and_copies(kind):
+    img = np.zeros((40, 60, 3), np.uint8)
+    img[0, 0] = (1, 2, 3)
+    before = img.copy()
+    colour = (200, 100, 40)
+    corners = as_kind([AXIS_CORNERS, [[np.nan, 0], [1, 1], [2, 2], [3, 3]]], kind)   # second one is skipped
+    out = G.draw_rectangles(img, corners, colour=colour)
+    np.testing.assert_array_equal(img, before)          # input untouched
+    assert out.shape == img.shape and out.dtype == np.uint8
+    assert tuple(out[0, 0]) == (1, 2, 3)
+    lit = out.astype(float).sum(-1) > 0
+    lit[0, 0] = False
+    # every lit pixel lies within 1.5 px of the rectangle's border x in {10, 50}, y in {20, 30}
+    ys, xs = np.nonzero(lit)
+    near_v = (np.minimum(np.abs(xs - 10), np.abs(xs - 50)) <= 1.5) & (ys >= 18.5) & (ys <= 31.5)
+    near_h = (np.minimum(np.abs(ys - 20), np.abs(ys - 30)) <= 1.5) & (xs >= 8.5) & (xs <= 51.5)
+    assert np.all(near_v | near_h)
+    # every lit pixel is the colour (or its half, (100, 50, 20)) scaled by a coverage a and rounded to
+    # uint8: channels a*200, a*100, a*40, each within 0.5 of the truth, blended at most twice at a
+    # corner, so g = r/2 and b = r/5 to within 1.5
+    px = out[lit].astype(float)
+    assert np.abs(px[:, 1] - px[:, 0] / 2).max() <= 1.5
+    assert np.abs(px[:, 2] - px[:, 0] / 5).max() <= 1.5
+    assert px[:, 0].min() > 0
+    # jaw edges p1-p2 (x = 50) and p3-p0 (x = 10) carry the colour, opening edges (y = 20, 30) half of it:
+    # the half-bright colour is (100, 50, 20), so a red value above 100 can only come from a jaw edge
+    for x in (10, 50):
+        col = out[22:29, x - 1:x + 2, 0].astype(int)     # rows off the corners
+        assert np.all(col.max(1) > 100) and np.all(col.argmax(1) == 1)
+    for y in (20, 30):
+        row = out[y - 1:y + 2, 13:48, 0].astype(int)
+        assert np.all(row.max(0) > 0) and np.all(row.max(0) <= 100) and np.all(row.argmax(0) == 1)
+    # inside and far outside stay black
+    assert out[25, 30].sum() == 0 and out[5, 5].sum() == 0 and out[25, 55].sum() == 0
