@@ -2,6 +2,11 @@
 
 Commands
 --------
+``speed``
+    The feature cache against the online pipeline: (a) backbone throughput,
+    (b) cache-build throughput and b/a, (c) head epochs/s from the cache,
+    (d) the paper's full protocol with the cache, (e) the online fp32 pipeline
+    projected from a few batches, (f) the speed-up e/d.
 ``metric``
     Time :func:`src.metrics.rectangle_success` on ``--n`` random predictions,
     each against about ``--gts`` ground-truth rectangles of its image, with
@@ -137,6 +142,151 @@ def cmd_metric(args: argparse.Namespace) -> None:
 
 
 # --------------------------------------------------------------------------
+# speed: the feature cache against the online pipeline
+# --------------------------------------------------------------------------
+
+PAPER_EPOCHS, PAPER_BATCHES, PAPER_BATCH = 25, 100, 128
+
+
+class _BatchTimer:
+    """Lightning callback: wall time of every training batch and epoch."""
+
+    def __new__(cls):
+        import lightning as L
+
+        class Timer(L.Callback):
+            def __init__(self):
+                self.batches, self.epochs = [], []
+
+            def on_train_batch_start(self, *a):
+                self._b = time.perf_counter()
+
+            def on_train_batch_end(self, *a):
+                self.batches.append(time.perf_counter() - self._b)
+
+            def on_train_epoch_start(self, *a):
+                self._e = time.perf_counter()
+
+            def on_train_epoch_end(self, *a):
+                self.epochs.append(time.perf_counter() - self._e)
+
+        return Timer()
+
+
+def _compose(overrides: list[str]):
+    from hydra import compose, initialize_config_dir
+
+    conf = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "conf")
+    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+        return compose(config_name="train", overrides=overrides)
+
+
+def _fit_timed(cfg, model, dm, epochs: int, batches: int | None = None):
+    import lightning as L
+
+    timer = _BatchTimer()
+    trainer = L.Trainer(max_epochs=epochs, limit_train_batches=batches, limit_val_batches=0,
+                        num_sanity_val_steps=0, logger=False, enable_checkpointing=False,
+                        enable_progress_bar=False, enable_model_summary=False, callbacks=[timer],
+                        accelerator="cpu", devices=1)
+    trainer.fit(model, datamodule=dm)
+    return timer
+
+
+def cmd_speed(args: argparse.Namespace) -> None:
+    import tempfile
+
+    import torch
+
+    from .models.speed import cpu_bf16_supported
+    from .train import _attach_cache, build_datamodule, build_module, threads_per_job
+
+    root = os.path.abspath(args.data_root)
+    base = ["data=cornell", f"data.root={root}", "augmentation=rotate_zoom", "depth=blue",
+            "logger=none", "callbacks.image_grid.every_n_epochs=0", f"cache_batch_size={args.batch}",
+            f"cache_workers={args.workers}"]
+    rows = []
+    for name in args.backbones:
+        pre = "true" if (args.pretrained or name == "efficientnet_lite0") else "false"
+        common = base + [f"backbone={name}", f"backbone.pretrained={pre}"]
+        cfg = _compose(common)
+        torch.set_num_threads(threads_per_job(cfg))
+        model = build_module(cfg)
+        variants = 48
+        # (a) pure backbone throughput at the cache-build batch size and precision
+        x = torch.randn(args.batch, 3, 224, 224)
+        with torch.inference_mode():
+            model.features(x[:8])
+            t0 = time.perf_counter()
+            for _ in range(args.backbone_batches):
+                model.features(x)
+            a = args.batch * args.backbone_batches / (time.perf_counter() - t0)
+        # (b) cache build, from the files to the stored features, on the first --images images
+        with tempfile.TemporaryDirectory(dir=os.path.dirname(root)) as tmp:
+            cfg_b = _compose(common + [f"data.max_images={args.images}", "data.val_fraction=0.1",
+                                        f"cache_dir={tmp}"])
+            dm = build_datamodule(cfg_b)
+            dm.build_source()
+            _attach_cache(cfg_b, model, dm)
+            t0 = time.perf_counter()
+            dm.setup("fit")
+            build_s = time.perf_counter() - t0
+            views = sum(c.features.shape[0] * c.features.shape[1] for c in dm.caches.values())
+            b = views / build_s
+            # (c) head training from the cache, epochs of the paper's 100 x 128 samples
+            timer = _fit_timed(cfg_b, model, dm, args.head_epochs)
+            c = 1.0 / statistics.median(timer.epochs[1:] or timer.epochs)
+            val_s = 0.0
+        # (d) the full protocol with the cache: build every view of the set, then 25 epochs
+        n_train = int(round(args.full_images * 0.9))
+        n_val = args.full_images - n_train
+        d_views = n_train * variants + n_val
+        d = d_views / b + PAPER_EPOCHS / c + val_s
+        d_kind = "projected"
+        if args.full:
+            from omegaconf import open_dict
+
+            from .train import train
+            with tempfile.TemporaryDirectory(dir=os.path.dirname(root)) as tmp:
+                cfg_d = _compose(common + [f"cache_dir={tmp}/cache", "trainer.enable_progress_bar=false"])
+                with open_dict(cfg_d):
+                    cfg_d.run_dir = f"{tmp}/run"
+                t0 = time.perf_counter()
+                rec = train(cfg_d)
+                d, d_kind = time.perf_counter() - t0, "measured"
+                print(f"{name}: full protocol val/acc {rec['metrics']['val/acc']:.3f}", flush=True)
+        # (e) online, fp32, no cache: per-sample rate over a few batches, projected
+        cfg_e = _compose(common + ["cache=off", "model.backbone_autocast=off",
+                                   f"data.batch_size={args.online_batch}", f"data.max_images={args.images}",
+                                   f"data.num_workers={args.workers}"])
+        model_e = build_module(cfg_e)
+        dm_e = build_datamodule(cfg_e)
+        timer = _fit_timed(cfg_e, model_e, dm_e, 1, args.online_batches)
+        per_batch = statistics.median(timer.batches[1:] or timer.batches)
+        e_rate = args.online_batch / per_batch
+        e = PAPER_EPOCHS * PAPER_BATCHES * PAPER_BATCH / e_rate + n_val * PAPER_EPOCHS / e_rate
+        rows.append(dict(backbone=name, precision="bf16" if model.autocast else "fp32", a=a, b=b,
+                         ratio=b / a, c=c, d_min=d / 60, d_kind=d_kind, e_rate=e_rate, e_h=e / 3600, f=e / d))
+        print(f"{name}: a {a:.1f} img/s, b {b:.1f} img/s, c {c:.2f} epochs/s, "
+              f"d {d / 60:.1f} min, e {e_rate:.1f} samples/s -> {e / 3600:.1f} h projected", flush=True)
+    print()
+    print(f"paper protocol: {PAPER_EPOCHS} epochs x {PAPER_BATCHES} batches x {PAPER_BATCH}; "
+          f"set {root} ({args.full_images} images: {int(round(args.full_images * 0.9))} train x 48 variants "
+          f"+ {args.full_images - int(round(args.full_images * 0.9))} val views); cache build batch {args.batch}, "
+          f"workers {args.workers}")
+    print("(a) backbone img/s   (b) cache build img/s, files to stored features, and b/a   "
+          "(c) head epochs/s from the cache")
+    print("(d) full protocol with the cache, build included (measured with --full, else projected from b, c)   "
+          "(e) online fp32 without the cache (projected from a few batches)   (f) e/d")
+    print()
+    print_table(rows, [("backbone", "s"), ("precision", "s"), ("a", ".1f"), ("b", ".1f"), ("ratio", ".2f"),
+                       ("c", ".2f"), ("d_min", ".1f"), ("d_kind", "s"), ("e_rate", ".1f"), ("e_h", ".2f"), ("f", ".0f")])
+    print()
+    print_machine()
+    print(f"bf16     {'on' if cpu_bf16_supported() else 'off'} (AVX-512 BF16 / AMX detected: {cpu_bf16_supported()})")
+
+
+# --------------------------------------------------------------------------
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m src.bench", description=__doc__.split("\n\n")[0])
@@ -148,6 +298,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--repeats", type=positive_int, default=5, help="timed repeats after one warm-up")
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(func=cmd_metric)
+
+    p = sub.add_parser("speed", help="feature cache vs online pipeline, per backbone (issue table a-f)")
+    p.add_argument("--backbones", nargs="+", default=["alexnet", "resnet50", "vgg19_bn"])
+    p.add_argument("--data-root", default="outputs/data/synthetic-0-885",
+                   help="a Cornell-format set (python -m src.data.synthetic --out ... --images 885)")
+    p.add_argument("--full-images", type=positive_int, default=885, help="images of the full protocol (d)")
+    p.add_argument("--images", type=positive_int, default=20, help="images used to measure (b), (c), (e)")
+    p.add_argument("--batch", type=positive_int, default=64, help="cache-build batch size")
+    p.add_argument("--workers", type=int, default=1, help="DataLoader workers for preprocessing")
+    p.add_argument("--backbone-batches", type=positive_int, default=3)
+    p.add_argument("--head-epochs", type=positive_int, default=3)
+    p.add_argument("--online-batch", type=positive_int, default=32)
+    p.add_argument("--online-batches", type=positive_int, default=3)
+    p.add_argument("--pretrained", action="store_true", help="ImageNet weights (torchvision cache)")
+    p.add_argument("--full", action="store_true", help="run (d) for real instead of projecting it")
+    p.set_defaults(func=cmd_speed)
 
     args = parser.parse_args(argv)
     args.func(args)
