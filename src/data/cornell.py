@@ -131,6 +131,8 @@ def read_rectangles(path: str | os.PathLike) -> Rectangles:
         text = path.read_text()
     except OSError as exc:
         raise CornellFormatError(f"cannot read rectangle file {path}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError:
+        raise CornellFormatError(f"{path}: not a text file; expected four 'x y' lines per rectangle") from None
     points: list[tuple[float, float]] = []
     line_numbers: list[int] = []
     for lineno, line in enumerate(text.splitlines(), 1):
@@ -212,8 +214,11 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
         raise FileNotFoundError(f"point cloud {path} is missing (and no pcdNNNNd.tiff beside it)")
     fields: list[str] = []
     data_start = None
-    with open(path, "r") as fh:
-        lines = fh.read().splitlines()
+    try:
+        with open(path, "r") as fh:
+            lines = fh.read().splitlines()
+    except UnicodeDecodeError:
+        raise CornellFormatError(f"{path}: not a text file; expected a PCD v0.7 ASCII point cloud") from None
     for i, line in enumerate(lines):
         tokens = line.split()
         if not tokens or tokens[0].startswith("#"):
@@ -236,9 +241,12 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
             pts = np.array([ln.split() for ln in body], dtype=np.float64)
         except ValueError:
             raise CornellFormatError(f"{path}: point rows must be 5 numbers 'x y z rgb index'") from None
-        if pts.ndim != 2 or pts.shape[1] < 4:
-            raise CornellFormatError(f"{path}: point rows must be 5 numbers 'x y z rgb index'")
-        index = pts[:, -1].astype(np.int64)
+        ncols = len(fields) if fields else 5
+        col = fields.index("index") if "index" in fields else ncols - 1
+        if pts.ndim != 2 or pts.shape[1] != ncols:
+            raise CornellFormatError(
+                f"{path}: point rows must be {ncols} numbers ({' '.join(fields) or 'x y z rgb index'})")
+        index = pts[:, col].astype(np.int64)
         inside = (index >= 0) & (index < shape[0] * shape[1])
         if not inside.all():
             raise CornellFormatError(
@@ -282,7 +290,7 @@ def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
     pad = cv2.copyMakeBorder(depth / scale, 1, 1, 1, 1, cv2.BORDER_DEFAULT)
     mask = cv2.copyMakeBorder(holes.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
     filled = cv2.inpaint(pad, mask, 1, cv2.INPAINT_NS)[1:-1, 1:-1]
-    return (filled * scale).astype(np.float32)
+    return np.where(holes, filled * scale, depth).astype(np.float32)
 
 
 def load_depth(sample: CornellSample) -> np.ndarray:
@@ -312,7 +320,11 @@ def read_object_ids(root: str | os.PathLike) -> dict[int, int]:
     """
     votes: dict[int, Counter] = {}
     for path in sorted(Path(root).rglob("z.txt")):
-        for lineno, line in enumerate(path.read_text().splitlines(), 1):
+        try:
+            text = path.read_text()
+        except UnicodeDecodeError:
+            raise CornellFormatError(f"{path}: not a text file") from None
+        for lineno, line in enumerate(text.splitlines(), 1):
             tokens = line.split()
             if not tokens:
                 continue
