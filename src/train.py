@@ -94,7 +94,10 @@ def build_module(cfg: DictConfig):
         output_norm=bool(cfg.output_norm), angle=cfg.angle, input_size=int(cfg.data.input_size),
         loss=m.loss, optimizer=OmegaConf.to_container(cfg.optimizer, resolve=True),
         backbone_lr_mult=float(b.get("lr_mult", 0.1)), backbone_autocast=str(m.backbone_autocast),
-        channels_last=bool(m.channels_last))
+        channels_last=bool(m.channels_last),
+        preprocessing={"input_size": int(cfg.data.input_size), "crop_size": int(cfg.data.crop_size),
+                       "crop_center": str(cfg.data.crop_center), "depth": str(cfg.depth.placement),
+                       "augmentation": str(cfg.augmentation.name), "data_source": str(cfg.data.source)})
 
 
 def build_augmentation(cfg: DictConfig):

@@ -37,7 +37,8 @@ class GraspModule(L.LightningModule):
                  out_activation: str = "tanh", output_norm: bool = True, angle: str = "sincos",
                  input_size: int = 224, loss: str = "mse", optimizer: dict | None = None,
                  backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
-                 backbone_autocast: str = "auto", channels_last: bool = True):
+                 backbone_autocast: str = "auto", channels_last: bool = True,
+                 preprocessing: dict | None = None):
         super().__init__()
         if bn not in BN_MODES:
             raise ValueError(f"backbone.bn must be one of {', '.join(BN_MODES)}, got {bn!r}")
@@ -46,7 +47,12 @@ class GraspModule(L.LightningModule):
         if loss not in LOSSES:
             raise ValueError(f"unknown model.loss {loss!r}; choose one of {', '.join(LOSSES)}")
         optimizer = dict(optimizer or {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 5e-4})
-        self.save_hyperparameters({**locals_hparams(locals()), "optimizer": optimizer})
+        # how inputs were made (crop, centre, size, depth placement): evaluation and
+        # prediction rebuild the same preprocessing from the checkpoint alone
+        preprocessing = dict(preprocessing or {"input_size": input_size, "crop_size": 300,
+                                               "crop_center": "gt", "depth": "blue"})
+        self.save_hyperparameters({**locals_hparams(locals()), "optimizer": optimizer,
+                                   "preprocessing": preprocessing})
         self.backbone, self.feature_dim = build_backbone(backbone, pretrained, pool, pool_size, in_channels)
         self.head = GraspHead(self.feature_dim, hidden, dropout, hidden_activation, out_activation)
         self.freeze = bool(freeze)
@@ -61,6 +67,10 @@ class GraspModule(L.LightningModule):
         self.test_acc = RectangleAccuracy(iou_threshold, angle_threshold)
         self.val_loss = MeanMetric()
         self.val_acc_best = MaxMetric()
+        # Lightning (>= 2.2) no longer calls .train() when fitting starts: apply the
+        # frozen-backbone modes now, so a fresh module (and a feature-cache build)
+        # never runs the backbone's BatchNorm / drop-connect in training mode
+        self.train()
 
     # --------------------------------------------------------------- modes
     def train(self, mode: bool = True):
@@ -151,6 +161,10 @@ class GraspModule(L.LightningModule):
     def on_test_epoch_end(self):
         self.log("test/acc", self.test_acc.compute())
         self.test_acc.reset()
+
+    def on_train_start(self):
+        # the modes of :meth:`train`, even where the module was put in eval mode before fit
+        self.train()
 
     def on_train_epoch_start(self):
         opt = self.optimizers()
