@@ -186,7 +186,26 @@ def warp_image(image: np.ndarray, m: np.ndarray, out_size: int,
     (``cv2.BORDER_REPLICATE``): no black wedges for the network to learn from,
     and depth keeps the table's value rather than a fake zero-distance edge.
     """
-    return cv2.warpAffine(image, np.asarray(m, dtype=np.float64), (out_size, out_size),
+    m = np.asarray(m, dtype=np.float64)
+    # Only the source region the view reads is touched (and converted, for
+    # float16 depth): the bounding box of the back-projected output square,
+    # plus a margin for the interpolation kernel. Where the box leaves the
+    # image it is clamped to the image edge, so border replication is unchanged.
+    h, w = image.shape[:2]
+    corners = np.array([[0, 0], [out_size, 0], [out_size, out_size], [0, out_size]], dtype=np.float64)
+    src = transform_points(corners, invert(m))
+    x0 = max(int(np.floor(src[:, 0].min())) - 2, 0)
+    y0 = max(int(np.floor(src[:, 1].min())) - 2, 0)
+    x1 = min(int(np.ceil(src[:, 0].max())) + 3, w)
+    y1 = min(int(np.ceil(src[:, 1].max())) + 3, h)
+    if x1 <= x0 or y1 <= y0:     # the view lies wholly outside: replicate from the full image
+        x0, y0, x1, y1 = 0, 0, w, h
+    roi = image[y0:y1, x0:x1]
+    if roi.dtype == np.float16:
+        roi = roi.astype(np.float32)
+    m_roi = m.copy()
+    m_roi[:, 2] += m[:, :2] @ np.array([x0, y0], dtype=np.float64)
+    return cv2.warpAffine(roi, m_roi, (out_size, out_size),
                           flags=interpolation, borderMode=cv2.BORDER_REPLICATE)
 
 

@@ -15,6 +15,8 @@ One view of an image is made in three steps, always the same:
    ``[-1, 1]`` on its own. A constant channel becomes 0 rather than dividing
    by zero.
 
+Views are ``C x S x S`` float32 arrays throughout.
+
 Augmentation sets are finite lists of ``(angle, zoom)`` variants (the
 paper's 8 rotations x 6 zooms), except ``random``, which draws a continuous
 angle and zoom per sample, GG-CNN style.
@@ -91,26 +93,27 @@ def make_augmentation(name: str, angles: Sequence[float] | None = None,
 
 
 def place_depth(rgb: np.ndarray, depth: np.ndarray, mode: str) -> np.ndarray:
-    """Stack colour and depth as the network's channels, ``H x W x C`` float32."""
-    r, g, b = (rgb[..., i].astype(np.float32) for i in range(3))
-    d = depth.astype(np.float32)
-    channels = {
-        "blue": (r, g, d), "red": (d, g, b), "green": (r, d, b),
-        "none": (r, g, b), "only": (d, d, d), "rgbd4": (r, g, b, d),
-    }
-    if mode not in channels:
+    """Stack colour and depth as the network's channels, ``C x H x W`` float32."""
+    order = {"blue": "rgd", "red": "dgb", "green": "rdb", "none": "rgb", "only": "ddd", "rgbd4": "rgbd"}
+    if mode not in order:
         check_depth_mode(mode)
-    return np.stack(channels[mode], -1)
+    planes = {"r": rgb[..., 0], "g": rgb[..., 1], "b": rgb[..., 2], "d": depth}
+    out = np.empty((len(order[mode]),) + depth.shape[:2], dtype=np.float32)
+    for i, ch in enumerate(order[mode]):
+        out[i] = planes[ch]
+    return out
 
 
 def minmax_channels(x: np.ndarray) -> np.ndarray:
-    """Eq. 4: scale each channel (last axis) of one view to ``[-1, 1]``; constants -> 0."""
-    flat = x.reshape(-1, x.shape[-1])
-    lo, hi = flat.min(0), flat.max(0)
+    """Eq. 4: scale each channel (first axis) of one view to ``[-1, 1]``; constants -> 0. In place."""
+    flat = x.reshape(x.shape[0], -1)
+    lo, hi = flat.min(1), flat.max(1)
     span = hi - lo
-    safe = np.where(span > 0, span, 1.0)
-    out = (x - lo) / safe * 2.0 - 1.0
-    return np.where(span > 0, out, 0.0).astype(np.float32)
+    scale = np.where(span > 0, 2.0 / np.where(span > 0, span, 1.0), 0.0).astype(np.float32)
+    flat -= lo[:, None]
+    flat *= scale[:, None]
+    flat -= (span > 0).astype(np.float32)[:, None]
+    return x
 
 
 def gt_center(corners: np.ndarray, shape: tuple[int, int]) -> tuple[float, float]:
@@ -145,10 +148,9 @@ def make_view(rgb: np.ndarray, depth: np.ndarray, corners: np.ndarray, center: S
     original image pixels to view pixels (invert it to go back).
     """
     m = view_matrix(center, crop_size, input_size, angle, zoom)
-    (rgb_v, depth_v), corners_v = warp_sample(
-        [rgb, depth.astype(np.float32, copy=False)], corners, m, input_size)
+    (rgb_v, depth_v), corners_v = warp_sample([rgb, depth], corners, m, input_size)
     x = minmax_channels(place_depth(rgb_v, depth_v, depth_mode))
-    return np.ascontiguousarray(x.transpose(2, 0, 1)), corners_v, m
+    return x, corners_v, m
 
 
 def view_rgb(rgb: np.ndarray, center: Sequence[float], crop_size: int, input_size: int,
