@@ -12,6 +12,7 @@ defaults:
   - callbacks: default
   - hydra: default
   - experiment: null
+  - hparams_search: null       # optuna: Hydra's Optuna sweeper over lr, dropout, head width
 
 task_name: train
 experiment_name: null   # set by conf/experiment/*; groups jobs in the report

@@ -25,7 +25,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from .utils import atomic_write_json
+from .utils import atomic_write_json, git_commit
 
 log = logging.getLogger("src.train")
 
@@ -187,7 +187,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     run_dir = run_dir_of(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     started = time.time()
-    record: dict[str, Any] = {"status": "running", "run_dir": str(run_dir)}
+    record: dict[str, Any] = {"status": "running", "run_dir": str(run_dir), "git_commit": git_commit()}
     try:
         record.update(_fit(cfg, run_dir))
         record["status"] = "completed"

@@ -1,7 +1,8 @@
-"""Small helpers shared across the package: atomic file writes."""
+"""Small helpers shared across the package: atomic file writes, config resolvers."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
@@ -40,3 +41,31 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
 
 def atomic_write_json(path: str | os.PathLike, obj) -> None:
     atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=str) + "\n")
+
+
+def shorten(text: str, limit: int = 120) -> str:
+    """``text`` itself, or its head plus a hash when longer than ``limit`` (folder names)."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    return text[: limit - 9] + "~" + hashlib.sha1(text.encode()).hexdigest()[:8]
+
+
+def register_resolvers() -> None:
+    """OmegaConf resolvers the configs use: ``${short:...}``."""
+    from omegaconf import OmegaConf
+
+    if not OmegaConf.has_resolver("short"):
+        OmegaConf.register_new_resolver("short", shorten)
+
+
+def git_commit() -> str | None:
+    """The commit of the code that runs, when it is a git checkout."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+                             cwd=Path(__file__).resolve().parent)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None

@@ -3,11 +3,22 @@ run:
   dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
 sweep:
   dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
-  subdir: ${hydra.job.num}_${hydra.job.override_dirname}
+  # the job number, then its overrides (shortened with a hash past 120 characters: file-name limits)
+  subdir: ${hydra.job.num}_${short:${hydra.job.override_dirname}}
 job:
   chdir: false
   config:
     override_dirname:
       kv_sep: "="
       item_sep: ","
-      exclude_keys: [experiment, data.root, ckpt_path, resume, trainer.enable_progress_bar]
+      exclude_keys: [experiment, hparams_search, data.root, ckpt_path, resume, cache_dir, threads,
+                     logger, trainer.enable_progress_bar, data.decode_workers,
+                     callbacks.image_grid.every_n_epochs]
+# after a multirun, write report.md / report.csv / gains.csv / plots/ into the sweep folder
+# (src/report.py; it logs and never fails the sweep). hydra.callbacks.report.enabled=false skips it.
+callbacks:
+  report:
+    _target_: src.report.ReportCallback
+    enabled: true
+    out: null      # default: the sweep folder
+    plots: true

@@ -1,0 +1,169 @@
+"""Experiment, launcher and search configs: each composes and expands into the intended sweep."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+SEEDS = 5
+#: experiment -> jobs its sweep launches
+EXPECTED_JOBS = {
+    "paper": 1,
+    "paper_backbones": 3 * SEEDS,
+    "paper_ablation": 2 * 2 * 4 * SEEDS,
+    "depth_placement": 6 * SEEDS,
+    "fair_ablation": 2 * SEEDS,
+    "angle_encoding": 2 * SEEDS,
+    "resnet_gap": 2 * 2 * 2 * SEEDS,
+    "crop_protocol": 2 * 2 * SEEDS,
+    "improved": SEEDS,
+    "splits": 3 * SEEDS,
+    "splits_cv": 3 * 5,
+}
+#: experiment -> its axes, in sweep order
+EXPECTED_AXES = {
+    "paper": [],
+    "paper_backbones": ["backbone", "seed"],
+    "paper_ablation": ["depth", "output_norm", "augmentation", "seed"],
+    "depth_placement": ["depth", "seed"],
+    "fair_ablation": ["output_norm", "seed"],
+    "angle_encoding": ["angle", "seed"],
+    "resnet_gap": ["backbone", "backbone.bn", "backbone.pool", "seed"],
+    "crop_protocol": ["angle", "data.crop_center", "seed"],
+    "improved": ["seed"],
+    "splits": ["data.split", "seed"],
+    "splits_cv": ["data.split", "data.fold", "seed"],
+}
+#: the paper's pipeline, which every experiment starts from (dotted key -> value)
+PAPER = {
+    "backbone.name": "alexnet", "backbone.freeze": True, "backbone.bn": "eval", "backbone.pool": "native",
+    "depth.placement": "blue", "augmentation.name": "rotate_zoom", "output_norm": True, "angle": "sincos",
+    "model.head.out_activation": "tanh", "trainer.max_epochs": 25, "data.batch_size": 128,
+    "data.batches_per_epoch": 100, "optimizer.lr": 5e-4, "data.split": "sequential", "data.val_fraction": 0.1,
+    "data.folds": 1, "data.crop_center": "gt",
+}
+#: what an experiment changes on purpose, besides its sweep
+CHANGES = {"fair_ablation": {"model.head.out_activation": "identity"}, "improved": {"angle": "sincos2"},
+           "splits_cv": {"data.folds": 5}}
+
+
+def _compose(overrides):
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        return compose(config_name="train", overrides=list(overrides), return_hydra_config=True)
+
+
+def _select(cfg, dotted):
+    from omegaconf import OmegaConf
+    return OmegaConf.select(cfg, dotted)
+
+
+def sweep_axes(cfg) -> dict[str, list[str]]:
+    """``hydra.sweeper.params`` as axis -> values (comma lists split)."""
+    params = cfg.hydra.sweeper.get("params") or {}
+    return {k: [v.strip() for v in str(val).split(",")] for k, val in params.items()}
+
+
+def n_jobs(axes: dict[str, list[str]]) -> int:
+    return len(list(itertools.product(*axes.values()))) if axes else 1
+
+
+ALL_EXPERIMENTS = sorted(p.stem for p in (CONF / "experiment").glob("*.yaml"))
+
+
+def test_every_experiment_file_is_known():
+    assert set(EXPECTED_JOBS) <= set(ALL_EXPERIMENTS), f"missing: {set(EXPECTED_JOBS) - set(ALL_EXPERIMENTS)}"
+
+
+@pytest.mark.parametrize("name", ALL_EXPERIMENTS)
+def test_every_experiment_composes(name):
+    cfg = _compose([f"experiment={name}"])
+    assert cfg.experiment_name == name
+    assert n_jobs(sweep_axes(cfg)) >= 1
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED_JOBS))
+def test_experiment_composes_and_expands(name):
+    cfg = _compose([f"experiment={name}"])
+    assert cfg.experiment_name == name
+    axes = sweep_axes(cfg)
+    assert list(axes) == EXPECTED_AXES[name]
+    assert n_jobs(axes) == EXPECTED_JOBS[name]
+    if "seed" in axes and name != "splits_cv":
+        assert axes["seed"] == [str(s) for s in range(SEEDS)]
+    # the paper's settings underneath, except the axes and the deliberate changes
+    swept = {k if "." in k else {"backbone": "backbone.name", "depth": "depth.placement",
+                                 "augmentation": "augmentation.name"}.get(k, k) for k in axes}
+    for key, value in {**PAPER, **CHANGES.get(name, {})}.items():
+        if key not in swept:
+            assert _select(cfg, key) == value, (name, key)
+
+
+@pytest.mark.parametrize("name", sorted(EXPECTED_JOBS))
+def test_every_swept_value_composes(name):
+    """One job per value of each axis (the others at their first value) composes, with that value."""
+    axes = sweep_axes(_compose([f"experiment={name}"]))
+    for axis, values in axes.items():
+        if axis == "seed":
+            continue
+        for v in values:
+            job = [f"{a}={(v if a == axis else vs[0])}" for a, vs in axes.items()]
+            cfg = _compose([f"experiment={name}", *job])
+            key = {"backbone": "backbone.name", "depth": "depth.placement",
+                   "augmentation": "augmentation.name"}.get(axis, axis)
+            assert str(_select(cfg, key)).lower() == v.lower(), (name, axis, v)
+
+
+def test_command_line_overrides_an_axis():
+    """Hydra's basic sweeper: a command-line value replaces the experiment's list for that axis."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    cfg = _compose(["experiment=paper_ablation", "augmentation=none"])
+    assert cfg.augmentation.name == "none"
+    params = [f"{k}={v}" for k, v in cfg.hydra.sweeper.params.items()] + ["augmentation=rotate_zoom,none",
+                                                                         "seed=0,1"]
+    parsed = OverridesParser.create().parse_overrides(params)
+    batches = BasicSweeper.split_arguments(parsed, None)
+    assert len(batches[0]) == 2 * 2 * 2 * 2
+
+
+def test_slurm_launcher_composes():
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason='pip install -e ".[slurm]"')
+    cfg = _compose(["experiment=paper_backbones", "hydra/launcher=slurm"])
+    launcher = cfg.hydra.launcher
+    assert launcher._target_ == "hydra_plugins.hydra_submitit_launcher.submitit_launcher.SlurmLauncher"
+    assert launcher.gpus_per_node == 1 and launcher.cpus_per_task == 8 and launcher.timeout_min == 120
+    assert "partition" in launcher and "setup" in launcher
+    cfg = _compose(["hydra/launcher=slurm", "hydra.launcher.partition=gpu", "hydra.launcher.timeout_min=30"])
+    assert cfg.hydra.launcher.partition == "gpu" and cfg.hydra.launcher.timeout_min == 30
+
+
+def test_joblib_launcher_composes():
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher", reason='pip install -e ".[joblib]"')
+    cfg = _compose(["experiment=improved", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2"])
+    assert cfg.hydra.launcher._target_ == "hydra_plugins.hydra_joblib_launcher.joblib_launcher.JoblibLauncher"
+    assert cfg.hydra.launcher.n_jobs == 2
+
+
+def test_optuna_search_composes():
+    pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason='pip install -e ".[optuna]"')
+    cfg = _compose(["hparams_search=optuna", "experiment=paper", "hydra.sweeper.n_trials=7"])
+    sw = cfg.hydra.sweeper
+    assert sw._target_ == "hydra_plugins.hydra_optuna_sweeper.optuna_sweeper.OptunaSweeper"
+    assert str(sw.direction) in ("maximize", "Direction.maximize") and sw.n_trials == 7
+    assert set(sw.params) == {"optimizer.lr", "model.head.dropout", "model.head.hidden"}
+    assert "log" in sw.params["optimizer.lr"] and "interval" in sw.params["optimizer.lr"]
+    assert sw.params["model.head.hidden"].replace(" ", "") == "choice(256,512,1024)"
+
+
+def test_report_callback_registered():
+    cfg = _compose([])
+    assert cfg.hydra.callbacks.report._target_ == "src.report.ReportCallback"
+    from hydra.utils import instantiate
+    cb = instantiate(cfg.hydra.callbacks.report)
+    assert type(cb).__name__ == "ReportCallback"
