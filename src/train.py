@@ -41,11 +41,12 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from .data.cache import CacheError
     from .data.cornell import CornellFormatError
     from .data.datamodule import DataConfigError
+    from .data.sources import SourceError
     from .data.splits import SplitError
     from .models.backbones import BackboneError
 
     return (ConfigError, CornellFormatError, DataConfigError, SplitError, BackboneError,
-            CacheError, FileNotFoundError)
+            CacheError, SourceError, FileNotFoundError)
 
 
 def run_dir_of(cfg: DictConfig) -> Path:

@@ -14,5 +14,6 @@ crop_size: 300
 crop_center: gt        # gt: mean of the ground-truth centres (literature) | image: image centre (no labels)
 num_workers: 0         # DataLoader workers for online preprocessing
 decode_workers: 2      # threads decoding images at setup
+in_memory: auto        # keep decoded images in memory: auto (unless over half the free memory) | true | false
 max_images: null       # use only the first N usable images (quick tests)
 synthetic: null

@@ -21,10 +21,12 @@ from __future__ import annotations
 import logging
 import math
 import os
+from collections import OrderedDict
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import lightning as L
 import numpy as np
@@ -45,21 +47,85 @@ class DataConfigError(ValueError):
 
 @dataclass
 class ImageStore:
-    """Decoded images of a set of samples, in memory."""
+    """Decoded images of a set of samples: in memory, or decoded on access (``LazyImages``)."""
 
     names: list[str]
-    rgb: list[np.ndarray]            # uint8 H x W x 3
-    depth: list[np.ndarray]          # float16 H x W, metres
-    positives: list[np.ndarray]      # (M_i, 4, 2) corners
-    centers: list[tuple[float, float]] = field(default_factory=list)
+    rgb: Sequence[np.ndarray]            # uint8 H x W x 3
+    depth: Sequence[np.ndarray]          # float16 H x W, metres
+    positives: list[np.ndarray]          # (M_i, 4, 2) corners
+    centers: Sequence[tuple[float, float]] = field(default_factory=list)
 
     def __len__(self) -> int:
         return len(self.names)
 
 
+class LazyImages:
+    """Images decoded on access, the most recent ``keep`` kept: for sets larger than memory.
+
+    ``planes(k)`` gives a read-only sequence view of plane ``k`` (0 RGB, 1 depth).
+    """
+
+    def __init__(self, decode, n: int, keep: int = 64):
+        self.decode, self.n, self.keep = decode, n, keep
+        self._cache: OrderedDict[int, tuple[np.ndarray, np.ndarray]] = OrderedDict()
+
+    def get(self, j: int) -> tuple[np.ndarray, np.ndarray]:
+        if j in self._cache:
+            self._cache.move_to_end(j)
+            return self._cache[j]
+        item = self.decode(j)
+        self._cache[j] = item
+        if len(self._cache) > self.keep:
+            self._cache.popitem(last=False)
+        return item
+
+    def planes(self, k: int) -> "_Plane":
+        return _Plane(self, k)
+
+
+class _Plane(Sequence):
+    def __init__(self, lazy: LazyImages, k: int):
+        self.lazy, self.k = lazy, k
+
+    def __len__(self):
+        return self.lazy.n
+
+    def __getitem__(self, j):
+        return self.lazy.get(j)[self.k]
+
+
+class _LazyCenters(Sequence):
+    def __init__(self, lazy: LazyImages, positives, kind: str):
+        self.lazy, self.positives, self.kind = lazy, positives, kind
+        self._done: dict[int, tuple[float, float]] = {}
+
+    def __len__(self):
+        return self.lazy.n
+
+    def __getitem__(self, j):
+        if j not in self._done:
+            self._done[j] = T.crop_center(self.kind, self.positives[j], self.lazy.get(j)[0].shape)
+        return self._done[j]
+
+
+IN_MEMORY = ("auto", "true", "false")
+
+
+def _available_memory() -> int:
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
 def load_store(source: GraspSource, indices: Sequence[int], crop_center: str, workers: int = 2,
-               progress: bool = False) -> ImageStore:
-    """Decode ``indices`` of ``source`` (threads: OpenCV releases the GIL)."""
+               in_memory: str = "auto") -> ImageStore:
+    """Decode ``indices`` of ``source`` once (threads: OpenCV releases the GIL).
+
+    ``in_memory=auto`` keeps every image in memory unless the set would take
+    more than half of the available memory; then images are decoded on access
+    (the feature cache reads each one once; online training reads from disk).
+    """
     def one(i):
         rgb = source.load_rgb(i)
         depth = source.load_depth(i)
@@ -70,12 +136,25 @@ def load_store(source: GraspSource, indices: Sequence[int], crop_center: str, wo
         return rgb, depth.astype(np.float16)
 
     indices = list(indices)
+    names = [source.names[i] for i in indices]
+    pos = [source.positives(i) for i in indices]
+    mode = str(in_memory).lower()
+    if mode not in IN_MEMORY:
+        raise DataConfigError(f"data.in_memory must be one of {', '.join(IN_MEMORY)}, got {in_memory!r}")
+    if mode == "auto" and indices:
+        rgb0, depth0 = one(indices[0])
+        need = (rgb0.nbytes + depth0.nbytes) * len(indices)
+        mode = "true" if need <= _available_memory() // 2 else "false"
+        if mode == "false":
+            log.warning("%d images need %.1f GiB decoded, more than half the free memory: decoding on "
+                        "access instead (data.in_memory=false)", len(indices), need / 2**30)
+    if mode == "false":
+        lazy = LazyImages(lambda j: one(indices[j]), len(indices))
+        return ImageStore(names, lazy.planes(0), lazy.planes(1), pos, _LazyCenters(lazy, pos, crop_center))
     with ThreadPoolExecutor(max(1, workers)) as pool:
         decoded = list(pool.map(one, indices))
-    pos = [source.positives(i) for i in indices]
     centers = [T.crop_center(crop_center, p, rgb.shape) for p, (rgb, _) in zip(pos, decoded)]
-    return ImageStore([source.names[i] for i in indices], [d[0] for d in decoded],
-                      [d[1] for d in decoded], pos, centers)
+    return ImageStore(names, [d[0] for d in decoded], [d[1] for d in decoded], pos, centers)
 
 
 def select_label(grasps: np.ndarray, u: float, input_size: int) -> np.ndarray:
@@ -197,7 +276,7 @@ class GraspDataModule(L.LightningDataModule):
                  eval_augment: bool = False, eval_augment_batches: int = 100,
                  eval_augment_batch_size: int = 10, seed: int = 0, max_images: int | None = None,
                  source_options: dict | None = None, synthetic: dict | None = None,
-                 decode_workers: int = 2):
+                 decode_workers: int = 2, in_memory: str = "auto"):
         super().__init__()
         self.source_name, self.root = source, str(root)
         self.split, self.val_fraction, self.test_fraction = split, val_fraction, test_fraction
@@ -214,6 +293,7 @@ class GraspDataModule(L.LightningDataModule):
         self.source_options = dict(source_options or {})
         self.synthetic = dict(synthetic) if synthetic else None
         self.decode_workers = decode_workers
+        self.in_memory = str(in_memory).lower()
         self.source: GraspSource | None = None
         self.stores: dict[str, ImageStore] = {}
         self.sample_indices: dict[str, np.ndarray] = {}
@@ -238,7 +318,8 @@ class GraspDataModule(L.LightningDataModule):
     def prepare_data(self) -> None:
         if self.synthetic is not None:
             from .synthetic import ensure_synthetic
-            ensure_synthetic(self.root, images=int(self.synthetic["images"]), seed=int(self.synthetic["seed"]))
+            ensure_synthetic(self.root, images=int(self.synthetic["images"]), seed=int(self.synthetic["seed"]),
+                             format=str(self.synthetic.get("format", "cornell")))
 
     def build_source(self) -> GraspSource:
         if self.source is None:
@@ -271,7 +352,8 @@ class GraspDataModule(L.LightningDataModule):
             idx = usable[getattr(split, part)]
             self.sample_indices[part] = idx
             if len(idx):
-                self.stores[part] = load_store(src, idx, self.crop_center, self.decode_workers)
+                self.stores[part] = load_store(src, idx, self.crop_center, self.decode_workers,
+                                               self.in_memory)
         log.info("data %s: %d train / %d val / %d test images (split=%s%s)", self.root,
                  len(split.train), len(split.val), len(split.test), self.split,
                  f", fold {self.fold}/{self.folds}" if self.folds > 1 else "")
@@ -324,7 +406,8 @@ class GraspDataModule(L.LightningDataModule):
                     "names": store.names, "crop_size": self.crop_size, "crop_center": self.crop_center,
                     "input_size": self.input_size, "depth": self.depth,
                     "normalisation": "per-channel min-max to [-1, 1] (Eq. 4)",
-                    "border": "replicate", "source": self.source_name}
+                    "border": "replicate", "source": self.source_name,
+                    "source_options": self.source_options}
 
             def build(out, store=store, variants=variants):
                 C.build_features(cc["fn"], store, variants, self.crop_size, self.input_size, self.depth,

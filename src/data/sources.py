@@ -5,21 +5,33 @@ A source lists samples and loads, for sample ``i``: the RGB image (uint8
 rectangles (``(N, 4, 2)`` corners in the conventions of :mod:`src.grasp`) and
 an object id (or ``None``). Everything downstream (splits, preprocessing,
 caches, sweeps, reports, evaluation and prediction) talks only to this
-interface. Register a new one with :func:`register_source`.
+interface.
+
+``data.source`` is either a registered name (``cornell``, ``jacquard``; see
+:func:`list_sources`; register one with :func:`register_source`) or the dotted
+import path of a :class:`GraspSource` subclass, ``package.module.ClassName``,
+so a data set can live outside ``src/`` (see ``examples/my_lab_dataset.py``).
+The source is built as ``cls(root, **data.source_options)``.
 """
 
 from __future__ import annotations
 
+import importlib
+import inspect
 import logging
 from typing import Callable, Hashable
 
 import numpy as np
 
-from . import cornell
+from . import cornell, jacquard
 
 log = logging.getLogger(__name__)
 
 _SOURCES: dict[str, Callable[..., "GraspSource"]] = {}
+
+
+class SourceError(ValueError):
+    """A ``data.source`` / ``data.source_options`` that cannot be built; the message says why."""
 
 
 def register_source(name: str):
@@ -33,10 +45,52 @@ def list_sources() -> list[str]:
     return sorted(_SOURCES)
 
 
+def resolve_source(name: str) -> type["GraspSource"]:
+    """The class behind ``data.source``: a registered name or a dotted ``package.module.ClassName``."""
+    name = str(name)
+    if name in _SOURCES:
+        return _SOURCES[name]
+    if "." not in name.strip("."):
+        raise SourceError(
+            f"unknown data.source {name!r}; registered sources: {', '.join(list_sources())}, "
+            f"or give the import path of a GraspSource subclass, e.g. data.source=mypackage.mymodule.MySource")
+    module_name, _, attr = name.rpartition(".")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        missing = getattr(exc, "name", None)
+        if missing and (module_name == missing or module_name.startswith(missing + ".")):
+            raise SourceError(
+                f"data.source={name}: cannot import module {module_name!r} ({exc}). Its folder must be on "
+                f"the Python path: run from the folder that holds it, or add it to $PYTHONPATH. "
+                f"Registered sources: {', '.join(list_sources())}") from exc
+        raise SourceError(f"data.source={name}: importing module {module_name!r} failed: {exc}") from exc
+    if not hasattr(module, attr):
+        found = sorted(k for k, v in vars(module).items()
+                       if inspect.isclass(v) and issubclass(v, GraspSource) and v is not GraspSource)
+        raise SourceError(
+            f"data.source={name}: module {module_name!r} ({getattr(module, '__file__', '?')}) has no "
+            f"{attr!r}" + (f"; its GraspSource classes: {', '.join(found)}" if found else ""))
+    cls = getattr(module, attr)
+    if not (inspect.isclass(cls) and issubclass(cls, GraspSource)):
+        raise SourceError(
+            f"data.source={name}: {attr!r} is not a subclass of src.data.sources.GraspSource "
+            f"(got {cls!r}); a data set class must subclass it (see examples/my_lab_dataset.py)")
+    return cls
+
+
 def build_source(name: str, root, **options) -> "GraspSource":
-    if name not in _SOURCES:
-        raise ValueError(f"unknown data.source {name!r}; registered sources: {', '.join(list_sources())}")
-    return _SOURCES[name](root, **options)
+    """``resolve_source(name)(root, **options)``; options a class does not take are refused by name."""
+    cls = resolve_source(name)
+    try:
+        inspect.signature(cls).bind(root, **options)
+    except TypeError as exc:
+        raise SourceError(
+            f"data.source={name}: {cls.__name__} does not accept data.source_options "
+            f"{sorted(options)}: {exc}") from None
+    except ValueError:      # no signature to check (a builtin): let the call itself decide
+        pass
+    return cls(root, **options)
 
 
 class GraspSource:
@@ -99,3 +153,54 @@ class CornellSource(GraspSource):
         s = self.samples[i]
         depth = s.depth_tiff if s.depth_tiff.is_file() else s.cloud
         return [s.pos, s.rgb, depth]
+
+
+@register_source("jacquard")
+class JacquardSource(GraspSource):
+    """The Jacquard Grasp Dataset (and the synthetic set written in its layout); see :mod:`src.data.jacquard`.
+
+    ``depth_kind``: ``perfect`` (the rendered depth, default) or ``stereo``
+    (the simulated stereo reconstruction, noisier). Object id: the object
+    folder's hash, so ``data.split=object`` keeps every view of an object on
+    one side.
+    """
+
+    def __init__(self, root, depth_kind: str = "perfect"):
+        if depth_kind not in jacquard.DEPTH_KINDS:
+            raise SourceError(f"unknown data.source_options.depth_kind {depth_kind!r} for the Jacquard source; "
+                              f"choose one of {', '.join(jacquard.DEPTH_KINDS)}")
+        self.root, self.depth_kind = root, depth_kind
+        self.samples = jacquard.discover(root)
+        self.names = [s.name for s in self.samples]
+        self._grasps: dict[int, jacquard.Grasps] = {}
+
+    def _read(self, i: int) -> jacquard.Grasps:
+        if i not in self._grasps:
+            self._grasps[i] = jacquard.read_grasps(self.samples[i].grasps)
+        return self._grasps[i]
+
+    def load_rgb(self, i):
+        return cornell.load_rgb(self.samples[i].rgb)
+
+    def load_depth(self, i):
+        return jacquard.load_depth(self.samples[i].depth(self.depth_kind))
+
+    def load_mask(self, i) -> np.ndarray:
+        return jacquard.load_mask(self.samples[i].mask)
+
+    def grasps(self, i) -> np.ndarray:
+        """The positives as ``(N, 5)`` grasps (project convention)."""
+        return self._read(i).grasps
+
+    def positives(self, i):
+        return self._read(i).corners
+
+    def dropped_nan(self, i) -> int:
+        return self._read(i).dropped_nan
+
+    def object_id(self, i):
+        return self.samples[i].object
+
+    def files(self, i):
+        s = self.samples[i]
+        return [s.grasps, s.rgb, s.depth(self.depth_kind)]

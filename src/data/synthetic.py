@@ -48,12 +48,29 @@ the 3-D point, the value :func:`src.data.cornell.read_pcd_depth` computes.
 Everything is deterministic: each object draws from a generator seeded by
 ``(seed, object_id)`` and each image from ``(seed, image_id)``, so the first
 ``N`` images of a bigger set are byte-identical to a set of ``N`` images.
+
+Jacquard layout
+---------------
+``--format jacquard`` writes the same scenes in the Jacquard Grasp Dataset's
+layout (:mod:`src.data.jacquard`): the central 400 x 400 square of each
+scene, resampled to 1024 x 1024 (:func:`jacquard_matrix`), in
+``Jacquard_Dataset_N/<hash>/`` folders (:data:`JACQUARD_PART_OBJECTS` objects
+per part, ``<hash>`` a digest of ``(seed, object_id)``, view ``k`` the
+object's view index), per view ``k_<hash>_RGB.png``,
+``k_<hash>_perfect_depth.tiff`` (the noise-free depth),
+``k_<hash>_stereo_depth.tiff`` (the Kinect-like measurement plus smooth
+stereo-matching error, holes as 0), ``k_<hash>_mask.png`` and
+``k_<hash>_grasps.txt``: every positive once per jaw size in
+:data:`JAW_FACTORS`, with theta in degrees in Jacquard's sign
+(:func:`src.data.jacquard.theta_to_jacquard`). Jacquard has no negatives
+and no ``z.txt`` (the object is the folder).
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import hashlib
 import json
 import math
 import os
@@ -70,8 +87,9 @@ import cv2
 import numpy as np
 
 from ..grasp import (chain, corners_to_grasps, grasps_to_corners, invert, rotation, scaling, transform_points,
-                     translation, wrap_angle)
+                     translation, warp_image, wrap_angle)
 from ..utils import atomic_write_bytes, atomic_write_json
+from . import jacquard
 from .cornell import IMAGE_SHAPE, inpaint_depth, write_depth_tiff, write_pcd, write_rectangles
 
 GENERATOR = "rectgrasp.synthetic"
@@ -116,6 +134,14 @@ _MIN_CONTRAST = 90.0               # RGB distance between a visible object and i
 
 # stream ids for the seeded generators
 _K_OBJECT, _K_VIEWS, _K_CAMO, _K_VIEW, _K_LABEL, _K_RENDER = 1, 2, 3, 4, 5, 6
+_K_STEREO = 7
+
+FORMATS = ("cornell", "jacquard")  # layouts the generator writes
+JACQUARD_SIZE = jacquard.IMAGE_SHAPE[0]   # 1024: Jacquard images are square
+JACQUARD_CROP = 400                # the central 400 x 400 square of a scene becomes a Jacquard view
+JAW_FACTORS = (0.5, 1.0, 1.5)      # each positive is listed with these multiples of its jaw size
+JACQUARD_PART_OBJECTS = 100        # objects per Jacquard_Dataset_N/ part folder
+STEREO_NOISE = 0.002               # extra stereo-matching error (m, smooth), on top of the Kinect-like noise
 
 
 def _rng(seed: int, kind: int, index: int) -> np.random.Generator:
@@ -731,6 +757,90 @@ def z_lines(plan: Plan) -> list[str]:
     return [f"{plan.image_id} {plan.object.id} {plan.object.description} {plan.background}\n"] * len(plan.pos)
 
 
+# --------------------------------------------------------------------------
+# Files, Jacquard layout
+# --------------------------------------------------------------------------
+
+def object_hash(object_id: int, seed: int = 0) -> str:
+    """The object's folder name in the Jacquard layout: a digest of ``(seed, object_id)``."""
+    return hashlib.sha1(f"{GENERATOR}:{int(seed)}:{int(object_id)}".encode()).hexdigest()[:12]
+
+
+def jacquard_matrix() -> np.ndarray:
+    """Scene pixels -> Jacquard pixels: the central ``JACQUARD_CROP`` square, resampled to 1024."""
+    return chain(translation(-(W - JACQUARD_CROP) / 2.0, -(H - JACQUARD_CROP) / 2.0),
+                 scaling(JACQUARD_SIZE / JACQUARD_CROP))
+
+
+def jacquard_folder(plan: Plan, seed: int = 0) -> str:
+    """``Jacquard_Dataset_N/<hash>``, relative to the root."""
+    part = 1 + plan.object.id // JACQUARD_PART_OBJECTS
+    return f"{jacquard.PART_PREFIX}{part}/{object_hash(plan.object.id, seed)}"
+
+
+def jacquard_grasps(plan: Plan) -> np.ndarray:
+    """The positives in Jacquard pixels as project grasps ``(N * len(JAW_FACTORS), 5)``: each grasp
+    once per jaw size, consecutively (the file's lines, before the angle is written in degrees)."""
+    g = corners_to_grasps(transform_points(np.asarray(plan.pos, dtype=np.float64), jacquard_matrix()))
+    out = np.repeat(g, len(JAW_FACTORS), axis=0)
+    out[:, 4] *= np.tile(np.asarray(JAW_FACTORS), len(g))
+    return out
+
+
+def _encode(ext: str, image: np.ndarray, params: Sequence[int] = ()) -> bytes:
+    ok, buf = cv2.imencode(ext, image, list(params))
+    if not ok:
+        raise OSError(f"could not encode a {ext} image")
+    return buf.tobytes()
+
+
+_TIFF_DEFLATE = (cv2.IMWRITE_TIFF_COMPRESSION, cv2.IMWRITE_TIFF_COMPRESSION_ADOBE_DEFLATE,
+                 cv2.IMWRITE_TIFF_PREDICTOR, cv2.IMWRITE_TIFF_PREDICTOR_FLOATINGPOINT)
+
+
+def write_jacquard_scene(root: str | os.PathLike, scene: Scene, seed: int = 0) -> None:
+    """Write one view's five files in the Jacquard layout under ``root``."""
+    plan = scene.plan
+    folder = Path(root) / jacquard_folder(plan, seed)
+    folder.mkdir(parents=True, exist_ok=True)
+    stem = folder / f"{plan.view}_{object_hash(plan.object.id, seed)}_"
+    m, n = jacquard_matrix(), JACQUARD_SIZE
+    rgb = warp_image(scene.rgb, m, n, cv2.INTER_LINEAR)
+    perfect = warp_image(scene.depth_clean, m, n, cv2.INTER_LINEAR)
+    rng = _rng(seed, _K_STEREO, plan.image_id)
+    stereo = scene.depth_raw + STEREO_NOISE * _smooth_noise(rng, (H, W), 4.0)
+    stereo = np.where(scene.holes, 0.0, stereo).astype(np.float32)
+    stereo = warp_image(stereo, m, n, cv2.INTER_NEAREST)
+    mask = warp_image(scene.mask.astype(np.uint8) * 255, m, n, cv2.INTER_NEAREST)
+    atomic_write_bytes(f"{stem}RGB.png", _encode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)))
+    atomic_write_bytes(f"{stem}perfect_depth.tiff", _encode(".tiff", perfect.astype(np.float32), _TIFF_DEFLATE))
+    atomic_write_bytes(f"{stem}stereo_depth.tiff", _encode(".tiff", stereo, _TIFF_DEFLATE))
+    atomic_write_bytes(f"{stem}mask.png", _encode(".png", mask))
+    jacquard.write_grasps(f"{stem}grasps.txt", jacquard_grasps(plan))
+
+
+def _jacquard_stats(plans: Sequence[Plan], seed: int) -> dict:
+    objects = {p.object.id: p.object for p in plans}
+    views = Counter(p.object.id for p in plans)
+    n_pos = [len(p.pos) for p in plans]
+    return {
+        "images": len(plans),
+        "first_id": plans[0].image_id,
+        "last_id": plans[-1].image_id,
+        "image_size": [JACQUARD_SIZE, JACQUARD_SIZE],
+        "parts": len({jacquard_folder(p, seed).split("/")[0] for p in plans}),
+        "objects": len(objects),
+        "views_per_object": _summary(list(views.values())),
+        "positives_per_image": _summary(n_pos),
+        "grasp_lines_per_image": _summary([n * len(JAW_FACTORS) for n in n_pos]),
+        "grasp_lines_total": int(sum(n_pos) * len(JAW_FACTORS)),
+        "jaw_factors": list(JAW_FACTORS),
+        "camouflaged_objects": sum(o.camouflaged for o in objects.values()),
+        "camouflaged_image_share": round(sum(p.object.camouflaged for p in plans) / len(plans), 4),
+        "shapes_objects": dict(sorted(Counter(o.shape for o in objects.values()).items())),
+    }
+
+
 def compute_stats(images: int, seed: int = 0) -> dict:
     """The set's statistics from the plans alone (no rendering): fast for any size."""
     return _stats([plan_image(i, seed) for i in image_ids(images)])
@@ -794,13 +904,22 @@ def read_metadata(out: str | os.PathLike) -> dict | None:
     return meta if isinstance(meta, dict) and meta.get("generator") == GENERATOR else None
 
 
-def is_complete(out: str | os.PathLike, images: int, seed: int) -> bool:
-    """A finished set of exactly these parameters and this generator version is at ``out``."""
+def _params(images: int, seed: int, format: str) -> dict:
+    params = {"images": int(images), "seed": int(seed)}
+    if format != "cornell":          # a Cornell set's metadata is unchanged from before formats existed
+        params["format"] = format
+    return params
+
+
+def is_complete(out: str | os.PathLike, images: int, seed: int, format: str = "cornell") -> bool:
+    """A finished set of exactly these parameters, this layout and this generator version is at ``out``."""
     meta = read_metadata(out)
     if not meta or meta.get("version") != GENERATOR_VERSION:
         return False
-    if meta.get("params") != {"images": int(images), "seed": int(seed)}:
+    if meta.get("params") != _params(images, seed, format):
         return False
+    if format == "jacquard":
+        return sum(1 for _ in Path(out).rglob("*_grasps.txt")) == int(images)
     return sum(1 for _ in Path(out).glob("[0-9][0-9]/pcd*cpos.txt")) == int(images)
 
 
@@ -825,9 +944,12 @@ def _clean_stale(out: Path) -> None:
             pass
 
 
-def _work(job: tuple[str, int, int]) -> int:
-    root, seed, image_id = job
-    write_scene(root, render(image_id, seed))
+def _work(job: tuple[str, int, int, str]) -> int:
+    root, seed, image_id, format = job
+    if format == "jacquard":
+        write_jacquard_scene(root, render(image_id, seed), seed)
+    else:
+        write_scene(root, render(image_id, seed))
     return image_id
 
 
@@ -835,7 +957,9 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
-def _validate(images: int, seed: int) -> None:
+def _validate(images: int, seed: int, format: str = "cornell") -> None:
+    if format not in FORMATS:
+        raise ValueError(f"unknown synthetic format {format!r}; choose one of {', '.join(FORMATS)}")
     if not 1 <= int(images) <= MAX_IMAGES:
         raise ValueError(f"images must be between 1 and {MAX_IMAGES}, got {images}")
     if int(seed) < 0:
@@ -843,8 +967,11 @@ def _validate(images: int, seed: int) -> None:
 
 
 def generate(out: str | os.PathLike, images: int = 885, seed: int = 0, progress: bool = True,
-             workers: int | None = None) -> dict:
+             workers: int | None = None, format: str = "cornell") -> dict:
     """Write a synthetic set of ``images`` images to ``out``; returns its statistics.
+
+    ``format``: ``cornell`` (the Cornell layout) or ``jacquard`` (the Jacquard
+    layout, see the module docstring); the scenes are the same.
 
     Files are written into a temporary sibling folder; ``synthetic.json`` is
     written last, and the folder is then renamed onto ``out``, so a killed run
@@ -853,7 +980,7 @@ def generate(out: str | os.PathLike, images: int = 885, seed: int = 0, progress:
     processes render in parallel (default: the CPU count, one for small sets);
     the files do not depend on it.
     """
-    _validate(images, seed)
+    _validate(images, seed, format)
     images, seed = int(images), int(seed)
     out = Path(out).expanduser().absolute()
     _check_target(out)
@@ -866,7 +993,7 @@ def generate(out: str | os.PathLike, images: int = 885, seed: int = 0, progress:
     tmp.mkdir()
     try:
         ids = list(image_ids(images))
-        jobs = [(str(tmp), seed, i) for i in ids]
+        jobs = [(str(tmp), seed, i, format) for i in ids]
         bar = _progress(len(ids), progress)
         if workers > 1:
             import multiprocessing as mp
@@ -879,6 +1006,12 @@ def generate(out: str | os.PathLike, images: int = 885, seed: int = 0, progress:
                 bar.update(1)
         bar.close()
         plans = [plan_image(i, seed) for i in ids]
+        if format == "jacquard":
+            stats = _jacquard_stats(plans, seed)
+            meta = _jacquard_metadata(plans, seed, stats)
+            atomic_write_json(tmp / METADATA, meta)
+            _replace(tmp, out)
+            return dict(stats, seconds=round(time.perf_counter() - start, 1))
         atomic_write_bytes(tmp / "z.txt", "".join(line for p in plans for line in z_lines(p)).encode())
         stats = _stats(plans)
         meta = {
@@ -898,6 +1031,28 @@ def generate(out: str | os.PathLike, images: int = 885, seed: int = 0, progress:
         raise
     stats = dict(stats, seconds=round(time.perf_counter() - start, 1))
     return stats
+
+
+def _jacquard_metadata(plans: Sequence[Plan], seed: int, stats: dict) -> dict:
+    return {
+        "generator": GENERATOR,
+        "version": GENERATOR_VERSION,
+        "params": _params(len(plans), seed, "jacquard"),
+        "layout": "Jacquard_Dataset_N/<hash>/<k>_<hash>_{RGB.png,perfect_depth.tiff,stereo_depth.tiff,"
+                  "mask.png,grasps.txt}",
+        "view": {"scene_crop_px": [(W - JACQUARD_CROP) // 2, (H - JACQUARD_CROP) // 2, JACQUARD_CROP],
+                 "size_px": JACQUARD_SIZE, "scene_to_view_matrix": jacquard_matrix().tolist()},
+        "grasps": {"line": "x;y;theta;w;h", "theta": "degrees, theta_to_jacquard (sign "
+                   f"{jacquard.JACQUARD_THETA_SIGN:+d}: positive is clockwise on screen)",
+                   "jaw_factors": list(JAW_FACTORS)},
+        "depth": {"perfect": "noise-free Euclidean distance, metres",
+                  "stereo": f"Kinect-like noise and quantisation plus {STEREO_NOISE} m smooth error, holes 0"},
+        "camera": {"focal_px": FOCAL * JACQUARD_SIZE / JACQUARD_CROP,
+                   "centre_px": [JACQUARD_SIZE / 2, JACQUARD_SIZE / 2]},
+        "objects": {object_hash(o, seed): o for o in sorted({p.object.id for p in plans})},
+        "stats": stats,
+        "camouflaged_object_ids": sorted({p.object.id for p in plans if p.object.camouflaged}),
+    }
 
 
 def _replace(tmp: Path, out: Path) -> None:
@@ -929,20 +1084,21 @@ def _progress(total: int, enabled: bool):
 
 
 def ensure_synthetic(out: str | os.PathLike, images: int = 885, seed: int = 0, progress: bool = True,
-                     workers: int | None = None) -> Path:
-    """``out`` when a complete set of these parameters is there, else generate it first.
+                     workers: int | None = None, format: str = "cornell") -> Path:
+    """``out`` when a complete set of these parameters and this ``format`` is there, else generate it first.
 
     Concurrent callers (several training processes) are serialised with a
-    lock file beside ``out``, so the set is generated once.
+    lock file beside ``out``, so the set is generated once. A set of another
+    format at ``out`` is replaced (it is a synthetic set too).
     """
-    _validate(images, seed)
+    _validate(images, seed, format)
     out = Path(out).expanduser().absolute()
-    if is_complete(out, images, seed):
+    if is_complete(out, images, seed, format):
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
     with _Lock(out.parent / f".{out.name}.lock"):
-        if not is_complete(out, images, seed):
-            generate(out, images, seed, progress=progress, workers=workers)
+        if not is_complete(out, images, seed, format):
+            generate(out, images, seed, progress=progress, workers=workers, format=format)
     return out
 
 
@@ -972,10 +1128,14 @@ def main(argv: Iterable[str] | None = None) -> int:
         prog="python -m src.data.synthetic",
         description="Generate the synthetic tabletop grasp data set in the Cornell Grasp Dataset's layout "
                     "(01/ .. NN/ folders, pcdNNNNr.png, pcdNNNNcpos.txt/cneg.txt, pcdNNNNd.tiff or the point "
-                    "cloud pcdNNNN.txt, z.txt). Deterministic per seed.")
+                    "cloud pcdNNNN.txt, z.txt), or with --format jacquard in the Jacquard layout "
+                    "(Jacquard_Dataset_N/<hash>/<k>_<hash>_RGB.png, _perfect_depth.tiff, _stereo_depth.tiff, "
+                    "_mask.png, _grasps.txt; 1024 x 1024). Deterministic per seed.")
     parser.add_argument("--out", required=True, help="output folder (new, empty, or an earlier synthetic set)")
     parser.add_argument("--images", type=int, default=885, help="number of images (default 885, as Cornell)")
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--format", choices=FORMATS, default="cornell",
+                        help="layout to write: cornell (default) or jacquard")
     parser.add_argument("--workers", type=int, default=None,
                         help="parallel processes (default: the CPU count); the files do not depend on it")
     parser.add_argument("--force", action="store_true",
@@ -983,15 +1143,25 @@ def main(argv: Iterable[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(None if argv is None else list(argv))
     try:
-        _validate(args.images, args.seed)
-        if not args.force and is_complete(args.out, args.images, args.seed):
-            print(f"{args.out}: a complete synthetic set ({args.images} images, seed {args.seed}) is already "
-                  f"there; use --force to regenerate")
+        _validate(args.images, args.seed, args.format)
+        if not args.force and is_complete(args.out, args.images, args.seed, args.format):
+            layout = "" if args.format == "cornell" else f" in the {args.format} layout"
+            print(f"{args.out}: a complete synthetic set ({args.images} images, seed {args.seed}){layout} is "
+                  f"already there; use --force to regenerate")
             return 0
-        stats = generate(args.out, args.images, args.seed, progress=not args.no_progress, workers=args.workers)
+        stats = generate(args.out, args.images, args.seed, progress=not args.no_progress, workers=args.workers,
+                         format=args.format)
     except (SyntheticError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if args.format == "jacquard":
+        pos, lines = stats["positives_per_image"], stats["grasp_lines_per_image"]
+        print(f"wrote {stats['images']} Jacquard-layout views ({JACQUARD_SIZE}x{JACQUARD_SIZE}) of "
+              f"{stats['objects']} objects in {stats['parts']} part(s) to {args.out} in {stats['seconds']} s")
+        print(f"  views/object {stats['views_per_object']['mean']:.2f}; grasps/image {pos['mean']:.2f} "
+              f"({pos['min']:.0f}-{pos['max']:.0f}), each at {len(JAW_FACTORS)} jaw sizes: "
+              f"{lines['mean']:.1f} lines/image")
+        return 0
     pos, neg = stats["positives_per_image"], stats["negatives_per_image"]
     print(f"wrote {stats['images']} images (ids {stats['first_id']:04d}..{stats['last_id']:04d}, "
           f"{stats['folders']} folders) of {stats['objects']} objects to {args.out} in {stats['seconds']} s")
