@@ -7,6 +7,9 @@ Commands
     (b) cache-build throughput and b/a, (c) head epochs/s from the cache,
     (d) the paper's full protocol with the cache, (e) the online fp32 pipeline
     projected from a few batches, (f) the speed-up e/d.
+``latency``
+    Batch-1 latency per backbone: preprocessing, forward and decode (median
+    and p95), end-to-end FPS, fp32/bf16 x eager/compiled (:mod:`src.latency`).
 ``metric``
     Time :func:`src.metrics.rectangle_success` on ``--n`` random predictions,
     each against about ``--gts`` ground-truth rectangles of its image, with
@@ -314,6 +317,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--pretrained", action="store_true", help="ImageNet weights (torchvision cache)")
     p.add_argument("--full", action="store_true", help="run (d) for real instead of projecting it")
     p.set_defaults(func=cmd_speed)
+
+    from .latency import add_latency_parser
+    add_latency_parser(sub)
 
     args = parser.parse_args(argv)
     args.func(args)

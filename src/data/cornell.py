@@ -174,7 +174,7 @@ def load_rgb(path: str | os.PathLike) -> np.ndarray:
     """An RGB image as ``H x W x 3`` uint8; a missing or unreadable file names itself."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"RGB image {path} is missing")
+        raise FileNotFoundError(f"RGB image {path} does not exist")
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
         raise CornellFormatError(f"RGB image {path} cannot be decoded (corrupt or not an image)")

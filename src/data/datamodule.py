@@ -104,7 +104,8 @@ class _LazyCenters(Sequence):
 
     def __getitem__(self, j):
         if j not in self._done:
-            self._done[j] = T.crop_center(self.kind, self.positives[j], self.lazy.get(j)[0].shape)
+            rgb, d = self.lazy.get(j)
+            self._done[j] = T.crop_center(self.kind, self.positives[j], rgb.shape, depth=d)
         return self._done[j]
 
 
@@ -153,7 +154,7 @@ def load_store(source: GraspSource, indices: Sequence[int], crop_center: str, wo
         return ImageStore(names, lazy.planes(0), lazy.planes(1), pos, _LazyCenters(lazy, pos, crop_center))
     with ThreadPoolExecutor(max(1, workers)) as pool:
         decoded = list(pool.map(one, indices))
-    centers = [T.crop_center(crop_center, p, rgb.shape) for p, (rgb, _) in zip(pos, decoded)]
+    centers = [T.crop_center(crop_center, p, rgb.shape, depth=d) for p, (rgb, d) in zip(pos, decoded)]
     return ImageStore(names, [d[0] for d in decoded], [d[1] for d in decoded], pos, centers)
 
 
@@ -307,6 +308,9 @@ class GraspDataModule(L.LightningDataModule):
                 raise DataConfigError(f"data.{key} must be a positive integer, got {getattr(self, key)}")
         if self.num_workers < 0:
             raise DataConfigError(f"data.num_workers must be >= 0, got {self.num_workers}")
+        if self.crop_center == "point":
+            raise DataConfigError("data.crop_center=point needs a point per image; use gt, image or depth "
+                                  "(point is for python -m src.predict)")
         if self.crop_center not in T.CROP_CENTERS:
             raise DataConfigError(
                 f"unknown data.crop_center {self.crop_center!r}; choose one of {', '.join(T.CROP_CENTERS)}")

@@ -33,7 +33,7 @@ import numpy as np
 from ..grasp import view_matrix, warp_sample
 
 DEPTH_MODES = ("blue", "red", "green", "none", "only", "rgbd4")
-CROP_CENTERS = ("gt", "image")
+CROP_CENTERS = ("gt", "image", "depth", "point")
 
 PAPER_ANGLES = tuple(k * math.pi / 4 for k in range(8))
 PAPER_ZOOMS = (0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
@@ -129,12 +129,22 @@ def image_center(shape: tuple[int, int]) -> tuple[float, float]:
     return w / 2.0, h / 2.0
 
 
-def crop_center(kind: str, corners: np.ndarray, shape: tuple[int, int]) -> tuple[float, float]:
-    """Where to centre the crop: ``gt`` (uses labels) or ``image`` (uses none)."""
+def crop_center(kind: str, corners: np.ndarray, shape: tuple[int, int], depth: np.ndarray | None = None,
+                point: Sequence[float] | None = None) -> tuple[float, float]:
+    """Where to centre the crop.
+
+    ``gt`` uses the labels (the literature's optimistic protocol); the others
+    use none (:mod:`src.data.centers`): ``image`` is the image centre,
+    ``depth`` the centroid of the largest region standing above the table in
+    ``depth`` (metres), ``point`` the given ``point=(x, y)``.
+    """
     if kind == "gt":
         return gt_center(corners, shape)
     if kind == "image":
         return image_center(shape)
+    if kind in ("depth", "point"):
+        from .centers import find_center
+        return find_center(kind, shape, depth=depth, point=point).xy
     raise ValueError(f"unknown crop centre {kind!r}; choose one of {', '.join(CROP_CENTERS)}")
 
 

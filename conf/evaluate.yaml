@@ -1,0 +1,28 @@
+# python -m src.evaluate ckpt=PATH [data=cornell data.root=...] [split=val|test|train|all] [crop_center=gt|image|depth]
+# The model and its preprocessing come from the checkpoint; the images and the split from `data`
+# (give the training run's data settings to reproduce its val/acc).
+defaults:
+  - _self_
+  - data: synthetic              # cornell | synthetic (conf/data/)
+  - override hydra/job_logging: stdout
+
+ckpt: ???                        # a rectgrasp checkpoint, e.g. <run>/checkpoints/best.ckpt
+split: val                       # val | test | train | all
+crop_center: null                # null: the checkpoint's | gt (uses labels: optimistic) | image | depth
+out: null                        # null: <run>/eval/<ckpt name>-<split>-<crop centre>/
+seed: 0                          # the training seed (random splits depend on it)
+batch_size: null                 # null: data.val_batch_size, as in training's validation
+threads: null                    # torch threads; null: torch's default
+gallery:
+  correct: 6                     # tiles of correct predictions (left)
+  failures: 6                    # tiles of failures, lowest IoU first (right)
+  columns: 3
+  tile: 200                      # pixels per tile
+
+# no run folder, .hydra/ or log file: the outputs are only those in `out`
+hydra:
+  run:
+    dir: .
+  output_subdir: null
+  job:
+    chdir: false

@@ -1,0 +1,384 @@
+"""Evaluate a trained detector: ``python -m src.evaluate ckpt=PATH [data=...] [split=val|test|train|all]``.
+
+The model and its preprocessing (input size, crop size, crop centre, depth
+placement) come from the checkpoint alone (:func:`src.predict.load_model`);
+the images and the split come from the ``data`` config (``conf/data/``), built
+into the same :class:`~src.data.datamodule.GraspDataModule` as training, so
+``split=val`` on a run's own data reproduces the ``val/acc`` it logged for that
+checkpoint (when training validated on the online pipeline or on a float32
+feature cache; the default float16 cache can flip a borderline image).
+
+``crop_center`` overrides the checkpoint's: ``gt`` (the mean of the
+ground-truth centres: the literature's protocol, optimistic because it uses
+the labels to place the crop), ``image`` (the image centre) or ``depth`` (the
+object standing out of the table, :mod:`src.data.centers`); the last two use
+no label.
+
+Writes, atomically, into ``out`` (default ``<run>/eval/<ckpt>-<split>-<centre>/``):
+
+* ``metrics.json``: accuracy (IoU > 0.25 and angle < 30 degrees) with its 95 %
+  Wilson interval, accuracy at IoU 0.20 / 0.25 / 0.30 / 0.35 (angle 30) and at
+  angle 10 / 20 / 30 degrees (IoU 0.25), mean best IoU, mean angle error,
+  image count, crop centre, checkpoint;
+* ``predictions.csv``: per image, the predicted rectangle in original and in
+  view pixels, its best IoU, angle error and success;
+* ``gallery.png``: correct predictions on the left, failures on the right
+  (ground truth green, prediction red), like the paper's Fig. 5.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger("src.evaluate")
+
+IOU_THRESHOLDS = (0.20, 0.25, 0.30, 0.35)
+ANGLE_THRESHOLDS = (10.0, 20.0, 30.0)
+PARTS = {"train": ("train",), "val": ("val",), "test": ("test",), "all": ("train", "val", "test")}
+EVAL_CENTERS = ("gt", "image", "depth")
+GT_STATEMENT = ("crop_center=gt centres the crop on the mean of the ground-truth rectangle centres: the "
+                "literature's protocol, optimistic because the labels tell the network where the object is. "
+                "image and depth use no label.")
+SPLIT_KEYS = ("source", "root", "split", "val_fraction", "test_fraction", "folds", "fold", "max_images")
+
+
+class EvaluateError(ValueError):
+    """A configuration the user can fix; the message names the key."""
+
+
+def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The Wilson score interval of a proportion ``k / n`` (95 % for the default ``z``)."""
+    if n <= 0:
+        return (math.nan, math.nan)
+    p = k / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def _abs(path) -> str:
+    import hydra
+    from hydra.core.hydra_config import HydraConfig
+
+    return hydra.utils.to_absolute_path(str(path)) if HydraConfig.initialized() else str(Path(path).absolute())
+
+
+def default_out(ckpt: Path, split: str, center: str) -> Path:
+    run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
+    return run / "eval" / f"{ckpt.stem}-{split}-{center}"
+
+
+def training_config(ckpt: Path) -> dict | None:
+    """The training run's composed config (``<run>/.hydra/config.yaml``), when it is there,
+    with ``data.root`` made absolute against the run's working folder."""
+    from omegaconf import OmegaConf
+
+    run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
+    path = run / ".hydra" / "config.yaml"
+    if not path.is_file():
+        return None
+    try:
+        conf = OmegaConf.load(path)
+        try:
+            cfg = OmegaConf.to_container(conf, resolve=True)
+        except Exception:  # e.g. an environment variable that is not set here
+            cfg = OmegaConf.to_container(conf, resolve=False)
+        cwd = OmegaConf.load(run / ".hydra" / "hydra.yaml").hydra.runtime.cwd
+        root = cfg.get("data", {}).get("root")
+        if isinstance(root, str) and "${" not in root and not Path(root).is_absolute():
+            cfg["data"]["root"] = str(Path(cwd) / root)
+        return cfg
+    except Exception:  # an unreadable record only costs the comparison
+        return None
+
+
+def data_differences(train_cfg: dict | None, data: dict, seed: int) -> list[str]:
+    """Split settings where this evaluation's data differ from the training run's."""
+    if not train_cfg or not isinstance(train_cfg.get("data"), dict):
+        return []
+    tdata = train_cfg["data"]
+    out = []
+    for key in SPLIT_KEYS:
+        if key not in tdata:
+            continue
+        a, b = tdata[key], data.get(key)
+        if key == "root":
+            if isinstance(a, str) and "${" in a:
+                continue            # an interpolation: cannot compare without its context
+            a, b = str(Path(a).resolve()) if a else a, str(Path(b).resolve()) if b else b
+        if a != b:
+            out.append(f"data.{key}={b!r} (training: {a!r})")
+    if "seed" in train_cfg and int(train_cfg["seed"]) != int(seed) and data.get("split") != "sequential":
+        out.append(f"seed={seed} (training: {train_cfg['seed']})")
+    return out
+
+
+def build_datamodule(cfg, pre: dict, crop: str):
+    """The training datamodule with the checkpoint's preprocessing and ``cfg.data``'s split."""
+    from omegaconf import OmegaConf
+
+    from .data.datamodule import GraspDataModule
+
+    d = OmegaConf.to_container(cfg.data, resolve=True)
+    d["root"] = _abs(d["root"])
+    for key, value in (("input_size", int(pre["input_size"])), ("crop_size", int(pre["crop_size"]))):
+        if key in d and int(d[key]) != value:
+            log.info("data.%s=%s is replaced by the checkpoint's %s", key, d[key], value)
+        d[key] = value
+    # depth centres are computed here from the decoded depth (see evaluate()), so the
+    # datamodule does not need to know them
+    d["crop_center"] = "image" if crop == "depth" else crop
+    if cfg.get("batch_size"):
+        d["val_batch_size"] = int(cfg.batch_size)
+    return GraspDataModule(depth=str(pre["depth"]), seed=int(cfg.seed), **d), d
+
+
+def evaluate(cfg) -> dict[str, Any]:
+    """Evaluate ``cfg.ckpt`` on ``cfg.split`` of ``cfg.data``; returns what ``metrics.json`` holds."""
+    import torch
+    from torch.utils.data import DataLoader
+
+    from .data import transforms as T
+    from .data.datamodule import EvalViews
+    from .grasp import invert, transform_grasps, view_matrix
+    from .metrics import best_iou_and_angle, pair_scores, success_from_pairs
+    from .predict import load_model, preprocessing_of
+    from .utils import atomic_write_bytes, atomic_write_json, atomic_write_text
+
+    started = time.time()
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg.threads))
+    split = str(cfg.split)
+    if split not in PARTS:
+        raise EvaluateError(f"split must be one of {', '.join(PARTS)}, got {split!r}")
+    ckpt = Path(_abs(cfg.ckpt))
+    model = load_model(ckpt)
+    pre = preprocessing_of(model)
+    crop = str(cfg.crop_center or pre.get("crop_center", "gt"))
+    if crop not in EVAL_CENTERS:
+        raise EvaluateError(f"crop_center must be one of {', '.join(EVAL_CENTERS)} for a data set, got {crop!r}"
+                            + (" (a point is one image's)" if crop == "point" else ""))
+    dm, data = build_datamodule(cfg, pre, crop)
+    diffs = data_differences(training_config(ckpt), data, int(cfg.seed))
+    if diffs:
+        log.warning("evaluation data differ from the training run's: %s; its logged val/acc is not comparable",
+                    "; ".join(diffs))
+    dm.setup("validate")
+    parts = [p for p in PARTS[split] if p in dm.stores]
+    if not parts:
+        raise EvaluateError(f"there is no {split} split in {data['root']}: set data.{split}_fraction > 0"
+                            if split in ("val", "test") else f"no images in split {split}")
+    crop_size, input_size, depth_mode = int(pre["crop_size"]), int(pre["input_size"]), str(pre["depth"])
+    names, centers, view_preds, gts_view, positives, rgbs, losses = [], [], [], [], [], _Images(), []
+    with torch.no_grad():
+        for part in parts:
+            store = dm.stores[part]
+            if crop == "depth":
+                store.centers = [T.crop_center("depth", p, rgb.shape, depth=d)
+                                 for p, rgb, d in zip(store.positives, store.rgb, store.depth)]
+            items = [(i, 0.0, 1.0) for i in range(len(store))]
+            ds = EvalViews(store, crop_size, input_size, depth_mode, items, dm.max_gts)
+            for batch in DataLoader(ds, batch_size=dm.val_batch_size, shuffle=False):
+                out = model(batch["x"])
+                view_preds.append(model.decode(out))
+                gts_view.append(batch["gts"])
+                losses.append(model._nearest_gt_loss(out, batch["gts"]))
+            names += list(store.names)
+            centers += list(store.centers)
+            positives += list(store.positives)
+            rgbs.refs += [(store, i) for i in range(len(store))]   # decoded again only for the gallery
+    preds = torch.cat(view_preds).double().numpy()
+    gts = torch.cat(gts_view).double().numpy()
+    scores = pair_scores(preds, gts)
+    success = success_from_pairs(scores)
+    best_iou, best_angle = best_iou_and_angle(scores)
+    n, k = len(success), int(success.sum())
+    lo, hi = wilson_interval(k, n)
+    metrics = {
+        "checkpoint": str(ckpt),
+        "checkpoint_epoch": None, "checkpoint_step": None,
+        "split": split, "parts": parts, "n_images": n, "n_correct": k,
+        "accuracy": k / n,
+        "accuracy_ci95": [lo, hi], "ci_method": "Wilson score interval, 95 %",
+        "criterion": "IoU > 0.25 with some ground truth whose angle differs by < 30 degrees (modulo 180)",
+        "accuracy_by_iou": {f"{t:.2f}": float(success_from_pairs(scores, t, 30.0).mean()) for t in IOU_THRESHOLDS},
+        "accuracy_by_angle": {f"{a:g}": float(success_from_pairs(scores, 0.25, a).mean()) for a in ANGLE_THRESHOLDS},
+        "mean_best_iou": float(np.nanmean(best_iou)),
+        "loss": float(torch.cat(losses).mean()),
+        "loss_note": "mean over images of the loss to the nearest ground truth (training's val/loss)",
+        "mean_angle_error_deg": float(np.degrees(np.nanmean(best_angle))),
+        "angle_error": "per image, the smallest angle difference to any of its ground truths",
+        "crop_center": crop,
+        "crop_center_note": GT_STATEMENT,
+        "checkpoint_crop_center": pre.get("crop_center", "gt"),
+        "preprocessing": {**pre, "crop_center": crop},
+        "data": {**dm.describe(), "crop_center": crop, "images": {p: len(dm.stores[p]) for p in parts}},
+        "data_differences_from_training": diffs,
+    }
+    meta = _checkpoint_meta(ckpt)
+    metrics.update(checkpoint_epoch=meta.get("epoch"), checkpoint_step=meta.get("global_step"))
+
+    # per image, in original and in view pixels
+    orig = [transform_grasps(p, invert(view_matrix(c, crop_size, input_size))) for p, c in zip(preds, centers)]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["image", "x", "y", "theta_deg", "w", "h", "view_x", "view_y", "view_theta_deg", "view_w", "view_h",
+                "crop_cx", "crop_cy", "best_iou", "angle_error_deg", "success"])
+    for name, o, v, c, iou, ang, ok in zip(names, orig, preds, centers, best_iou, best_angle, success):
+        w.writerow([name, *_fmt_grasp(o), *_fmt_grasp(v), f"{c[0]:.3f}", f"{c[1]:.3f}", f"{iou:.5f}",
+                    f"{math.degrees(ang):.4f}", int(ok)])
+    out = Path(_abs(cfg.out)) if cfg.get("out") else default_out(ckpt, split, crop)
+    g = cfg.get("gallery", {}) or {}
+    png = gallery_png(rgbs, positives, orig, centers, success, best_iou, best_angle, names, crop_size,
+                      int(g.get("correct", 6)), int(g.get("failures", 6)), int(g.get("columns", 3)),
+                      int(g.get("tile", 200)))
+    metrics["wall_time_s"] = round(time.time() - started, 3)
+    metrics["files"] = {"metrics": str(out / "metrics.json"), "predictions": str(out / "predictions.csv"),
+                        "gallery": str(out / "gallery.png")}
+    atomic_write_text(out / "predictions.csv", buf.getvalue())
+    atomic_write_bytes(out / "gallery.png", png)
+    atomic_write_json(out / "metrics.json", metrics)
+    return metrics
+
+
+class _Images:
+    """The RGB of every evaluated image, fetched from its store on access (stores may decode lazily)."""
+
+    def __init__(self):
+        self.refs: list = []
+
+    def __getitem__(self, k: int) -> np.ndarray:
+        store, i = self.refs[k]
+        return store.rgb[i]
+
+    def __len__(self) -> int:
+        return len(self.refs)
+
+
+def _fmt_grasp(g) -> list[str]:
+    x, y, t, w, h = (float(v) for v in g)
+    return [f"{x:.3f}", f"{y:.3f}", f"{math.degrees(t):.3f}", f"{w:.3f}", f"{h:.3f}"]
+
+
+def _checkpoint_meta(ckpt: Path) -> dict:
+    import torch
+
+    c = torch.load(ckpt, map_location="cpu", weights_only=True, mmap=True)
+    return {"epoch": c.get("epoch"), "global_step": c.get("global_step")}
+
+
+# --------------------------------------------------------------------------
+# The failure gallery (the paper's Fig. 5)
+# --------------------------------------------------------------------------
+
+def _tile(rgb, center, positives, pred_corners, crop_size: int, size: int, label: str) -> np.ndarray:
+    import cv2
+
+    from .data.transforms import view_rgb
+    from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, transform_points, view_matrix
+
+    m = view_matrix(center, crop_size, size)
+    img = view_rgb(rgb, center, crop_size, size)
+    img = draw_rectangles(img, transform_points(positives, m), GT_COLOUR, 1)
+    img = draw_rectangles(img, transform_points(pred_corners[None], m), PRED_COLOUR, 2)
+    cv2.rectangle(img, (0, size - 16), (size - 1, size - 1), (255, 255, 255), -1)
+    cv2.putText(img, label, (3, size - 4), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def _panel(tiles: list[np.ndarray], columns: int, rows: int, size: int, gap: int = 4) -> np.ndarray:
+    panel = np.full((rows * (size + gap) - gap, columns * (size + gap) - gap, 3), 255, np.uint8)
+    for k, t in enumerate(tiles):
+        r, c = divmod(k, columns)
+        panel[r * (size + gap):r * (size + gap) + size, c * (size + gap):c * (size + gap) + size] = t
+    return panel
+
+
+def gallery(rgbs, positives, grasps, centers, success, best_iou, best_angle, names, crop_size: int,
+            n_correct: int = 6, n_failures: int = 6, columns: int = 3, size: int = 200) -> np.ndarray:
+    """Correct predictions (left) and failures (right), GT green and prediction red, as an RGB image.
+
+    Shows the first ``n_correct`` successes and the ``n_failures`` failures
+    with the lowest best IoU (the clearest misses), each as the crop the
+    network saw, resampled to ``size`` pixels.
+    """
+    import cv2
+
+    from .grasp import grasps_to_corners
+
+    ok = np.flatnonzero(success)[:max(0, n_correct)]
+    bad = np.flatnonzero(~success)
+    bad = bad[np.argsort(np.nan_to_num(best_iou[bad], nan=0.0), kind="stable")][:max(0, n_failures)]
+
+    def tiles(idx):
+        return [_tile(rgbs[i], centers[i], positives[i], grasps_to_corners(grasps[i]), crop_size, size,
+                      f"{names[i]} IoU {np.nan_to_num(best_iou[i]):.2f} "
+                      f"{math.degrees(np.nan_to_num(best_angle[i])):.0f}deg") for i in idx]
+
+    columns = max(1, columns)
+    rows = max(1, math.ceil(len(ok) / columns), math.ceil(len(bad) / columns))
+    left, right = _panel(tiles(ok), columns, rows, size), _panel(tiles(bad), columns, rows, size)
+    head, gap = 26, 24
+    canvas = np.full((head + left.shape[0], left.shape[1] * 2 + gap, 3), 255, np.uint8)
+    canvas[head:, :left.shape[1]] = left
+    canvas[head:, left.shape[1] + gap:] = right
+    n, k = len(success), int(np.sum(success))
+    cv2.putText(canvas, f"correct ({k} of {n})", (4, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 120, 0), 1,
+                cv2.LINE_AA)
+    cv2.putText(canvas, f"failures ({n - k} of {n})", (left.shape[1] + gap + 4, 18), cv2.FONT_HERSHEY_SIMPLEX,
+                0.55, (180, 0, 0), 1, cv2.LINE_AA)
+    for idx, x0 in ((ok, 0), (bad, left.shape[1] + gap)):
+        if len(idx) == 0:
+            cv2.putText(canvas, "none", (x0 + 8, head + 24), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (90, 90, 90), 1,
+                        cv2.LINE_AA)
+    x = left.shape[1] + gap // 2
+    canvas[:, x - 1:x + 1] = 160
+    return canvas
+
+
+def gallery_png(*args, **kwargs) -> bytes:
+    from .predict import encode_png
+
+    return encode_png(gallery(*args, **kwargs))
+
+
+# --------------------------------------------------------------------------
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    from .predict import user_errors as predict_errors
+    from .data.datamodule import DataConfigError
+    from .data.splits import SplitError
+
+    return (EvaluateError, DataConfigError, SplitError, *predict_errors())
+
+
+def _main(cfg) -> None:
+    try:
+        m = evaluate(cfg)
+    except user_errors() as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
+    lo, hi = m["accuracy_ci95"]
+    print(f"accuracy {m['accuracy']:.4f} (95% CI {lo:.3f}-{hi:.3f}) on {m['n_images']} {m['split']} images, "
+          f"crop centre {m['crop_center']}; mean best IoU {m['mean_best_iou']:.3f}, mean angle error "
+          f"{m['mean_angle_error_deg']:.1f} deg | {Path(m['files']['metrics']).parent}", flush=True)
+
+
+def main() -> None:
+    import hydra
+
+    hydra.main(version_base="1.3", config_path="../conf", config_name="evaluate")(_main)()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,148 @@
+"""src.evaluate: reproduces training's val/acc from the checkpoint alone; its outputs; checkpoints load anywhere."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from conftest import CONF_DIR, REPO, cli_env, compose_cfg, tiny_overrides
+
+# enough training for a non-zero val/acc on the 16 validation images (about 25 s on 2 cores)
+TRAIN = ["data.val_fraction=0.5", "data.batch_size=16", "data.batches_per_epoch=15", "data.val_batch_size=16",
+         "trainer.max_epochs=4", "optimizer.lr=1e-3", "augmentation=none"]
+
+
+def data_overrides(root) -> list[str]:
+    """The evaluation's data settings: those the run was trained with."""
+    return ["data=cornell", f"data.root={root}", "data.val_fraction=0.5", "data.val_batch_size=16"]
+
+
+@pytest.fixture(scope="module")
+def trained(synth_root, tmp_path_factory):
+    from src.train import train
+
+    run = tmp_path_factory.mktemp("evaluate_run")
+    record = train(compose_cfg(tiny_overrides(synth_root) + TRAIN, run_dir=run))
+    assert record["status"] == "completed"
+    return run, record
+
+
+def eval_cfg(overrides):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="evaluate", overrides=list(overrides))
+
+
+def test_wilson_interval():
+    from src.evaluate import wilson_interval
+
+    lo, hi = wilson_interval(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+    assert wilson_interval(0, 4) == (0.0, pytest.approx(0.4899, abs=1e-4))
+    assert wilson_interval(10, 10)[1] == pytest.approx(1.0) and all(math.isnan(v) for v in wilson_interval(0, 0))
+
+
+def test_cli_reproduces_best_val_acc_and_writes_outputs(trained, synth_root, tmp_path):
+    run, record = trained
+    best = next(r for r in record["history"] if r["epoch"] == record["best_epoch"])
+    out = tmp_path / "eval"
+    p = subprocess.run([sys.executable, "-m", "src.evaluate", f"ckpt={run / 'checkpoints' / 'best.ckpt'}",
+                        *data_overrides(synth_root), f"out={out}"], cwd=tmp_path, env=cli_env(),
+                       capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["n_images"] == 16 and m["split"] == "val" and m["crop_center"] == "gt"
+    assert m["accuracy"] == best["val/acc"]                     # exact: same model, views, metric
+    assert m["loss"] == pytest.approx(best["val/loss"], rel=1e-5)  # the preprocessing is the training's
+    if m["accuracy"] == 0:
+        pytest.skip("training reached val/acc 0 on this machine: the accuracy match is trivial here")
+    lo, hi = m["accuracy_ci95"]
+    assert lo <= m["accuracy"] <= hi
+    assert set(m["accuracy_by_iou"]) == {"0.20", "0.25", "0.30", "0.35"}
+    assert m["accuracy_by_iou"]["0.25"] == m["accuracy"] == m["accuracy_by_angle"]["30"]
+    assert m["accuracy_by_iou"]["0.20"] >= m["accuracy"] >= m["accuracy_by_iou"]["0.35"]
+    assert "optimistic" in m["crop_center_note"] and m["checkpoint"].endswith("best.ckpt")
+    assert 0 <= m["mean_best_iou"] <= 1 and 0 <= m["mean_angle_error_deg"] <= 90
+
+    rows = list(csv.DictReader((out / "predictions.csv").open()))
+    assert len(rows) == 16 and sum(int(r["success"]) for r in rows) == m["n_correct"]
+    # original-pixel columns are the view-pixel ones through the inverse view (geometry module)
+    from src.grasp import invert, transform_grasps, view_matrix
+    r = rows[0]
+    view = np.array([float(r["view_x"]), float(r["view_y"]), math.radians(float(r["view_theta_deg"])),
+                     float(r["view_w"]), float(r["view_h"])])
+    orig = transform_grasps(view, invert(view_matrix((float(r["crop_cx"]), float(r["crop_cy"])), 300, 64)))
+    np.testing.assert_allclose(orig[[0, 1, 3, 4]], [float(r[k]) for k in ("x", "y", "w", "h")], atol=1e-2)
+    assert float(r["w"]) == pytest.approx(float(r["view_w"]) * 300 / 64, rel=1e-3)
+    img = cv2.imread(str(out / "gallery.png"))
+    assert img is not None and img.shape[1] > 2 * img.shape[0] * 0.9
+    assert "Traceback" not in p.stderr
+
+
+def test_last_ckpt_reproduces_last_epoch_and_other_centres(trained, synth_root, tmp_path):
+    from src.evaluate import evaluate
+
+    run, record = trained
+    last = record["history"][-1]
+    m = evaluate(eval_cfg([f"ckpt={run / 'checkpoints' / 'last.ckpt'}", *data_overrides(synth_root),
+                           f"out={tmp_path / 'gt'}"]))
+    assert m["accuracy"] == last["val/acc"] and m["loss"] == pytest.approx(last["val/loss"], rel=1e-5)
+    d = evaluate(eval_cfg([f"ckpt={run / 'checkpoints' / 'last.ckpt'}", *data_overrides(synth_root),
+                           "crop_center=depth", "split=all", f"out={tmp_path / 'depth'}"]))
+    assert d["crop_center"] == "depth" and d["n_images"] == 32 and d["parts"] == ["train", "val"]
+    rows = list(csv.DictReader((tmp_path / "depth" / "predictions.csv").open()))
+    centres = np.array([[float(r["crop_cx"]), float(r["crop_cy"])] for r in rows])
+    assert not np.allclose(centres, [320, 240])                   # found per image, not the image centre
+    assert np.abs(centres - [320, 240]).max() < 130               # synthetic objects are within 60 px of it
+
+
+def test_bad_split_and_centre_are_clear_errors(trained, synth_root, tmp_path, capsys):
+    from src.evaluate import _main
+
+    run, _ = trained
+    ckpt = run / "checkpoints" / "last.ckpt"
+    for extra, words in ((["split=test"], "no test split"), (["crop_center=point"], "crop_center must be"),
+                         ([f"ckpt={tmp_path / 'missing.ckpt'}"], "does not exist")):
+        with pytest.raises(SystemExit) as exc:
+            _main(eval_cfg([f"ckpt={ckpt}", *data_overrides(synth_root), f"out={tmp_path / 'x'}", *extra]))
+        assert exc.value.code == 2 and words in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_checkpoint_loads_anywhere_without_downloads(trained, tmp_path):
+    """A fresh process, another cwd, weights_only=True; a pretrained=True record never downloads."""
+    run, _ = trained
+    ckpt = torch.load(run / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
+    ckpt["hyper_parameters"]["pretrained"] = True       # as a run with ImageNet weights would record
+    path = tmp_path / "pretrained.ckpt"
+    torch.save(ckpt, path)
+    code = textwrap.dedent(f"""
+        import torch, torch.hub, torchvision.models._api as api
+        def no_download(*a, **k):
+            raise RuntimeError("download attempted")
+        torch.hub.load_state_dict_from_url = api.load_state_dict_from_url = no_download
+        torch.hub.download_url_to_file = no_download
+        from src.models.module import GraspModule
+        from src.predict import load_model
+        m = GraspModule.load_from_checkpoint({str(run / 'checkpoints' / 'best.ckpt')!r}, weights_only=True)
+        p = load_model({str(path)!r})
+        x = torch.zeros(1, 3, 64, 64)
+        with torch.no_grad():
+            assert torch.equal(m.eval()(x), p(x))
+        print("ok", p.hparams.preprocessing["input_size"])
+    """)
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=cli_env(), capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["ok", "64"]

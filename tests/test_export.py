@@ -1,0 +1,130 @@
+"""src.export: the exported model (preprocessing included) matches the Lightning model + Python
+preprocessing, and loads with neither this repository nor pickle."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import REPO, cli_env
+from test_predict import make_checkpoint
+
+# grid_sample vs cv2.warpAffine (fixed-point) differ by at most one RGB level at some pixels
+XY_PX, ANGLE_DEG, WH_PX, RAW_ATOL = 1.0, 1.0, 1.0, 2e-2
+
+
+def frames(ids=(101, 112)):
+    from src.data.synthetic import render
+
+    for i in ids:
+        sc = render(i, 0)
+        yield sc.rgb, sc.depth.astype(np.float32)
+
+
+def random_model(backbone: str, size: int, depth: str = "blue", seed: int = 0):
+    from src.models.module import GraspModule
+
+    torch.manual_seed(seed)
+    return GraspModule(backbone=backbone, pretrained=False, input_size=size, in_channels=4 if depth == "rgbd4" else 3,
+                       preprocessing={"input_size": size, "crop_size": 300, "crop_center": "gt",
+                                      "depth": depth}).eval()
+
+
+def close(got, ref):
+    from src.grasp import angle_difference
+
+    assert np.hypot(*(got[:2] - ref[:2])) < XY_PX, (got, ref)
+    assert np.degrees(angle_difference(got[2], ref[2])) < ANGLE_DEG, (got, ref)
+    assert np.abs(got[3:] - ref[3:]).max() < WH_PX, (got, ref)
+
+
+@pytest.mark.parametrize("backbone,size,depth", [("alexnet", 64, "blue"), ("efficientnet_lite0", 96, "rgbd4"),
+                                                  ("alexnet", 64, "only")])
+def test_scripted_export_matches_python_pipeline(backbone, size, depth):
+    from src.export import build_export, python_reference
+
+    model = random_model(backbone, size, depth)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        exported = torch.jit.script(build_export(model))
+    rng = np.random.default_rng(0)
+    for rgb, dep in frames():
+        for center in ((320.0, 240.0), tuple(rng.uniform([60, 40], [580, 440]))):  # incl. crops over the border
+            c = torch.tensor(center, dtype=torch.float32)
+            with torch.no_grad():
+                raw = exported.head_outputs(torch.from_numpy(rgb), torch.from_numpy(dep), c).numpy()
+                got = exported(torch.from_numpy(rgb), torch.from_numpy(dep), c).numpy().astype(np.float64)
+            ref_raw, ref = python_reference(model, rgb, dep, center)
+            np.testing.assert_allclose(raw, ref_raw, atol=RAW_ATOL)
+            close(got, ref)
+
+
+def test_cli_export_loads_without_repo_or_pickle(tmp_path):
+    ckpt = make_checkpoint(tmp_path / "m.ckpt", view_grasp=None)
+    out = tmp_path / "model.pt"
+    p = subprocess.run([sys.executable, "-m", "src.export", f"ckpt={ckpt}", f"out={out}"], cwd=tmp_path,
+                       env=cli_env(), capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr
+    assert "exported torchscript" in p.stdout and out.is_file()
+    rgb, dep = next(frames((103,)))
+    np.save(tmp_path / "rgb.npy", rgb), np.save(tmp_path / "depth.npy", dep)
+    code = textwrap.dedent(f"""
+        import json, sys
+        sys.modules["src"] = None         # this repository cannot be imported (it is installed editable here)
+        import numpy as np, torch
+        extra = {{"rectgrasp.json": ""}}
+        m = torch.jit.load({str(out)!r}, _extra_files=extra)
+        rgb, depth = np.load("rgb.npy"), np.load("depth.npy")
+        g = m(torch.from_numpy(rgb), torch.from_numpy(depth), torch.tensor([300.0, 200.0]))
+        print(json.dumps({{"grasp": g.tolist(), "src": any(k.startswith("src.") for k in sys.modules),
+                          "meta": json.loads(extra["rectgrasp.json"])["preprocessing"]}}))
+    """)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout.strip().splitlines()[-1])
+    assert res["src"] is False and res["meta"]["input_size"] == 64
+    from src.export import python_reference
+    from src.predict import load_model
+    _, ref = python_reference(load_model(ckpt), rgb, dep, (300.0, 200.0))
+    close(np.array(res["grasp"]), ref)
+
+
+def test_bad_format_and_checkpoint(tmp_path, capsys):
+    from hydra import compose, initialize_config_dir
+
+    from src.export import _main
+
+    (tmp_path / "bad.ckpt").write_bytes(b"nope")
+    for ov, words in ((["format=tflite"], "format must be"), ([], "not a readable PyTorch checkpoint")):
+        with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+            cfg = compose(config_name="export", overrides=[f"ckpt={tmp_path / 'bad.ckpt'}",
+                                                           f"out={tmp_path / 'o.pt'}", *ov])
+        with pytest.raises(SystemExit):
+            _main(cfg)
+        assert words in capsys.readouterr().err
+    assert not (tmp_path / "o.pt").exists()
+
+
+def test_onnx_export_matches_at_any_image_size(tmp_path):
+    pytest.importorskip("onnx")
+    ort = pytest.importorskip("onnxruntime")
+    from src.export import export_onnx, python_reference
+
+    model = random_model("alexnet", 224)                 # AlexNet's native 6x6 pooling needs 224 in ONNX
+    out = export_onnx(model, tmp_path / "m.onnx")
+    sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
+    rgb, dep = next(frames((104,)))
+    for h, w, center in ((480, 640, (320.0, 240.0)), (300, 400, (150.0, 120.0))):
+        r, d = np.ascontiguousarray(rgb[:h, :w]), np.ascontiguousarray(dep[:h, :w])
+        got = sess.run(None, {"rgb": r, "depth": d, "center": np.array(center, np.float32)})[0]
+        close(got.astype(np.float64), python_reference(model, r, d, center)[1])

@@ -1,0 +1,229 @@
+"""src.predict and src.data.centers: original-pixel outputs, pairing, label-free centres, bad inputs."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import cv2
+import lightning
+import numpy as np
+import pytest
+import torch
+
+from conftest import CONF_DIR, cli_env
+
+SIZE, CROP = 64, 300
+# the hand-placed grasp, in view pixels: (x, y, theta, w, h)
+VIEW_GRASP = (16.0, 48.0, math.radians(30.0), 0.3 * SIZE, 0.1 * SIZE)
+
+
+def make_checkpoint(path: Path, view_grasp=VIEW_GRASP, backbone="alexnet", size=SIZE, depth="blue") -> Path:
+    """A rectgrasp checkpoint whose head always outputs ``view_grasp`` (last layer: zero weights,
+    bias = atanh of the Eq. 6 code), saved as Lightning saves one."""
+    from src.grasp import encode_grasps
+    from src.models.module import GraspModule
+
+    model = GraspModule(backbone=backbone, pretrained=False, input_size=size, in_channels=4 if depth == "rgbd4" else 3,
+                        preprocessing={"input_size": size, "crop_size": CROP, "crop_center": "gt", "depth": depth})
+    if view_grasp is not None:
+        code = encode_grasps(np.asarray(view_grasp, dtype=np.float64), size)
+        last = model.head.net[-2]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.copy_(torch.from_numpy(np.arctanh(code)).float())
+    torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams),
+                "pytorch-lightning_version": lightning.__version__, "epoch": 0, "global_step": 0}, path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    """A synthetic scene as a user would have it: RGB PNG, depth as float tiff / 16-bit PNG / .npy."""
+    from src.data.synthetic import render
+
+    d = tmp_path_factory.mktemp("predict_in")
+    sc = render(105, 0)
+    cv2.imwrite(str(d / "scene.png"), cv2.cvtColor(sc.rgb, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(d / "scene.tiff"), sc.depth.astype(np.float32))
+    cv2.imwrite(str(d / "scene_mm.png"), np.round(sc.depth * 1000).astype(np.uint16))
+    np.save(d / "scene.npy", sc.depth.astype(np.float32))
+    ckpt = make_checkpoint(d / "hand.ckpt")
+    return {"dir": d, "rgb": d / "scene.png", "tiff": d / "scene.tiff", "png16": d / "scene_mm.png",
+            "npy": d / "scene.npy", "ckpt": ckpt, "scene": sc}
+
+
+def cfg_of(**kw):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        return compose(config_name="predict", overrides=[f"{'depth_file' if k == 'depth' else k}={v}"
+                                                         for k, v in kw.items()])
+
+
+def predict(capsys, **kw):
+    """Run ``python -m src.predict`` in-process; returns (exit code, stdout, stderr)."""
+    from src.predict import _main
+
+    try:
+        _main(cfg_of(**kw))
+        code = 0
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def test_json_corners_map_back_to_the_original_image(files, tmp_path, capsys):
+    from src.grasp import grasps_to_corners, invert, transform_points, view_matrix
+
+    cx, cy = 200.0, 150.0
+    code, out, err = predict(capsys, ckpt=files["ckpt"], rgb=files["rgb"], depth=files["tiff"], out=tmp_path,
+                             crop_center="point", point=f"[{cx},{cy}]")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "scene_grasp.json").read_text())
+    # by hand: the view is the 300 px square around (cx, cy) scaled by 64/300, no rotation
+    k = CROP / SIZE
+    x, y, theta, w, h = VIEW_GRASP
+    expect = (cx - CROP / 2 + x * k, cy - CROP / 2 + y * k, theta, w * k, h * k)
+    g = rec["grasp"]
+    np.testing.assert_allclose([g["x"], g["y"], g["theta_rad"], g["w"], g["h"]], expect, atol=1e-3)
+    assert g["theta_deg"] == pytest.approx(30.0, abs=1e-3)
+    # the corners, independently through the geometry module: view corners through the inverse view
+    m = view_matrix((cx, cy), CROP, SIZE)
+    corners = transform_points(grasps_to_corners(np.array(VIEW_GRASP)), invert(m))
+    np.testing.assert_allclose(rec["corners"], corners, atol=1e-3)
+    np.testing.assert_allclose(rec["corners"], grasps_to_corners(np.array(expect)), atol=1e-3)
+    np.testing.assert_allclose(rec["view"]["matrix_image_to_view"], m, atol=1e-9)
+    assert rec["crop_center"]["method"] == "point" and rec["crop_center"]["x"] == cx
+    assert set(rec["latency_ms"]) >= {"preprocess", "forward", "decode", "total"}
+    assert rec["image_size"] == {"width": 640, "height": 480}
+    png = cv2.imread(str(tmp_path / "scene_grasp.png"))
+    assert png.shape == (480, 640, 3)
+    assert "scene_grasp.json" in out
+
+
+def test_depth_formats_agree_and_depth_centre(files, tmp_path, capsys):
+    recs = {}
+    for name in ("tiff", "png16", "npy"):
+        code, _, err = predict(capsys, ckpt=files["ckpt"], rgb=files["rgb"], depth=files[name],
+                               out=tmp_path / name, crop_center="depth")
+        assert code == 0, err
+        recs[name] = json.loads((tmp_path / name / "scene_grasp.json").read_text())
+    c = [np.array([r["crop_center"]["x"], r["crop_center"]["y"]]) for r in recs.values()]
+    assert recs["tiff"]["crop_center"]["method"] == "depth"
+    assert np.abs(c[0] - c[1]).max() < 1.0 and np.abs(c[0] - c[2]).max() < 1e-6   # mm rounding only
+    mask = files["scene"].mask
+    ys, xs = np.nonzero(mask)
+    assert np.hypot(c[0][0] - xs.mean(), c[0][1] - ys.mean()) < 3.0
+
+
+def test_pairing_rules(tmp_path):
+    from src.predict import PredictError, pair_inputs
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    for stem in ("pcd0100", "pcd0101"):
+        (a / f"{stem}r.png").write_bytes(b"x")
+        (a / f"{stem}d.tiff").write_bytes(b"x")
+    assert [(r.name, d.name) for r, d in pair_inputs(str(a), None)] == [
+        ("pcd0100r.png", "pcd0100d.tiff"), ("pcd0101r.png", "pcd0101d.tiff")]
+    assert len(pair_inputs(str(a / "*r.png"), None)) == 2
+    assert pair_inputs(str(a / "pcd0100r.png"), None)[0][1].name == "pcd0100d.tiff"
+    (b / "x.png").write_bytes(b"x"), (b / "y.png").write_bytes(b"x")
+    (tmp_path / "depth").mkdir()
+    (tmp_path / "depth" / "x.npy").write_bytes(b"x")
+    with pytest.raises(PredictError, match="y.png"):
+        pair_inputs(str(b), str(tmp_path / "depth"))
+    (tmp_path / "depth" / "y.tiff").write_bytes(b"x")
+    assert [(r.name, d.name) for r, d in pair_inputs(str(b), str(tmp_path / "depth"))] == [
+        ("x.png", "x.npy"), ("y.png", "y.tiff")]
+    with pytest.raises(PredictError, match="no depth given"):
+        pair_inputs(str(b / "x.png"), None)
+
+
+def test_bad_inputs_are_clear_errors_and_write_nothing(files, tmp_path, capsys):
+    d = tmp_path
+    sc = files["scene"]
+    cv2.imwrite(str(d / "small.tiff"), sc.depth[:240, :320].astype(np.float32))
+    np.save(d / "nan.npy", np.full((480, 640), np.nan, np.float32))
+    (d / "broken.png").write_bytes(b"\x89PNG\r\n\x1a\n not really")
+    (d / "broken.tiff").write_bytes(b"II*\x00garbage")
+    (d / "corrupt.ckpt").write_bytes(b"PK\x03\x04 this is no checkpoint" * 10)
+    torch.save({"state_dict": {"fc.weight": torch.zeros(2)}, "hyper_parameters": {"lr": 1.0}}, d / "other.ckpt")
+    torch.save({"weight": torch.zeros(3)}, d / "plain.pt")
+    ok = {"ckpt": files["ckpt"], "rgb": files["rgb"], "depth": files["tiff"]}
+    cases = [
+        (dict(depth=d / "small.tiff"), ["small.tiff", "640x480", "320x240"]),
+        (dict(rgb=d / "broken.png"), ["broken.png", "cannot be decoded"]),
+        (dict(rgb=d / "missing.png"), ["missing.png", "does not exist"]),
+        (dict(depth=d / "broken.tiff"), ["broken.tiff", "cannot be decoded"]),
+        (dict(depth=d / "nan.npy"), ["nan.npy", "no valid pixel"]),
+        (dict(ckpt=d / "corrupt.ckpt"), ["corrupt.ckpt", "not a readable PyTorch checkpoint"]),
+        (dict(ckpt=d / "other.ckpt"), ["other.ckpt", "not a rectgrasp"]),
+        (dict(ckpt=d / "plain.pt"), ["plain.pt", "not a Lightning checkpoint"]),
+        (dict(ckpt=d / "nope.ckpt"), ["nope.ckpt", "does not exist"]),
+        (dict(crop_center="point"), ["point=[x,y]"]),
+        (dict(crop_center="point", point="[900,10]"), ["outside"]),
+        (dict(crop_center="gt"), ["gt needs ground-truth labels"]),
+    ]
+    for i, (change, words) in enumerate(cases):
+        out = d / f"out{i}"
+        code, _, err = predict(capsys, **{**ok, **change, "out": out})
+        assert code == 2, (change, err)
+        for w in words:
+            assert w in err, (change, err)
+        assert not out.exists(), change
+    # the real command line: one line of error, no traceback
+    p = subprocess.run([sys.executable, "-m", "src.predict", f"ckpt={d / 'corrupt.ckpt'}", f"rgb={files['rgb']}",
+                        f"depth={files['tiff']}", f"out={d / 'cli'}"], cwd=d, env=cli_env(), capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 2 and "corrupt.ckpt" in p.stderr and "Traceback" not in p.stderr
+    assert not (d / "cli").exists()
+
+
+def test_depth_centre_finds_synthetic_objects():
+    """Within 3 px of the object's footprint centroid on at least 90 % of 20 scenes (measured on 120
+    scenes: median 0.5 px, max 1.3 px)."""
+    from src.data.centers import depth_center
+    from src.data.synthetic import render
+
+    errors = []
+    for image_id in range(100, 120):
+        sc = render(image_id, 0)
+        ys, xs = np.nonzero(sc.mask)
+        c = depth_center(sc.depth)
+        assert c.method == "depth"
+        errors.append(math.hypot(c.x - xs.mean(), c.y - ys.mean()))
+    errors = np.array(errors)
+    assert (errors <= 3.0).mean() >= 0.9, errors
+    assert np.median(errors) < 1.5, errors
+
+
+def test_centre_kinds_and_fallback():
+    from src.data import transforms as T
+    from src.data.centers import CenterError, depth_center
+
+    flat = np.full((480, 640), 0.7, np.float32) + np.random.default_rng(0).normal(0, 1e-3, (480, 640)).astype(
+        np.float32)
+    with pytest.warns(UserWarning, match="image centre"):
+        c = depth_center(flat)
+    assert c.xy == (320.0, 240.0) and c.method == "image (fallback)"
+    box = flat.copy()
+    box[100:160, 400:500] -= 0.05                      # a 5 cm box standing on the table
+    assert T.crop_center("depth", np.zeros((0, 4, 2)), box.shape, depth=box) == pytest.approx((449.5, 129.5),
+                                                                                           abs=0.6)
+    assert T.crop_center("point", np.zeros((0, 4, 2)), (480, 640), point=(10, 20)) == (10.0, 20.0)
+    corners = np.array([[[0, 0], [10, 0], [10, 10], [0, 10]]], float)
+    assert T.crop_center("gt", corners, (480, 640)) == (5.0, 5.0)
+    assert T.crop_center("image", corners, (480, 640)) == (320.0, 240.0)
+    with pytest.raises(CenterError, match="needs the depth"):
+        T.crop_center("depth", corners, (480, 640))
+    with pytest.raises(CenterError, match="outside"):
+        T.crop_center("point", corners, (480, 640), point=(700, 1))
+    with pytest.raises(ValueError, match="unknown crop centre"):
+        T.crop_center("nowhere", corners, (480, 640))
