@@ -19,9 +19,12 @@ class MetricsHistory(L.Callback):
     def __init__(self):
         self.history: list[dict] = []
 
-    # An epoch's scalars are all logged only once its training epoch has ended
-    # (validation runs inside it), so a row is written when the next epoch
-    # starts, and at the end of fitting for the last one.
+    # An epoch's scalars are all logged once its training epoch ends (validation
+    # runs inside it): in this callback's on_train_epoch_end, which Lightning calls
+    # before the checkpoint callbacks' (they run last), so a checkpoint saved at
+    # the end of the training epoch holds the epoch's row. The next epoch's start
+    # and the end of fitting record any row still missing (a checkpoint saved
+    # earlier, at validation end, lacks its own epoch's row).
     def _record(self, trainer, epoch: int) -> None:
         if epoch < 0 or any(r["epoch"] == epoch for r in self.history):
             return
@@ -31,6 +34,9 @@ class MetricsHistory(L.Callback):
             if v is not None:
                 row[k] = float(v)
         self.history.append(row)
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        self._record(trainer, trainer.current_epoch)
 
     def on_train_epoch_start(self, trainer, pl_module):
         self._record(trainer, trainer.current_epoch - 1)
@@ -42,7 +48,12 @@ class MetricsHistory(L.Callback):
         return {"history": self.history}
 
     def load_state_dict(self, state_dict):
-        self.history = list(state_dict.get("history", []))
+        # Lightning restores callback state for every stage, so `trainer.test(ckpt_path=best)`
+        # after fitting loads best.ckpt's older history: keep the rows already recorded and
+        # add only the checkpoint's others (a resumed fit starts empty and gets them all)
+        known = {r["epoch"] for r in self.history}
+        rows = [dict(r) for r in state_dict.get("history", []) if r["epoch"] not in known]
+        self.history = sorted(self.history + rows, key=lambda r: r["epoch"])
 
 
 def grasp_grid(rgb: np.ndarray, gts: torch.Tensor, preds: torch.Tensor, columns: int = 4) -> np.ndarray:

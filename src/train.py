@@ -219,8 +219,14 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     torch.set_num_threads(threads_per_job(cfg))
-    model = build_module(cfg)           # fails fast on a bad backbone or missing weights
-    dm = build_datamodule(cfg)
+    try:
+        model = build_module(cfg)       # fails fast on a bad backbone or missing weights
+        dm = build_datamodule(cfg)
+    except ValueError as exc:
+        # the constructors' checks are all about config values: report them like the other user errors
+        if isinstance(exc, user_errors()):
+            raise
+        raise ConfigError(str(exc)) from exc
     dm.build_source()                   # a wrong data.root fails here, before any training
     _attach_cache(cfg, model, dm)
     ckpt_dir = run_dir / "checkpoints"
@@ -228,7 +234,11 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     cb = cfg.callbacks
     callbacks = [
         ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor=cb.checkpoint.monitor,
-                        mode=cb.checkpoint.mode, save_last=True, auto_insert_metric_name=False,
+                        mode=cb.checkpoint.mode, save_on_train_epoch_end=True, auto_insert_metric_name=False,
+                        enable_version_counter=False),
+        # last.ckpt every epoch: Lightning 2.6 refreshes save_last only when a top-k checkpoint is saved
+        ModelCheckpoint(dirpath=ckpt_dir, filename="last", monitor=None, save_top_k=1,
+                        save_on_train_epoch_end=True, auto_insert_metric_name=False,
                         enable_version_counter=False),
         history,
         GraspImageLogger(cb.image_grid.every_n_epochs, cb.image_grid.n),

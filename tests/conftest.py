@@ -55,7 +55,6 @@ def cli_env() -> dict[str, str]:
     env = dict(os.environ)
     env.pop("HYDRA_FULL_ERROR", None)        # it would force a traceback on every error
     env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
-    env.setdefault("RECTGRASP_THREADS", "1")
     return env
 
 
@@ -133,3 +132,24 @@ def event_tags(run_dir: Path) -> tuple[dict[str, list], list[str]]:
 
 def rmtree(path: Path) -> None:
     shutil.rmtree(path, ignore_errors=True)
+
+
+def full_run_overrides(root: os.PathLike | str, cache_dir: os.PathLike | str) -> list[str]:
+    """The session's reference run: the default pipeline (rotate_zoom, feature cache, TensorBoard,
+    image grid, a test part), tiny."""
+    return tiny_overrides(root) + [
+        "augmentation=rotate_zoom", "cache=auto", f"cache_dir={cache_dir}",
+        "logger=tensorboard", "callbacks.image_grid.every_n_epochs=1", "callbacks.image_grid.n=4",
+        "data.test_fraction=0.125", "trainer.max_epochs=2",
+    ]
+
+
+@pytest.fixture(scope="session")
+def full_run(synth_root, tmp_path_factory):
+    """``train(cfg)`` once, 2 epochs of 2 batches: ``(run_dir, record, cfg)``. Read-only for tests."""
+    from src.train import train
+
+    base = tmp_path_factory.mktemp("full_run")
+    cfg = compose_cfg(full_run_overrides(synth_root, base / "cache"), base / "run")
+    record = train(cfg)
+    return base / "run", record, cfg

@@ -1,0 +1,284 @@
+"""The model: backbone registry and feature sizes, RGB-D widening, the head, hyperparameters, checkpoints."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+import torch
+from torch import nn
+
+from conftest import REPO, cli_env
+from src.models.backbones import BackboneError, build_backbone, list_backbones, pooled
+from src.models.head import ACTIVATIONS, GraspHead
+from src.models.module import GraspModule
+
+
+def _convs_and_linears(module):
+    return [m for m in module.modules() if isinstance(m, (nn.Conv2d, nn.Linear))]
+
+
+# --------------------------------------------------------------------------
+# head
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("features", [256, 9216])
+def test_head_layers_are_f_512_512_6(features):
+    head = GraspHead(features)
+    lin = [m for m in head.modules() if isinstance(m, nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in lin] == [(features, 512), (512, 512), (512, 6)]
+    drops = [m for m in head.modules() if isinstance(m, nn.Dropout)]
+    assert [d.p for d in drops] == [0.5, 0.5]
+    tanhs = [m for m in head.net if isinstance(m, nn.Tanh)]
+    assert len(tanhs) == 3, "Tanh after both hidden layers and at the output (the paper)"
+    assert head(torch.randn(3, features)).shape == (3, 6)
+
+
+@pytest.mark.parametrize("act, lo, hi", [("tanh", -1, 1), ("sigmoid", 0, 1)])
+def test_bounded_output_activations(act, lo, hi):
+    head = GraspHead(8, out_activation=act).eval()
+    with torch.no_grad():
+        head.net[-2].bias.fill_(50.0)          # drive the output layer far into saturation
+        y_hi = head(torch.randn(4, 8))
+        head.net[-2].bias.fill_(-50.0)
+        y_lo = head(torch.randn(4, 8))
+    assert torch.all(y_hi <= hi) and torch.all(y_lo >= lo)
+    assert torch.allclose(y_hi, torch.full_like(y_hi, hi), atol=1e-4)
+    assert torch.allclose(y_lo, torch.full_like(y_lo, lo), atol=1e-4)
+
+
+def test_identity_output_is_unbounded():
+    head = GraspHead(8, out_activation="identity").eval()
+    with torch.no_grad():
+        head.net[-2].weight.zero_()
+        head.net[-2].bias.copy_(torch.tensor([3.0, -2.0, 0.5, 7.0, 100.0, -9.0]))
+        y = head(torch.randn(2, 8))
+    assert torch.equal(y, torch.tensor([[3.0, -2.0, 0.5, 7.0, 100.0, -9.0]] * 2))
+
+
+def test_head_eval_is_deterministic_and_train_drops_out():
+    torch.manual_seed(0)
+    head = GraspHead(16)
+    x = torch.randn(64, 16)
+    head.eval()
+    assert torch.equal(head(x), head(x))
+    head.train()
+    assert not torch.equal(head(x), head(x))
+
+
+def test_unknown_activation_lists_choices():
+    with pytest.raises(ValueError) as info:
+        GraspHead(8, out_activation="softplus")
+    for name in ACTIVATIONS:
+        assert name in str(info.value)
+
+
+# --------------------------------------------------------------------------
+# backbones: feature sizes
+# --------------------------------------------------------------------------
+
+# channels of the last feature map and the native pooled grid side (None: global)
+BACKBONES = {"alexnet": (256, 6), "vgg19_bn": (512, 7), "resnet18": (512, None), "resnet50": (2048, None),
+             "mobilenet_v3_large": (960, None), "efficientnet_b0": (1280, None), "convnext_tiny": (768, None)}
+
+
+def _expected_dim(name, pool, k):
+    c, native = BACKBONES[name]
+    side = {"native": native or 1, "spatial": k, "global": 1}[pool]
+    return c * side * side
+
+
+def test_expected_dims_by_hand():
+    # the numbers the paper / torchvision give, written out
+    assert _expected_dim("alexnet", "native", 4) == 9216 == 256 * 6 * 6
+    assert _expected_dim("vgg19_bn", "native", 4) == 25088 == 512 * 7 * 7
+    assert _expected_dim("resnet50", "native", 4) == 2048
+    assert _expected_dim("resnet18", "spatial", 2) == 512 * 4
+
+
+@pytest.mark.parametrize("name", ["alexnet", "resnet18"])
+@pytest.mark.parametrize("pool, k", [("native", 4), ("spatial", 2), ("spatial", 3), ("global", 4)])
+def test_feature_dim_matches_a_forward_pass_at_224(name, pool, k):
+    torch.manual_seed(0)
+    module, dim = build_backbone(name, pretrained=False, pool=pool, pool_size=k)
+    assert dim == _expected_dim(name, pool, k)
+    with torch.no_grad():
+        f = module.eval()(torch.randn(2, 3, 224, 224))
+    assert f.shape == (2, dim)
+
+
+@pytest.mark.parametrize("name", ["vgg19_bn", "resnet50", "mobilenet_v3_large", "efficientnet_b0", "convnext_tiny"])
+def test_feature_dim_of_the_other_backbones(name):
+    module, dim = build_backbone(name, pretrained=False)
+    assert dim == _expected_dim(name, "native", 4)
+    with torch.no_grad():            # adaptive pooling: the size does not depend on the input size
+        f = module.eval()(torch.randn(1, 3, 64, 64))
+    assert f.shape == (1, dim)
+
+
+def test_pooled_spatial_and_global_semantics():
+    trunk = nn.Identity()
+    x = torch.arange(2 * 3 * 4 * 4, dtype=torch.float32).reshape(2, 3, 4, 4)
+    sp, d_sp = pooled(trunk, 3, native=None, pool="spatial", pool_size=2)
+    gl, d_gl = pooled(trunk, 3, native=None, pool="global", pool_size=2)
+    assert (d_sp, d_gl) == (12, 3)
+    # spatial 2x2: the mean of each 2x2 quadrant, channel-major
+    quad = x.reshape(2, 3, 2, 2, 2, 2).mean((3, 5)).reshape(2, 12)
+    assert torch.allclose(sp(x), quad)
+    assert torch.allclose(gl(x), x.mean((2, 3)))
+
+
+def test_unknown_backbone_lists_registered_names():
+    with pytest.raises(BackboneError) as info:
+        build_backbone("resnet1000")
+    msg = str(info.value)
+    assert "resnet1000" in msg
+    names = list_backbones()
+    assert set(BACKBONES) | {"efficientnet_lite0"} <= set(names)
+    for n in names:
+        assert n in msg
+    assert isinstance(info.value, ValueError)
+
+
+@pytest.mark.parametrize("kwargs, word", [(dict(pool="max"), "backbone.pool"),
+                                          (dict(pool="spatial", pool_size=0), "pool_size")])
+def test_bad_pool_settings(kwargs, word):
+    with pytest.raises(BackboneError, match=word):
+        build_backbone("alexnet", **kwargs)
+
+
+# --------------------------------------------------------------------------
+# RGB-D: the widened first convolution
+# --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("name", ["alexnet", "resnet18"])
+def test_rgbd4_widens_the_first_conv_with_the_mean_filter(name):
+    torch.manual_seed(0)
+    rgb, dim3 = build_backbone(name, in_channels=3)
+    torch.manual_seed(0)                              # the same random weights
+    rgbd, dim4 = build_backbone(name, in_channels=4)
+    assert dim3 == dim4
+    c3 = next(m for m in rgb.modules() if isinstance(m, nn.Conv2d))
+    c4 = next(m for m in rgbd.modules() if isinstance(m, nn.Conv2d))
+    assert c3.in_channels == 3 and c4.in_channels == 4
+    assert (c4.out_channels, c4.kernel_size, c4.stride, c4.padding) == \
+        (c3.out_channels, c3.kernel_size, c3.stride, c3.padding)
+    assert torch.equal(c4.weight[:, :3], c3.weight)
+    assert torch.allclose(c4.weight[:, 3], c3.weight.mean(1), atol=1e-7)
+    if c3.bias is not None:
+        assert torch.equal(c4.bias, c3.bias)
+    # the rest of the network is untouched
+    rest3, rest4 = _convs_and_linears(rgb)[1:], _convs_and_linears(rgbd)[1:]
+    assert all(torch.equal(a.weight, b.weight) for a, b in zip(rest3, rest4))
+    # a zero depth channel leaves the features exactly as the RGB network computes them
+    x = torch.randn(1, 3, 64, 64)
+    x4 = torch.cat([x, torch.zeros(1, 1, 64, 64)], 1)
+    with torch.no_grad():
+        assert torch.allclose(rgb.eval()(x), rgbd.eval()(x4), atol=1e-5)
+        assert rgbd(torch.randn(2, 4, 64, 64)).shape == (2, dim4)
+
+
+def test_module_with_rgbd4_input():
+    m = GraspModule(backbone="alexnet", in_channels=4, input_size=64).eval()
+    assert m.hparams.in_channels == 4
+    assert m(torch.randn(2, 4, 64, 64)).shape == (2, 6)
+
+
+# --------------------------------------------------------------------------
+# the LightningModule
+# --------------------------------------------------------------------------
+
+def test_frozen_backbone_modes_and_grads():
+    m = GraspModule(backbone="resnet18", input_size=64)
+    # a fresh module is already in its training modes: frozen backbone in eval, head in train
+    assert not m.backbone.training and m.head.training
+    assert not any(p.requires_grad for p in m.backbone.parameters())
+    assert all(p.requires_grad for p in m.head.parameters())
+    m.eval()
+    assert not m.head.training
+    m.train()
+    assert not any(mod.training for mod in m.backbone.modules()) and m.head.training
+    mb = GraspModule(backbone="resnet18", input_size=64, bn="train")
+    bns = [mod for mod in mb.backbone.modules() if isinstance(mod, nn.BatchNorm2d)]
+    assert bns and all(b.training for b in bns)
+    assert not any(mod.training for mod in mb.backbone.modules() if not isinstance(mod, nn.BatchNorm2d))
+    # the optimiser sees the head only
+    opt = m.configure_optimizers()
+    params = {id(p) for g in opt.param_groups for p in g["params"]}
+    assert params == {id(p) for p in m.head.parameters()}
+
+
+def test_unfrozen_backbone_gets_its_lr_multiplier():
+    m = GraspModule(backbone="alexnet", freeze=False, backbone_lr_mult=0.1,
+                    optimizer={"_target_": "torch.optim.SGD", "_partial_": True, "lr": 0.5})
+    opt = m.configure_optimizers()
+    assert isinstance(opt, torch.optim.SGD)
+    assert [g["lr"] for g in opt.param_groups] == [0.5, pytest.approx(0.05)]
+    assert m.backbone.training
+
+
+@pytest.mark.parametrize("kwargs, word", [(dict(bn="frozen"), "backbone.bn"), (dict(angle="deg"), "angle"),
+                                          (dict(loss="l3"), "model.loss")])
+def test_bad_module_settings(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        GraspModule(backbone="alexnet", **kwargs)
+
+
+def _is_primitive_tree(v):
+    if v is None or isinstance(v, (bool, int, float, str)):
+        return True
+    if isinstance(v, (list, tuple)):
+        return all(_is_primitive_tree(x) for x in v)
+    if isinstance(v, dict):
+        return all(isinstance(k, str) and _is_primitive_tree(x) for k, x in v.items())
+    return False
+
+
+def test_hyperparameters_are_primitives(full_run):
+    from src.train import build_module
+
+    _, _, cfg = full_run
+    m = build_module(cfg)
+    hp = dict(m.hparams)
+    assert _is_primitive_tree(hp), {k: type(v) for k, v in hp.items()}
+    assert hp["backbone"] == "alexnet" and hp["input_size"] == 64 and hp["in_channels"] == 3
+    from omegaconf import OmegaConf
+    assert hp["optimizer"] == OmegaConf.to_container(cfg.optimizer, resolve=True)
+    assert hp["optimizer"]["_target_"] == "torch.optim.Adam" and hp["optimizer"]["lr"] == 5e-4
+    assert type(hp["optimizer"]) is dict
+
+
+def test_checkpoint_loads_weights_only_in_a_fresh_process(full_run, tmp_path):
+    run_dir, record, _ = full_run
+    ckpt = run_dir / "checkpoints" / "best.ckpt"
+    assert ckpt.is_file()
+    # this process's prediction for a fixed input, from the checkpoint's state dict
+    state = torch.load(ckpt, map_location="cpu", weights_only=True)
+    m = GraspModule(**state["hyper_parameters"])
+    m.load_state_dict(state["state_dict"])
+    m.eval()
+    torch.manual_seed(123)
+    x = torch.rand(2, 3, 64, 64) * 2 - 1
+    torch.save(x, tmp_path / "x.pt")
+    with torch.no_grad():
+        expected = m(x).tolist()
+    code = f"""
+import json, torch
+from src.models.module import GraspModule
+m = GraspModule.load_from_checkpoint({str(ckpt)!r}, map_location="cpu", weights_only=True)
+m.eval()
+x = torch.load({str(tmp_path / 'x.pt')!r}, weights_only=True)
+with torch.no_grad():
+    y = m(x)
+print(json.dumps({{"y": y.tolist(), "backbone": m.hparams.backbone}}))
+"""
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=cli_env(), capture_output=True, text=True,
+                         timeout=180)
+    assert out.returncode == 0, out.stderr[-3000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["backbone"] == "alexnet"
+    assert all(math.isfinite(v) for row in got["y"] for v in row)
+    assert torch.allclose(torch.tensor(got["y"]), torch.tensor(expected), atol=1e-5)
