@@ -267,6 +267,11 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     }
     if "test/acc" in metrics:
         final["test/acc"] = metrics["test/acc"]
+    baseline = None
+    if "val" in dm.stores and not dm.eval_augment:
+        # what one fixed grasp scores: the floor a trained model must beat (see constant_baseline)
+        baseline = dm.constant_baseline(bool(cfg.output_norm), str(cfg.angle))
+        final["val/acc_constant"] = baseline["acc"]
     best_epoch = None
     if history.history:
         best_row = max(history.history, key=lambda r: r.get("val/acc", -1))
@@ -276,12 +281,13 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         logger.log_hyperparams(flat, metrics={k: v for k, v in final.items() if not math.isnan(v)})
         logger.finalize("success")
     summary = (f"val/acc {final['val/acc']:.3f} (best {final['val/acc_best']:.3f}"
-               f"{f' at epoch {best_epoch}' if best_epoch is not None else ''})"
+               f"{f' at epoch {best_epoch}' if best_epoch is not None else ''}"
+               + (f"; one fixed grasp scores {baseline['acc']:.3f}" if baseline else "") + ")"
                + (f", test/acc {final['test/acc']:.3f}" if "test/acc" in final else "")
                + f" | logs: {run_dir} | checkpoints: {ckpt_dir}")
     log.info(summary)
     print(summary, flush=True)
-    return {"metrics": final, "best_epoch": best_epoch, "epochs": int(trainer.current_epoch),
+    return {"metrics": final, "constant_baseline": baseline, "best_epoch": best_epoch, "epochs": int(trainer.current_epoch),
             "checkpoints": {"best": best_path, "last": str(ckpt_dir / "last.ckpt")},
             "data": dm.describe(), "history": history.history}
 

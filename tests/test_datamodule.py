@@ -311,3 +311,32 @@ def test_stores_hold_uint8_rgb_and_float16_depth(tiny_dm, synth_root):
         assert s.rgb[j].dtype == np.uint8 and s.depth[j].dtype == np.float16
         assert np.array_equal(s.rgb[j], ref.rgb[j]) and np.array_equal(s.depth[j], ref.depth[j])
         assert s.centers[j] == ref.centers[j]
+
+
+@pytest.mark.parametrize("angle", ["sincos", "sincos2"])
+def test_constant_baseline_is_the_mean_target_scored_on_the_val_loader(tiny_dm, angle):
+    """The fixed-grasp floor, recomputed through the independent paths: the training
+    views' labels (make_view) for the mean, and the validation loader's padded
+    ground truths for the score."""
+    import numpy as np
+    import torch
+
+    from src.data.datamodule import EvalViews
+    from src.grasp import corners_to_grasps, decode_grasps, encode_grasps
+    from src.metrics import rectangle_success
+    from src.data.transforms import make_view
+
+    s = tiny_dm.stores["train"]
+    labels = []
+    for i in range(len(s)):
+        _, corners, _ = make_view(s.rgb[i], s.depth[i], s.positives[i], s.centers[i], 300, 64, "blue")
+        labels.append(corners_to_grasps(corners))
+    mean = encode_grasps(np.concatenate(labels), 64, True, angle).mean(0)
+    grasp = decode_grasps(mean, 64, True, angle)
+    v = tiny_dm.stores["val"]
+    ds = EvalViews(v, 300, 64, "blue", [(i, 0.0, 1.0) for i in range(len(v))], tiny_dm.max_gts)
+    gts = torch.stack([ds[k]["gts"] for k in range(len(ds))])
+    expected = rectangle_success(np.repeat(grasp[None], len(ds), 0), gts).mean()
+    got = tiny_dm.constant_baseline(True, angle)
+    assert got["acc"] == pytest.approx(expected)
+    assert got["grasp"] == pytest.approx([round(float(g), 4) for g in grasp], abs=1e-3)

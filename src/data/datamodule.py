@@ -33,7 +33,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from ..grasp import corners_to_grasps
+from ..grasp import corners_to_grasps, decode_grasps, encode_grasps, transform_points, view_matrix
 from . import transforms as T
 from .sources import GraspSource, build_source
 from .splits import make_split
@@ -467,6 +467,32 @@ class GraspDataModule(L.LightningDataModule):
                for i, _, _ in items]
         return {"x": torch.stack([b["x"] for b in batch]), "gts": torch.stack([b["gts"] for b in batch]),
                 "rgb": np.stack(rgb)}
+
+    def plain_view_grasps(self, part: str) -> list[np.ndarray]:
+        """Each image's positives as grasps in its un-augmented view (no image needed)."""
+        store = self.stores[part]
+        return [corners_to_grasps(transform_points(
+                    store.positives[i], view_matrix(store.centers[i], self.crop_size, self.input_size)))
+                for i in range(len(store))]
+
+    def constant_baseline(self, output_norm: bool = True, angle: str = "sincos2") -> dict[str, Any]:
+        """The rectangle metric of one fixed grasp for every validation image.
+
+        The grasp is the mean training target (in the target encoding, so the
+        angle is averaged on the circle), i.e. what a head that ignores its
+        input converges to. A trained model is only learning from the image
+        where it beats this; with ``crop_center=gt`` the view is centred on
+        the labels, which makes the baseline strong.
+        """
+        from ..metrics import rectangle_success
+
+        train = np.concatenate(self.plain_view_grasps("train"))
+        mean = encode_grasps(train, self.input_size, output_norm, angle).mean(0)
+        grasp = decode_grasps(mean, self.input_size, output_norm, angle)
+        gts = self.plain_view_grasps("val")
+        ok = rectangle_success(np.repeat(grasp[None], len(gts), 0), gts)
+        return {"acc": float(ok.mean()) if len(ok) else float("nan"),
+                "grasp": [round(float(v), 4) for v in grasp], "angle_encoding": angle}
 
     def describe(self) -> dict[str, Any]:
         """The data set facts a report needs: name, root, image counts."""
