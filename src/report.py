@@ -767,7 +767,7 @@ def plot_curves(group: Group) -> bytes:
 CSV_HEAD = ["experiment", "configuration"]
 CSV_TAIL = ["crop_center", "crop_protocol", "n", "n_ok", "n_failed", "replicates",
             "val_acc_mean", "val_acc_std", "val_acc_min", "val_acc_max", "val_acc_best_mean",
-            "test_acc_mean", "test_acc_std", "test_acc_min", "test_acc_max",
+            "val_acc_constant_mean", "test_acc_mean", "test_acc_std", "test_acc_min", "test_acc_max",
             "best_epoch_mean", "wall_time_s_mean", "status", "paper_min", "paper_mean", "paper_max",
             "data_root", "data_images"]
 GAIN_CSV = ["experiment", "gain", "stratum", "a", "b", "a_val_acc_mean", "b_val_acc_mean", "gain_pp_mean",
@@ -800,6 +800,7 @@ def _row_csv(group: Group, row: Row, all_axes: Sequence[str]) -> dict[str, Any]:
         "n_ok": len(row.ok_jobs), "n_failed": len(row.jobs) - len(row.ok_jobs), "replicates": row.replicates,
         "val_acc_mean": _num(acc["mean"]), "val_acc_std": _num(acc["std"]), "val_acc_min": _num(acc["min"]),
         "val_acc_max": _num(acc["max"]), "val_acc_best_mean": _num(best["mean"]),
+        "val_acc_constant_mean": _num(row.stats("val/acc_constant")["mean"]),
         "test_acc_mean": _num(test["mean"]), "test_acc_std": _num(test["std"]),
         "test_acc_min": _num(test["min"]), "test_acc_max": _num(test["max"]),
         "best_epoch_mean": _num(row.mean_of("best_epoch")), "wall_time_s_mean": _num(row.mean_of("wall_time_s")),
@@ -903,7 +904,8 @@ def build_report(root: Path, out: Path, command: str | None = None, plots: bool 
               "< 30°) on the validation split, in %. *n*: the row's jobs with a result (one per seed, and per "
               "cross-validation fold where `data.fold` is swept). *mean, std, min, max*: the final epoch's "
               "`val/acc` over them (std: the sample std, n − 1); *best epoch*: the mean of `val/acc_best` (the best epoch, selected on the validation "
-              "split itself: optimistic). Crop protocols: **gt** = "
+              "split itself: optimistic); *fixed-grasp floor*: what one fixed grasp (the mean training target) "
+              "scores on the same images, the accuracy a model gets without looking at its input. Crop protocols: **gt** = "
               f"{CROP_LABELS['gt']}, the crop around the mean of the ground-truth centres as in the literature, "
               f"which lets the labels place the input; **image** = {CROP_LABELS['image']}.", ""]
     L += _summary_section(groups)
@@ -924,8 +926,9 @@ def build_report(root: Path, out: Path, command: str | None = None, plots: bool 
             L.append("")
         has_test = any(j.value("test/acc") is not None for j in g.jobs)
         has_paper = any(paper_figures(r) for r in g.rows)
+        has_floor = any(j.value("val/acc_constant") is not None for j in g.jobs)
         header = [*(g.axes or ["configuration"]), "crop protocol", "n", "mean %", "std", "min %", "max %",
-                  "best epoch %"]
+                  "best epoch %"] + (["fixed-grasp floor %"] if has_floor else [])
         if has_test:
             header += ["test mean %", "test std", "test min %", "test max %"]
         if has_paper:
@@ -937,6 +940,8 @@ def build_report(root: Path, out: Path, command: str | None = None, plots: bool 
             cells = [*(r.key.get(a, "") or "(default)" for a in g.axes)] if g.axes else [g.name]
             cells += [crop_label(r.crop_center), len(r.ok_jobs), pct(acc["mean"]), pct(acc["std"]),
                       pct(acc["min"]), pct(acc["max"]), pct(best["mean"])]
+            if has_floor:
+                cells.append(pct(r.stats("val/acc_constant")["mean"]))
             if has_test:
                 t = r.stats("test/acc")
                 cells += [pct(t["mean"]), pct(t["std"]), pct(t["min"]), pct(t["max"])]
