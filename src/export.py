@@ -59,17 +59,15 @@ class ExportError(ValueError):
 class ExportedGrasp(nn.Module):
     """RGB-D + crop centre in, grasp rectangle in image pixels out (see the module docstring)."""
 
-    def __init__(self, net: nn.Module, input_size: int, crop_size: int, depth: str, output_norm: bool,
-                 angle: str):
+    def __init__(self, net: nn.Module, post: nn.Module, input_size: int, crop_size: int, depth: str):
         super().__init__()
         if depth not in CHANNELS:
             raise ExportError(f"unknown depth placement {depth!r}")
         self.net = net
+        self.post = post
         self.input_size = int(input_size)
         self.crop_size = float(crop_size)
         self.channels: List[int] = list(CHANNELS[depth])
-        self.output_norm = bool(output_norm)
-        self.k = 1.0 if angle == "sincos" else 2.0
 
     def view_matrix(self, center: torch.Tensor) -> torch.Tensor:
         """``src.grasp.view_matrix(center, crop_size, input_size)`` (no rotation, no zoom), 2 x 3."""
@@ -125,38 +123,24 @@ class ExportedGrasp(nn.Module):
         """The raw 6 outputs ``(x, y, s, c, w, h)`` of the head."""
         return self.net(self.preprocess(rgb, depth, center))[0]
 
-    def decode(self, out: torch.Tensor) -> torch.Tensor:
-        """Eq. 6 inverted: ``(6,)`` outputs -> ``(5,)`` grasp in view pixels (:func:`src.grasp.decode_grasps`)."""
-        x, y, sn, cs, w, h = out[0], out[1], out[2], out[3], out[4], out[5]
-        if self.output_norm:
-            n = float(self.input_size)
-            x, y, w, h = x * n, y * n, w * n, h * n
-            sn, cs = 2 * sn - 1, 2 * cs - 1
-        theta = self.wrap(torch.atan2(sn, cs) / self.k)
-        return torch.stack([x, y, theta, w, h])
-
-    def wrap(self, theta: torch.Tensor) -> torch.Tensor:
-        r = torch.remainder(theta + math.pi / 2, math.pi)
-        r = torch.where(r < math.pi, r, torch.zeros_like(r))
-        return r - math.pi / 2
-
-    def to_image(self, g: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
-        """A view-pixel grasp -> image pixels, through its corners (:func:`src.grasp.transform_grasps`)."""
-        x, y, theta, w, h = g[0], g[1], g[2], g[3], g[4]
-        c, s = torch.cos(theta), torch.sin(theta)
-        ux, uy, vx, vy = c * w / 2, s * w / 2, -s * h / 2, c * h / 2
-        xs = torch.stack([x - ux - vx, x + ux - vx, x + ux + vx, x - ux + vx])
-        ys = torch.stack([y - uy - vy, y + uy - vy, y + uy + vy, y - uy + vy])
-        px = inv[0, 0] * xs + inv[0, 1] * ys + inv[0, 2]
-        py = inv[1, 0] * xs + inv[1, 1] * ys + inv[1, 2]
-        dx01, dy01 = px[1] - px[0], py[1] - py[0]
-        dx12, dy12 = px[2] - px[1], py[2] - py[1]
-        return torch.stack([px.mean(), py.mean(), self.wrap(torch.atan2(dy01, dx01)),
-                            torch.sqrt(dx01 * dx01 + dy01 * dy01), torch.sqrt(dx12 * dx12 + dy12 * dy12)])
-
     def forward(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
         out = self.net(self.preprocess(rgb, depth, center))[0]
-        return self.to_image(self.decode(out), self.invert(self.view_matrix(center)))
+        return self.post(out, self.invert(self.view_matrix(center)))
+
+
+class _Decode(nn.Module):
+    """Head outputs ``(6,)`` -> grasp ``(5,)`` in image pixels, with the project's own geometry:
+    :func:`src.grasp.decode_grasps` (Eq. 6 inverted) and :func:`src.grasp.transform_grasps` through
+    the inverse view. Traced for TorchScript, so no copy of the geometry is kept here."""
+
+    def __init__(self, input_size: int, output_norm: bool, angle: str):
+        super().__init__()
+        self.input_size, self.output_norm, self.angle = int(input_size), bool(output_norm), str(angle)
+
+    def forward(self, out: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
+        from .grasp import decode_grasps, transform_grasps
+
+        return transform_grasps(decode_grasps(out, self.input_size, self.output_norm, self.angle), inv)
 
 
 class _Net(nn.Module):
@@ -181,12 +165,15 @@ def build_export(model, trace: bool = True) -> ExportedGrasp:
     net = copy.deepcopy(_Net(model.backbone, model.head)).eval().float().to(memory_format=torch.contiguous_format)
     c = 4 if pre["depth"] == "rgbd4" else 3
     s = int(pre["input_size"])
+    post = _Decode(s, bool(hp.output_norm), str(hp.angle))
     if trace:
         with torch.no_grad(), warnings.catch_warnings():
-            warnings.simplefilter("ignore", FutureWarning)     # torch.jit is deprecated, still supported
+            warnings.simplefilter("ignore")     # torch.jit is deprecated (still supported); tracer notes
             net = torch.jit.trace(net, torch.zeros(1, c, s, s), check_trace=False)
-    return ExportedGrasp(net, s, int(pre["crop_size"]), str(pre["depth"]), bool(hp.output_norm),
-                         str(hp.angle)).eval()
+            post = torch.jit.trace(post, (torch.full((6,), 0.5), torch.tensor([[0.75, 0.0, 100.0],
+                                                                                [0.0, 0.75, 50.0]])),
+                                   check_trace=False)
+    return ExportedGrasp(net, post, s, int(pre["crop_size"]), str(pre["depth"])).eval()
 
 
 def metadata(model, ckpt) -> dict:

@@ -76,8 +76,9 @@ def corners_to_grasps(corners):
     d01 = corners[..., 1, :] - corners[..., 0, :]
     d12 = corners[..., 2, :] - corners[..., 1, :]
     theta = wrap_angle(xp.arctan2(d01[..., 1], d01[..., 0]))
-    w = xp.hypot(d01[..., 0], d01[..., 1])
-    h = xp.hypot(d12[..., 0], d12[..., 1])
+    # sqrt of squares rather than hypot: the same at pixel scales, and it exports to ONNX
+    w = xp.sqrt(d01[..., 0] ** 2 + d01[..., 1] ** 2)
+    h = xp.sqrt(d12[..., 0] ** 2 + d12[..., 1] ** 2)
     return xp.stack([centre[..., 0], centre[..., 1], theta, w, h], -1)
 
 
