@@ -39,6 +39,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import ConfigError
+
 log = logging.getLogger("src.evaluate")
 
 IOU_THRESHOLDS = (0.20, 0.25, 0.30, 0.35)
@@ -51,7 +53,7 @@ GT_STATEMENT = ("crop_center=gt centres the crop on the mean of the ground-truth
 SPLIT_KEYS = ("source", "root", "split", "val_fraction", "test_fraction", "folds", "fold", "max_images")
 
 
-class EvaluateError(ValueError):
+class EvaluateError(ConfigError):
     """A configuration the user can fix; the message names the key."""
 
 
@@ -347,7 +349,7 @@ def gallery(rgbs, positives, grasps, centers, success, best_iou, best_angle, nam
 
 
 def gallery_png(*args, **kwargs) -> bytes:
-    from .predict import encode_png
+    from .utils import encode_png
 
     return encode_png(gallery(*args, **kwargs))
 

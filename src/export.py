@@ -41,6 +41,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .errors import ConfigError
+
 FORMATS = ("torchscript", "onnx")
 # for each network input channel, its source among (r, g, b, depth)
 CHANNELS = {"blue": [0, 1, 3], "red": [3, 1, 2], "green": [0, 3, 2], "none": [0, 1, 2], "only": [3, 3, 3],
@@ -52,7 +54,7 @@ SIGNATURE = {
 }
 
 
-class ExportError(ValueError):
+class ExportError(ConfigError):
     """An export that cannot be made as asked; the message says why."""
 
 

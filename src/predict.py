@@ -55,6 +55,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from .errors import DataError
+
 log = logging.getLogger("src.predict")
 
 RGB_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -66,7 +68,7 @@ CONVENTIONS = ("pixels of the original image; x = column (right), y = row (down)
                "[-90, 90) degrees; w = |p1 - p0| opening, h = |p2 - p1| jaw size (src/grasp.py)")
 
 
-class PredictError(ValueError):
+class PredictError(DataError):
     """A bad input the user can fix; the message names the file."""
 
 
@@ -377,22 +379,13 @@ def overlay(rgb: np.ndarray, pred: Prediction, crop_size: int, input_size: int) 
     return draw_rectangles(out, pred.corners[None], PRED_COLOUR, 2)
 
 
-def encode_png(rgb: np.ndarray) -> bytes:
-    import cv2
-
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise OSError("could not encode PNG")
-    return buf.tobytes()
-
-
 def predict_pair(model, ckpt, rgb_path: Path, depth_path: Path, out: Path, crop_center: str,
                  point, depth_scale: float) -> dict:
     """Read, predict, and only then write ``<stem>_grasp.json`` and ``<stem>_grasp.png``."""
     import json
 
     from .data.centers import CenterError
-    from .utils import atomic_write_bytes, atomic_write_text
+    from .utils import atomic_write_bytes, atomic_write_text, encode_png
 
     t0 = time.perf_counter()
     rgb = read_rgb(rgb_path)

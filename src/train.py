@@ -25,7 +25,8 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
-from .utils import atomic_write_json, git_commit
+from .record import essentials, write_record
+from .utils import git_commit
 
 log = logging.getLogger("src.train")
 
@@ -64,22 +65,6 @@ def _abs(path: str) -> str:
 
 def _is_multirun() -> bool:
     return HydraConfig.initialized() and HydraConfig.get().mode == RunMode.MULTIRUN
-
-
-def essentials(cfg: DictConfig) -> dict[str, Any]:
-    """The settings a report groups and labels by."""
-    return {
-        "experiment": cfg.get("experiment_name"),
-        "backbone": cfg.backbone.name, "pretrained": bool(cfg.backbone.pretrained),
-        "freeze": bool(cfg.backbone.freeze), "bn": cfg.backbone.bn, "pool": cfg.backbone.pool,
-        "depth": cfg.depth.placement, "augmentation": cfg.augmentation.name,
-        "output_norm": bool(cfg.output_norm), "angle": cfg.angle,
-        "out_activation": cfg.model.head.out_activation, "seed": int(cfg.seed),
-        "split": cfg.data.split, "fold": int(cfg.data.fold), "folds": int(cfg.data.folds),
-        "crop_center": cfg.data.crop_center, "eval_augment": bool(cfg.eval.augment),
-        "lr": float(cfg.optimizer.lr), "max_epochs": int(cfg.trainer.max_epochs),
-        "batch_size": int(cfg.data.batch_size), "batches_per_epoch": int(cfg.data.batches_per_epoch),
-    }
 
 
 def build_module(cfg: DictConfig):
@@ -205,7 +190,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             record["config"] = essentials(cfg)
         except Exception:  # a config so broken that even its essentials fail
             record["config"] = {}
-        atomic_write_json(run_dir / "metrics.json", record)
+        write_record(run_dir, record)
     return record
 
 
@@ -277,7 +262,8 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         best_row = max(history.history, key=lambda r: r.get("val/acc", -1))
         best_epoch = best_row["epoch"]
     if logger:
-        flat = {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in essentials(cfg).items()}
+        flat = {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
+                for k, v in essentials(cfg).items() if v is not None}
         logger.log_hyperparams(flat, metrics={k: v for k, v in final.items() if not math.isnan(v)})
         logger.finalize("success")
     summary = (f"val/acc {final['val/acc']:.3f} (best {final['val/acc_best']:.3f}"

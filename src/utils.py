@@ -1,7 +1,8 @@
-"""Small helpers shared across the package: atomic file writes, config resolvers."""
+"""Small helpers shared across the package: atomic file writes, locks, PNG encoding, provenance, resolvers."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -59,13 +60,81 @@ def register_resolvers() -> None:
         OmegaConf.register_new_resolver("short", shorten)
 
 
-def git_commit() -> str | None:
-    """The commit of the code that runs, when it is a git checkout."""
+REPO = Path(__file__).resolve().parents[1]
+
+
+def git_commit(cwd: str | os.PathLike = REPO) -> str | None:
+    """The commit of the code that runs (``<sha>``, or ``<sha> with uncommitted changes``);
+    None outside a git checkout or without git."""
     import subprocess
 
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
-                             cwd=Path(__file__).resolve().parent)
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=cwd)
+        if sha.returncode != 0 or not sha.stdout.strip():
+            return None
+        dirty = subprocess.run(["git", "--no-optional-locks", "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, cwd=cwd)
     except (OSError, subprocess.SubprocessError):
         return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
+    suffix = " with uncommitted changes" if dirty.returncode == 0 and dirty.stdout.strip() else ""
+    return sha.stdout.strip() + suffix
+
+
+@contextlib.contextmanager
+def file_lock(path: str | os.PathLike):
+    """An exclusive advisory lock (``flock``) on ``path``, held for the ``with`` block.
+
+    The lock file also records the holder's process id, so that a later
+    process can tell whether work left behind by a holder is stale
+    (:func:`lock_holder_alive`). The kernel releases the lock when the holder
+    dies, even by ``kill -9``.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+") as fh:
+        try:
+            import fcntl
+        except ImportError:         # no advisory locks on this platform: run unlocked
+            fcntl = None
+        if fcntl is not None:
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            fh.seek(0)
+            fh.truncate()
+            fh.write(f"{os.getpid()}\n")
+            fh.flush()
+            yield
+        finally:
+            if fcntl is not None:
+                fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def process_alive(pid: int) -> bool:
+    """Whether a process with id ``pid`` exists on this machine."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:         # exists, owned by someone else
+        return True
+    return True
+
+
+def encode_png(rgb) -> bytes:
+    """An ``H x W x 3`` uint8 RGB (or ``H x W x 4`` RGBA) array as PNG bytes; the one PNG encoder."""
+    import cv2
+    import numpy as np
+
+    arr = np.ascontiguousarray(rgb)
+    if arr.ndim == 3 and arr.shape[2] == 4:
+        bgr = cv2.cvtColor(arr, cv2.COLOR_RGBA2BGRA)
+    elif arr.ndim == 3:
+        bgr = cv2.cvtColor(arr, cv2.COLOR_RGB2BGR)
+    else:
+        bgr = arr
+    ok, buf = cv2.imencode(".png", bgr)
+    if not ok:
+        raise OSError("could not encode PNG")
+    return buf.tobytes()

@@ -20,8 +20,6 @@ cache fails its size or checksum test and is rebuilt.
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
 import logging
@@ -38,7 +36,8 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..grasp import corners_to_grasps, transform_points, view_matrix
-from ..utils import atomic_write_json
+from ..errors import ConfigError
+from ..utils import atomic_write_json, file_lock
 from . import transforms as T
 
 log = logging.getLogger(__name__)
@@ -48,7 +47,7 @@ CACHE_MODES = ("auto", "on", "off")
 STORE_DTYPES = {"float16": np.float16, "float32": np.float32}
 
 
-class CacheError(ValueError):
+class CacheError(ConfigError):
     """``cache=on`` where the cache cannot apply, or a bad cache setting."""
 
 
@@ -138,17 +137,6 @@ def _load(path: Path, verify: bool = True) -> FeatureCache | None:
     return FeatureCache(path, feats, index)
 
 
-@contextlib.contextmanager
-def _lock(path: Path):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
 class _VariantViews(Dataset):
     """Every (image, variant) view of a store, image-major, for the build."""
 
@@ -205,7 +193,7 @@ def get_or_build(cache_root: Path, spec: dict[str, Any], n_images: int, feature_
     if hit is not None:
         log.info("feature cache hit: %s", final)
         return hit
-    with _lock(cache_root / f".{key}.lock"):
+    with file_lock(cache_root / f".{key}.lock"):
         hit = _load(final, verify)      # another job may have built it while we waited
         if hit is not None:
             log.info("feature cache hit (built by another job): %s", final)

@@ -46,12 +46,14 @@ from typing import Sequence
 import cv2
 import numpy as np
 
+from ..errors import DataError
+
 log = logging.getLogger(__name__)
 
 LABEL_FREE_CENTERS = ("image", "point", "depth")
 
 
-class CenterError(ValueError):
+class CenterError(DataError):
     """A crop centre that cannot be computed as asked (bad point, no depth)."""
 
 

@@ -30,6 +30,7 @@ import cv2
 import numpy as np
 
 from ..utils import atomic_write_bytes
+from ..errors import DataError
 
 log = logging.getLogger(__name__)
 
@@ -37,7 +38,7 @@ IMAGE_SHAPE = (480, 640)  # rows, cols of every Cornell image
 _POS_RE = re.compile(r"^pcd(\d{4})cpos\.txt$")
 
 
-class CornellFormatError(ValueError):
+class CornellFormatError(DataError):
     """A Cornell file that cannot be read; the message names the file (and line)."""
 
 

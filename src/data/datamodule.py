@@ -34,6 +34,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from ..grasp import corners_to_grasps, decode_grasps, encode_grasps, transform_points, view_matrix
+from ..errors import ConfigError
 from . import transforms as T
 from .sources import GraspSource, build_source
 from .splits import make_split
@@ -41,7 +42,7 @@ from .splits import make_split
 log = logging.getLogger(__name__)
 
 
-class DataConfigError(ValueError):
+class DataConfigError(ConfigError):
     """A data setting that cannot work; the message names the key."""
 
 

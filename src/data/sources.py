@@ -24,13 +24,14 @@ from typing import Callable, Hashable
 import numpy as np
 
 from . import cornell, jacquard
+from ..errors import ConfigError
 
 log = logging.getLogger(__name__)
 
 _SOURCES: dict[str, Callable[..., "GraspSource"]] = {}
 
 
-class SourceError(ValueError):
+class SourceError(ConfigError):
     """A ``data.source`` / ``data.source_options`` that cannot be built; the message says why."""
 
 

@@ -20,10 +20,12 @@ from typing import Hashable, Sequence
 
 import numpy as np
 
+from ..errors import ConfigError
+
 SPLITS = ("sequential", "image", "object")
 
 
-class SplitError(ValueError):
+class SplitError(ConfigError):
     pass
 
 

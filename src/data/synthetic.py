@@ -86,9 +86,10 @@ from typing import Iterable, Sequence
 import cv2
 import numpy as np
 
+from ..errors import RectgraspError
 from ..grasp import (chain, corners_to_grasps, grasps_to_corners, invert, rotation, scaling, transform_points,
                      translation, warp_image, wrap_angle)
-from ..utils import atomic_write_bytes, atomic_write_json
+from ..utils import atomic_write_bytes, atomic_write_json, file_lock
 from . import jacquard
 from .cornell import IMAGE_SHAPE, inpaint_depth, write_depth_tiff, write_pcd, write_rectangles
 
@@ -890,7 +891,7 @@ def grasps_from(corners: np.ndarray) -> np.ndarray:
 # The whole set, atomically
 # --------------------------------------------------------------------------
 
-class SyntheticError(RuntimeError):
+class SyntheticError(RectgraspError, RuntimeError):
     """The output folder cannot take a synthetic set (it holds something else)."""
 
 
@@ -1096,27 +1097,10 @@ def ensure_synthetic(out: str | os.PathLike, images: int = 885, seed: int = 0, p
     if is_complete(out, images, seed, format):
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
-    with _Lock(out.parent / f".{out.name}.lock"):
+    with file_lock(out.parent / f".{out.name}.lock"):
         if not is_complete(out, images, seed, format):
             generate(out, images, seed, progress=progress, workers=workers, format=format)
     return out
-
-
-class _Lock:
-    def __init__(self, path: Path):
-        self.path, self.fh = path, None
-
-    def __enter__(self):
-        self.fh = open(self.path, "a")
-        try:
-            import fcntl
-            fcntl.flock(self.fh, fcntl.LOCK_EX)
-        except ImportError:  # no advisory locks on this platform
-            pass
-        return self
-
-    def __exit__(self, *exc):
-        self.fh.close()
 
 
 # --------------------------------------------------------------------------

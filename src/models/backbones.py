@@ -29,12 +29,14 @@ from typing import Callable
 import torch
 from torch import nn
 
+from ..errors import ConfigError
+
 POOLS = ("native", "spatial", "global")
 
 _REGISTRY: dict[str, Callable[..., tuple[nn.Module, int]]] = {}
 
 
-class BackboneError(ValueError):
+class BackboneError(ConfigError):
     """A backbone that cannot be built as configured (unknown name, missing weights)."""
 
 
