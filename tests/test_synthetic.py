@@ -12,6 +12,8 @@ import pytest
 
 from src.data import synthetic as S
 from src.data.cornell import IMAGE_SHAPE, discover, load_depth, read_object_ids, read_rectangles
+from src.data.sources import CornellSource, JacquardSource, SourceError, build_source
+from src.data.synthetic import dataset as synthetic_dataset
 
 N = 20  # ids 100..119: two point-cloud-only samples (100, 110)
 
@@ -291,11 +293,86 @@ def test_killed_run_leaves_nothing_that_looks_complete(tmp_path, monkeypatch):
             raise KeyboardInterrupt
         real(root, scene)
 
-    monkeypatch.setattr(S, "write_scene", dying)
+    monkeypatch.setattr(synthetic_dataset, "write_scene", dying)
     with pytest.raises(KeyboardInterrupt):
         S.generate(out, images=5, seed=0, progress=False, workers=1)
     assert not out.exists() and not S.is_complete(out, 5, 0)
     assert [p.name for p in tmp_path.iterdir()] == []
+
+
+# --------------------------------------------------------------------------
+# the shape table
+# --------------------------------------------------------------------------
+
+def test_shape_table_is_the_one_list_of_families():
+    assert S.SHAPES == tuple(S.SHAPE_TABLE) and len(S.SHAPES) == 8
+    assert abs(sum(f.probability for f in S.SHAPE_TABLE.values()) - 1.0) < 1e-12
+    # only boxes carry a printed patch
+    assert [n for n, f in S.SHAPE_TABLE.items() if f.print_patch is not None] == ["box"]
+
+
+def test_shape_families_build_centred_solids_with_sites():
+    rng = np.random.default_rng(7)
+    for name, family in S.SHAPE_TABLE.items():
+        for _ in range(20):
+            geo = family.geometry(family.dims(rng))
+            assert geo.prims and geo.sites and geo.negs, name
+            # the centre of every line site lies on the solid (sdf <= 0), and the extent bounds the solid
+            for site in geo.sites:
+                if site.kind == "line":
+                    mid = np.add(site.p, site.q) / 2
+                    assert geo.sdf(np.array([mid[0]]), np.array([mid[1]]))[0] <= 0, (name, site)
+            ang = np.linspace(-np.pi, np.pi, 64)
+            ring = geo.extent + 1.0
+            assert (geo.sdf(ring * np.cos(ang), ring * np.sin(ang)) > 0).all(), name
+
+
+# --------------------------------------------------------------------------
+# the registered sources: generated on first use
+# --------------------------------------------------------------------------
+
+def _mtimes(root: Path) -> dict:
+    return {p: p.stat().st_mtime_ns for p in root.rglob("*")}
+
+
+def test_synthetic_source_generates_on_first_use_only(tmp_path):
+    root = tmp_path / "set"
+    src = build_source("synthetic", root, images=12, seed=0, progress=False)
+    assert isinstance(src, CornellSource) and len(src) == 12
+    assert S.is_complete(root, 12, 0)
+    assert src.names == [f"pcd{i:04d}" for i in S.image_ids(12)]
+    # read back like the Cornell set: the scene that was rendered, labels and object ids from the plan
+    assert np.array_equal(src.load_rgb(1), S.render(101, 0).rgb)
+    plan = S.plan_image(105, 0)
+    np.testing.assert_allclose(src.positives(5), plan.pos, atol=1e-3)
+    assert src.object_id(5) == plan.object.id
+    before = _mtimes(root)
+    again = build_source("synthetic", root, images=12, seed=0, progress=False)
+    assert _mtimes(root) == before and again.names == src.names
+    # other parameters make another set there
+    third = build_source("synthetic", root, images=13, seed=0, progress=False)
+    assert len(third) == 13 and S.is_complete(root, 13, 0)
+
+
+def test_synthetic_jacquard_source(tmp_path):
+    root = tmp_path / "jq"
+    src = build_source("synthetic_jacquard", root, images=3, seed=0, depth_kind="stereo", progress=False)
+    assert isinstance(src, JacquardSource) and len(src) == 3 and src.depth_kind == "stereo"
+    assert S.is_complete(root, 3, 0, "jacquard")
+    assert {src.object_id(i) for i in range(3)} <= {S.object_hash(S.object_of(i, 0)[0], 0) for i in (100, 101, 102)}
+    before = _mtimes(root)
+    build_source("synthetic_jacquard", root, images=3, seed=0, progress=False)
+    assert _mtimes(root) == before
+
+
+def test_synthetic_source_refuses_unknown_options_and_foreign_folders(tmp_path):
+    with pytest.raises(SourceError, match="synthetic"):
+        build_source("synthetic", tmp_path / "x", images=2, colour="red")
+    foreign = tmp_path / "cornell"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("real data\n")
+    with pytest.raises(S.SyntheticError, match="refusing to overwrite"):
+        build_source("synthetic", foreign, images=1, progress=False)
 
 
 def test_cli_help(capsys):

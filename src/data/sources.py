@@ -7,10 +7,11 @@ an object id (or ``None``). Everything downstream (splits, preprocessing,
 caches, sweeps, reports, evaluation and prediction) talks only to this
 interface.
 
-``data.source`` is either a registered name (``cornell``, ``jacquard``; see
-:func:`list_sources`; register one with :func:`register_source`) or the dotted
-import path of a :class:`GraspSource` subclass, ``package.module.ClassName``,
-so a data set can live outside ``src/`` (see ``examples/my_lab_dataset.py``).
+``data.source`` is either a registered name (``cornell``, ``jacquard``,
+``synthetic``, ``synthetic_jacquard``; see :func:`list_sources`; register one
+with :func:`register_source`) or the dotted import path of a
+:class:`GraspSource` subclass, ``package.module.ClassName``, so a data set can
+live outside ``src/`` (see ``examples/my_lab_dataset.py``).
 The source is built as ``cls(root, **data.source_options)``.
 """
 
@@ -30,6 +31,11 @@ log = logging.getLogger(__name__)
 
 _SOURCES: dict[str, Callable[..., "GraspSource"]] = {}
 
+# built-in source modules that register themselves; they import this module, so they are loaded on the
+# registry's first use rather than at import time
+_BUILTIN_PLUGINS = (".synthetic.source",)    # synthetic, synthetic_jacquard
+_PLUGINS_LOADED = False
+
 
 class SourceError(ConfigError):
     """A ``data.source`` / ``data.source_options`` that cannot be built; the message says why."""
@@ -37,17 +43,31 @@ class SourceError(ConfigError):
 
 def register_source(name: str):
     def deco(cls):
+        if name in _SOURCES and _SOURCES[name] is not cls:
+            raise ValueError(f"data source {name!r} is registered twice ({_SOURCES[name].__qualname__} "
+                             f"and {cls.__qualname__})")
         _SOURCES[name] = cls
         return cls
     return deco
 
 
+def _load_plugins() -> None:
+    global _PLUGINS_LOADED
+    if _PLUGINS_LOADED:
+        return
+    _PLUGINS_LOADED = True
+    for module in _BUILTIN_PLUGINS:
+        importlib.import_module(module, __package__)
+
+
 def list_sources() -> list[str]:
+    _load_plugins()
     return sorted(_SOURCES)
 
 
 def resolve_source(name: str) -> type["GraspSource"]:
     """The class behind ``data.source``: a registered name or a dotted ``package.module.ClassName``."""
+    _load_plugins()
     name = str(name)
     if name in _SOURCES:
         return _SOURCES[name]
