@@ -148,7 +148,7 @@ def cmd_metric(args: argparse.Namespace) -> None:
 # speed: the feature cache against the online pipeline
 # --------------------------------------------------------------------------
 
-PAPER_EPOCHS, PAPER_BATCHES, PAPER_BATCH = 25, 100, 128
+from .paper import BATCH_SIZE as PAPER_BATCH, BATCHES_PER_EPOCH as PAPER_BATCHES, MAX_EPOCHS as PAPER_EPOCHS
 
 
 class _BatchTimer:

@@ -53,11 +53,16 @@ def shorten(text: str, limit: int = 120) -> str:
 
 
 def register_resolvers() -> None:
-    """OmegaConf resolvers the configs use: ``${short:...}``."""
+    """OmegaConf resolvers the configs use: ``${short:...}``, and ``${paper:KEY}`` (the paper's
+    training protocol, :data:`src.paper.PROTOCOL`, so ``conf/experiment/paper.yaml`` restates no figure)."""
     from omegaconf import OmegaConf
+
+    from . import paper
 
     if not OmegaConf.has_resolver("short"):
         OmegaConf.register_new_resolver("short", shorten)
+    if not OmegaConf.has_resolver("paper"):
+        OmegaConf.register_new_resolver("paper", paper.protocol)
 
 
 REPO = Path(__file__).resolve().parents[1]

@@ -8,6 +8,9 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
+from src import paper
+from src.record import SETTING_PATHS
+
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
 SEEDS = 5
@@ -39,13 +42,11 @@ EXPECTED_AXES = {
     "splits": ["data.split", "seed"],
     "splits_cv": ["data.split", "data.fold", "seed"],
 }
-#: the paper's pipeline, which every experiment starts from (dotted key -> value)
+#: the paper's pipeline and protocol (src/paper.py), which every experiment starts from (dotted key -> value)
 PAPER = {
-    "backbone.name": "alexnet", "backbone.freeze": True, "backbone.bn": "eval", "backbone.pool": "native",
-    "depth.placement": "blue", "augmentation.name": "rotate_zoom", "output_norm": True, "angle": "sincos",
-    "model.head.out_activation": "tanh", "trainer.max_epochs": 25, "data.batch_size": 128,
-    "data.batches_per_epoch": 100, "optimizer.lr": 5e-4, "data.split": "sequential", "data.val_fraction": 0.1,
-    "data.folds": 1, "data.crop_center": "gt",
+    **{SETTING_PATHS[k]: v for k, v in {**paper.PIPELINE, **paper.TRAINING}.items()},
+    **{f"data.{k}": v for k, v in paper.SPLIT.items()},
+    SETTING_PATHS["backbone"]: paper.BACKBONE, SETTING_PATHS["crop_center"]: paper.CROP_CENTER,
 }
 #: what an experiment changes on purpose, besides its sweep
 CHANGES = {"fair_ablation": {"model.head.out_activation": "identity"}, "improved": {"angle": "sincos2"},
@@ -167,3 +168,41 @@ def test_report_callback_registered():
     from hydra.utils import instantiate
     cb = instantiate(cfg.hydra.callbacks.report)
     assert type(cb).__name__ == "ReportCallback"
+
+
+def test_paper_experiment_reads_its_protocol_from_src_paper():
+    """conf/experiment/paper.yaml restates no figure: ``${paper:KEY}`` resolves to src/paper.py's."""
+    from omegaconf import OmegaConf
+
+    cfg = _compose(["experiment=paper"])
+    raw = OmegaConf.to_container(cfg, resolve=False)
+    for key, dotted in (("max_epochs", "trainer.max_epochs"), ("batch_size", "data.batch_size"),
+                        ("batches_per_epoch", "data.batches_per_epoch"), ("lr", "optimizer.lr"),
+                        ("split", "data.split"), ("val_fraction", "data.val_fraction")):
+        node = raw
+        for part in dotted.split("."):
+            node = node[part]
+        assert node == f"${{paper:{key}}}", dotted
+        assert _select(cfg, dotted) == paper.PROTOCOL[key] and type(_select(cfg, dotted)) is type(
+            paper.PROTOCOL[key]), dotted
+    assert (cfg.trainer.max_epochs, cfg.data.batches_per_epoch, cfg.data.batch_size) == (
+        paper.MAX_EPOCHS, paper.BATCHES_PER_EPOCH, paper.BATCH_SIZE)
+    # a command-line value still wins over the paper's
+    assert _compose(["experiment=paper", "trainer.max_epochs=3"]).trainer.max_epochs == 3
+
+
+def test_paper_resolver_names_the_known_keys():
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.create({"x": "${paper:epochs}"})
+    with pytest.raises(Exception, match="no 'epochs'; known: .*max_epochs"):
+        _ = cfg.x
+
+
+def test_paper_augmentation_is_its_rotations_by_its_zooms():
+    from src.data.transforms import PAPER_ANGLES, PAPER_ZOOMS
+
+    assert (paper.ROTATIONS, paper.ZOOMS) == (len(PAPER_ANGLES), len(PAPER_ZOOMS))
+    aug = _compose(["experiment=paper"]).augmentation
+    assert aug.name == paper.PIPELINE["augmentation"]
+    assert (len(aug.angles), len(aug.zooms)) == (paper.ROTATIONS, paper.ZOOMS)

@@ -14,6 +14,8 @@ import pytest
 
 from conftest import run_cli, tiny_overrides
 from src import report as R
+from src.report import render
+from src.report.__main__ import main
 
 HAS_MPL = importlib.util.find_spec("matplotlib") is not None
 
@@ -53,7 +55,7 @@ def test_report_rows_equal_the_jobs_metrics(sweep, tmp_path):
     assert {r["config"]["experiment"] for r in records} == {"improved"}
 
     # and by the command line, into another folder: the same rows
-    assert R.main([str(sweep), "--out", str(tmp_path / "out")]) == 0
+    assert main([str(sweep), "--out", str(tmp_path / "out")]) == 0
     rows = _csv(tmp_path / "out" / "report.csv")
     assert rows == _csv(sweep / "report.csv")
     assert len(rows) == 2
@@ -127,7 +129,7 @@ def test_failed_job_is_listed_and_the_sweep_completes(synth_root, tmp_path):
 # --------------------------------------------------------------------------- fabricated sweeps (fast)
 
 def fake_job(root: Path, num: int, overrides: dict, settings: dict, acc: float | None, status="completed",
-             error=None, epochs=3, test_acc=None, metrics_json=True) -> Path:
+             error=None, epochs=3, test_acc=None, metrics_json=True, metrics=None, record=None) -> Path:
     name = f"{num}_" + ",".join(f"{k}={v}" for k, v in overrides.items() if k != "experiment")
     d = root / name
     (d / ".hydra").mkdir(parents=True)
@@ -145,10 +147,12 @@ def fake_job(root: Path, num: int, overrides: dict, settings: dict, acc: float |
         rec["metrics"] = {"val/acc": acc, "val/acc_best": min(1.0, acc + 0.01), "val/loss": 0.1, "train/loss": 0.1}
         if test_acc is not None:
             rec["metrics"]["test/acc"] = test_acc
+        rec["metrics"].update(metrics or {})
         rec["best_epoch"] = epochs - 1
         rec["history"] = [{"epoch": e, "val/acc": acc * (e + 1) / epochs} for e in range(epochs)]
     else:
         rec["error"] = error
+    rec.update(record or {})
     (d / "metrics.json").write_text(json.dumps(rec))
     return d
 
@@ -186,7 +190,7 @@ def _acc(depth, norm, aug, seed):
 
 def test_ablation_rows_and_gains(ablation_sweep, tmp_path):
     out = tmp_path / "out"
-    assert R.main([str(ablation_sweep), "--out", str(out), "--no-plots"]) == 0
+    assert main([str(ablation_sweep), "--out", str(out), "--no-plots"]) == 0
     rows = _csv(out / "report.csv")
     assert len(rows) == len(ABLATION)
     full = next(r for r in rows if (r["depth"], r["output_norm"], r["augmentation"]) == ("blue", "true", "rotate_zoom"))
@@ -263,11 +267,11 @@ def test_backbones_paper_columns_test_acc_and_crop_labels(tmp_path):
 
 def test_cli_help_and_errors(tmp_path, capsys):
     with pytest.raises(SystemExit) as exc:
-        R.main(["--help"])
+        main(["--help"])
     assert exc.value.code == 0 and "SWEEP_DIR" in capsys.readouterr().out
-    assert R.main([str(tmp_path / "nope")]) == 2
+    assert main([str(tmp_path / "nope")]) == 2
     (tmp_path / "empty").mkdir()
-    assert R.main([str(tmp_path / "empty")]) == 2
+    assert main([str(tmp_path / "empty")]) == 2
     assert not (tmp_path / "empty" / "report.md").exists()
 
 
@@ -282,15 +286,130 @@ def test_callback_never_raises(tmp_path, caplog, monkeypatch):
     assert "could not be written" in caplog.text
 
     fake_job(tmp_path / "sweep", 0, {"seed": 0}, {"seed": 0}, 0.5)
-    monkeypatch.setattr(R, "compute_gains", lambda g: 1 / 0)
+    monkeypatch.setattr(render, "compute_gains", lambda g: 1 / 0)
     cfg.hydra.sweep.dir = str(tmp_path / "sweep")
     R.ReportCallback().on_multirun_end(cfg)                 # logs the error, raises nothing
     assert not (tmp_path / "sweep" / "report.md").exists()  # and leaves no half report
     monkeypatch.undo()
-    monkeypatch.setattr(R, "plot_curves", lambda g: 1 / 0)   # a failing plot costs the plots only
+    monkeypatch.setattr(render, "plot_curves", lambda g: 1 / 0)   # a failing plot costs the plots only
     R.ReportCallback().on_multirun_end(cfg)
     md = (tmp_path / "sweep" / "report.md").read_text()
     assert "seed=0,1" in md and "| 50.0 |" in md
     if HAS_MPL:
         assert "plots failed: ZeroDivisionError" in md
         assert not (tmp_path / "sweep" / "plots").exists()
+
+
+# --------------------------------------------------------------------------- optional columns (hand-made records)
+
+def _md_table(md: str, section: str) -> list[dict]:
+    """The first table under ``## section`` of a report, as one dict per line (header -> cell)."""
+    lines = md.split(f"## {section}\n", 1)[1].splitlines()
+    start = next(i for i, ln in enumerate(lines) if ln.startswith("|"))
+    table = []
+    for ln in lines[start:]:
+        if not ln.startswith("|"):
+            break
+        table.append([c.strip() for c in ln.strip("|").split(" | ")])
+    header, body = table[0], table[2:]
+    return [dict(zip(header, r)) for r in body]
+
+
+def test_topk_and_label_free_columns(tmp_path):
+    """top-5 beside top-1, label-free accuracy and its floor beside the GT-centred floor; blank where absent."""
+    root = tmp_path / "sweep"
+    acc = {(True, 0): 0.80, (True, 1): 0.70, (False, 0): 0.50, (False, 1): 0.40}
+    num = 0
+    for norm in (True, False):
+        for seed in (0, 1):
+            a = acc[(norm, seed)]
+            extra = {"val/acc_constant": 0.30}
+            if norm:   # only this configuration's checkpoints were re-evaluated
+                extra.update({"val/acc_top5": a + 0.10, "val_labelfree/acc": a - 0.20,
+                              "val_labelfree/acc_top5": a - 0.10, "val_labelfree/acc_constant": 0.05 + 0.1 * seed})
+            fake_job(root, num, {"output_norm": str(norm).lower(), "seed": seed},
+                     {"output_norm": norm, "seed": seed}, a, metrics=extra)
+            num += 1
+    out = tmp_path / "out"
+    assert main([str(root), "--out", str(out), "--no-plots"]) == 0
+    md = (out / "report.md").read_text()
+    assert ("| output_norm | crop protocol | n | mean % | std | min % | max % | top-5 % | best epoch % | "
+            "fixed-grasp floor % | label-free % | label-free top-5 % | label-free floor % | paper min % |") in md
+    rows = {r["output_norm"]: r for r in _md_table(md, "sweep")}
+    assert rows["true"]["mean %"] == "75.0" and rows["true"]["top-5 %"] == "85.0"
+    assert rows["true"]["label-free %"] == "55.0" and rows["true"]["label-free top-5 %"] == "65.0"
+    assert rows["true"]["fixed-grasp floor %"] == "30.0" and rows["true"]["label-free floor %"] == "10.0"
+    assert rows["false"]["top-5 %"] == "–" and rows["false"]["label-free %"] == "–"
+    assert rows["false"]["fixed-grasp floor %"] == "30.0"
+    assert "*label-free*" in md
+
+    csv_rows = {r["output_norm"]: r for r in _csv(out / "report.csv")}
+    t, f = csv_rows["true"], csv_rows["false"]
+    assert float(t["val_acc_top5_mean"]) == pytest.approx(0.85)
+    assert float(t["val_labelfree_acc_mean"]) == pytest.approx(0.55)
+    assert float(t["val_labelfree_acc_top5_mean"]) == pytest.approx(0.65)
+    assert float(t["val_labelfree_acc_constant_mean"]) == pytest.approx(0.10)
+    assert float(f["val_acc_constant_mean"]) == pytest.approx(0.30)
+    assert f["val_acc_top5_mean"] == f["val_labelfree_acc_mean"] == f["val_labelfree_acc_constant_mean"] == ""
+
+
+def test_model_family_columns_and_old_records(tmp_path):
+    """Parameter counts and batch-1 latency where the records carry them; no such columns where none does."""
+    root = tmp_path / "families"
+    families = {"small": (680_000, 12_345, 1.0), "large": (61_100_000, 2_000_000, 7.0)}
+    num = 0
+    for family, (params, trainable, latency) in families.items():
+        for seed in (0, 1):
+            fake_job(root, num, {"model.family": family, "seed": seed}, {"family": family, "seed": seed},
+                     0.6 + 0.01 * seed,
+                     record={"model": {"family": family, "parameters": params, "trainable_parameters": trainable},
+                             "latency_ms": {"batch1_forward_median": latency + 0.5 * seed, "batch1_forward_p90": 99.0},
+                             "wall_time_s": 100.0 + 20 * seed})
+            num += 1
+    out = tmp_path / "out"
+    assert main([str(root), "--out", str(out), "--no-plots"]) == 0
+    md = (out / "report.md").read_text()
+    assert "| parameters | trainable parameters | wall time | latency ms (batch 1) | status |" in md
+    rows = {r["model.family"]: r for r in _md_table(md, "sweep")}
+    assert rows["small"]["parameters"] == "0.68M" and rows["small"]["trainable parameters"] == "12.3k"
+    assert rows["large"]["parameters"] == "61.1M" and rows["large"]["trainable parameters"] == "2M"
+    assert rows["small"]["latency ms (batch 1)"] == "1.25" and rows["large"]["latency ms (batch 1)"] == "7.25"
+    assert rows["small"]["wall time"] == "110.0 s"
+    c = {r["model.family"]: r for r in _csv(out / "report.csv")}
+    assert c["large"]["parameters"] == "61100000.0" and c["small"]["trainable_parameters"] == "12345.0"
+    assert float(c["small"]["latency_batch1_forward_median_ms"]) == pytest.approx(1.25)
+    assert float(c["small"]["wall_time_s_mean"]) == pytest.approx(110.0)
+
+    # records written before these keys existed: no such columns, and None settings are no settings
+    old = tmp_path / "old"
+    for seed in (0, 1):
+        fake_job(old, seed, {"seed": seed}, {"seed": seed, "family": None, "hypotheses": None}, 0.5)
+    assert main([str(old), "--out", str(tmp_path / "old_out"), "--no-plots"]) == 0
+    md = (tmp_path / "old_out" / "report.md").read_text()
+    for header in ("parameters", "latency", "top-5", "label-free"):
+        assert header not in md, header
+    header = next(csv.reader(open(tmp_path / "old_out" / "report.csv")))
+    assert not {"parameters", "latency_batch1_forward_median_ms", "val_acc_top5_mean"} & set(header)
+    assert "family" not in R.find_jobs(old)[0].settings
+
+
+def test_hydra_config_interpolations_are_resolved(tmp_path):
+    """A job known only by its .hydra/config.yaml (it crashed before metrics.json) shows the paper's numbers,
+    not ``${paper:...}``, and a key that cannot resolve outside Hydra is left out, not fatal."""
+    from src import paper
+
+    root = tmp_path / "sweep"
+    fake_job(root, 0, {"seed": 0}, {"seed": 0, "max_epochs": 3}, 0.5)
+    crashed = fake_job(root, 1, {"seed": 1}, {}, None, metrics_json=False)
+    (crashed / ".hydra" / "config.yaml").write_text(
+        "experiment_name: null\nseed: 1\ntrainer:\n  max_epochs: ${paper:max_epochs}\n"
+        "data:\n  batch_size: ${paper:batch_size}\n  crop_center: gt\n  split: ${hydra:job.name}\n"
+        "optimizer:\n  lr: ${paper:lr}\n")
+    job = R.find_jobs(root)[1]
+    assert job.status == "missing"
+    assert job.settings["max_epochs"] == paper.MAX_EPOCHS and job.settings["batch_size"] == paper.BATCH_SIZE
+    assert job.settings["lr"] == paper.LR and job.settings["crop_center"] == "gt"
+    assert "split" not in job.settings
+    R.write_report(root, tmp_path / "out", plots=False)
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "${" not in md and "Failed jobs (1 of 2)" in md

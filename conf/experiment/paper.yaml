@@ -14,16 +14,17 @@ angle: sincos          # the paper's (sin t, cos t)
 model:
   head:
     out_activation: tanh
+# Table I and the split live once, in src/paper.py (PROTOCOL), read through the ${paper:KEY} resolver
 trainer:
-  max_epochs: 25       # Table I
+  max_epochs: ${paper:max_epochs}
 data:
-  batch_size: 128      # Table I
-  batches_per_epoch: 100
-  split: sequential    # split ratio 0.9, in data set order
-  val_fraction: 0.1
-  test_fraction: 0.0
+  batch_size: ${paper:batch_size}
+  batches_per_epoch: ${paper:batches_per_epoch}
+  split: ${paper:split}                 # the first images train, the last validate, in data set order
+  val_fraction: ${paper:val_fraction}
+  test_fraction: ${paper:test_fraction}
   folds: 1
   fold: 0
   crop_center: gt      # the literature's crop around the labels' mean centre (optimistic)
 optimizer:
-  lr: 5.0e-4           # Adam
+  lr: ${paper:lr}      # Adam
