@@ -5,8 +5,9 @@ defaults:
   - data: synthetic            # cornell | synthetic
   - backbone: efficientnet_lite0   # alexnet | vgg19_bn | resnet50 | ... (conf/backbone/)
   - augmentation: rotate_zoom  # none | rotate | zoom | rotate_zoom (paper) | random
-  - depth: blue                # blue (paper) | red | green | none | only | rgbd4
-  - model: paper
+  - depth: blue                # blue (paper) | red | green | none | only | only1 | rgbd4
+  - cache: auto                # auto | on | off: the frozen-backbone feature cache (conf/cache/)
+  - model: regressor           # regressor (the paper's) | dense (grasp maps)
   - trainer: default
   - logger: tensorboard
   - callbacks: default
@@ -15,6 +16,7 @@ defaults:
   - hparams_search: null       # optuna: Hydra's Optuna sweeper over lr, dropout, head width
 
 task_name: train
+run_dir: null      # the job's folder; src.train sets it (Hydra's run or sweep subdir), callbacks and loggers use it
 experiment_name: null   # set by conf/experiment/*; groups jobs in the report
 seed: 0
 threads: null      # torch threads per job; null: all cores, shared out among parallel joblib jobs
@@ -22,12 +24,6 @@ threads: null      # torch threads per job; null: all cores, shared out among pa
 output_norm: true
 # sincos: the paper's (sin t, cos t); sincos2: (sin 2t, cos 2t), continuous over the half turn
 angle: sincos
-# frozen-backbone feature cache: auto (where it applies) | on (error where it cannot) | off
-cache: auto
-cache_dir: outputs/cache
-cache_dtype: float16     # float16 | float32 (exactly the online pipeline's features)
-cache_batch_size: 64
-cache_workers: 1         # DataLoader workers preprocessing views while the backbone runs
 ckpt_path: null    # resume from this checkpoint
 resume: false      # resume from <run dir>/checkpoints/last.ckpt
 test: true         # evaluate best.ckpt on the test split after training, when there is one

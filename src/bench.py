@@ -37,15 +37,9 @@ def machine_info() -> dict[str, str]:
     import shapely
     import torch
 
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.lower().startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
+    from .models.speed import cpu_name
+
+    cpu = cpu_name()
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
@@ -206,8 +200,8 @@ def cmd_speed(args: argparse.Namespace) -> None:
 
     root = os.path.abspath(args.data_root)
     base = ["data=cornell", f"data.root={root}", "augmentation=rotate_zoom", "depth=blue",
-            "logger=none", "callbacks.image_grid.every_n_epochs=0", f"cache_batch_size={args.batch}",
-            f"cache_workers={args.workers}"]
+            "logger=none", "callbacks.image_grid.every_n_epochs=0", f"cache.batch_size={args.batch}",
+            f"cache.workers={args.workers}"]
     rows = []
     for name in args.backbones:
         pre = "true" if (args.pretrained or name == "efficientnet_lite0") else "false"
@@ -227,7 +221,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
         # (b) cache build, from the files to the stored features, on the first --images images
         with tempfile.TemporaryDirectory(dir=os.path.dirname(root)) as tmp:
             cfg_b = _compose(common + [f"data.max_images={args.images}", "data.val_fraction=0.1",
-                                        f"cache_dir={tmp}"])
+                                        f"cache.dir={tmp}"])
             dm = build_datamodule(cfg_b)
             dm.build_source()
             _attach_cache(cfg_b, model, dm)
@@ -251,7 +245,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
 
             from .train import train
             with tempfile.TemporaryDirectory(dir=os.path.dirname(root)) as tmp:
-                cfg_d = _compose(common + [f"cache_dir={tmp}/cache", "trainer.enable_progress_bar=false"])
+                cfg_d = _compose(common + [f"cache.dir={tmp}/cache", "trainer.enable_progress_bar=false"])
                 with open_dict(cfg_d):
                     cfg_d.run_dir = f"{tmp}/run"
                 t0 = time.perf_counter()

@@ -1,7 +1,7 @@
 """Evaluate a trained detector: ``python -m src.evaluate ckpt=PATH [data=...] [split=val|test|train|all]``.
 
-The model and its preprocessing (input size, crop size, crop centre, depth
-placement) come from the checkpoint alone (:func:`src.predict.load_model`);
+The model and its view (input size, crop size, crop centre, depth
+placement) come from the checkpoint alone (:func:`src.inference.load_model`);
 the images and the split come from the ``data`` config (``conf/data/``), built
 into the same :class:`~src.data.datamodule.GraspDataModule` as training, so
 ``split=val`` on a run's own data reproduces the ``val/acc`` it logged for that
@@ -39,12 +39,13 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import USER_ERRORS, ConfigError
 
 log = logging.getLogger("src.evaluate")
 
 IOU_THRESHOLDS = (0.20, 0.25, 0.30, 0.35)
 ANGLE_THRESHOLDS = (10.0, 20.0, 30.0)
+TOP_K = (1, 5, 10)
 PARTS = {"train": ("train",), "val": ("val",), "test": ("test",), "all": ("train", "val", "test")}
 EVAL_CENTERS = ("gt", "image", "depth")
 GT_STATEMENT = ("crop_center=gt centres the crop on the mean of the ground-truth rectangle centres: the "
@@ -125,36 +126,30 @@ def data_differences(train_cfg: dict | None, data: dict, seed: int) -> list[str]
     return out
 
 
-def build_datamodule(cfg, pre: dict, crop: str):
-    """The training datamodule with the checkpoint's preprocessing and ``cfg.data``'s split."""
+def build_datamodule(cfg, view):
+    """The training data module with the checkpoint's view and ``cfg.data``'s split."""
     from omegaconf import OmegaConf
 
-    from .data.datamodule import GraspDataModule
+    from .utils import instantiate
 
-    d = OmegaConf.to_container(cfg.data, resolve=True)
-    d["root"] = _abs(d["root"])
-    for key, value in (("input_size", int(pre["input_size"])), ("crop_size", int(pre["crop_size"]))):
-        if key in d and int(d[key]) != value:
-            log.info("data.%s=%s is replaced by the checkpoint's %s", key, d[key], value)
-        d[key] = value
-    # depth centres are computed here from the decoded depth (see evaluate()), so the
-    # datamodule does not need to know them
-    d["crop_center"] = "image" if crop == "depth" else crop
+    data = OmegaConf.to_container(cfg.data, resolve=True)
+    for key in ("input_size", "crop_size"):
+        if key in data and int(data[key]) != getattr(view, key):
+            log.info("data.%s=%s is replaced by the checkpoint's %s", key, data[key], getattr(view, key))
+    kw = {"input_size": view.input_size, "crop_size": view.crop_size, "crop_center": view.crop_center,
+          "depth": view.depth, "seed": int(cfg.seed)}
     if cfg.get("batch_size"):
-        d["val_batch_size"] = int(cfg.batch_size)
-    return GraspDataModule(depth=str(pre["depth"]), seed=int(cfg.seed), **d), d
+        kw["val_batch_size"] = int(cfg.batch_size)
+    dm = instantiate(cfg.data, **kw)
+    return dm, {**data, **kw, "root": dm.root}
 
 
 def evaluate(cfg) -> dict[str, Any]:
     """Evaluate ``cfg.ckpt`` on ``cfg.split`` of ``cfg.data``; returns what ``metrics.json`` holds."""
     import torch
-    from torch.utils.data import DataLoader
 
-    from .data import transforms as T
-    from .data.datamodule import EvalViews
-    from .grasp import invert, transform_grasps, view_matrix
-    from .metrics import best_iou_and_angle, pair_scores, success_from_pairs
-    from .predict import load_model, preprocessing_of
+    from .inference import Detector, detect_dataset, to_image
+    from .metrics import best_iou_and_angle, pair_scores, success_from_pairs, topk_success
     from .utils import atomic_write_bytes, atomic_write_json, atomic_write_text
 
     started = time.time()
@@ -164,13 +159,14 @@ def evaluate(cfg) -> dict[str, Any]:
     if split not in PARTS:
         raise EvaluateError(f"split must be one of {', '.join(PARTS)}, got {split!r}")
     ckpt = Path(_abs(cfg.ckpt))
-    model = load_model(ckpt)
-    pre = preprocessing_of(model)
-    crop = str(cfg.crop_center or pre.get("crop_center", "gt"))
+    detector = Detector.from_checkpoint(ckpt)
+    trained_view = detector.view
+    crop = str(cfg.crop_center or trained_view.crop_center)
     if crop not in EVAL_CENTERS:
         raise EvaluateError(f"crop_center must be one of {', '.join(EVAL_CENTERS)} for a data set, got {crop!r}"
                             + (" (a point is one image's)" if crop == "point" else ""))
-    dm, data = build_datamodule(cfg, pre, crop)
+    view = trained_view.replace(crop_center=crop)
+    dm, data = build_datamodule(cfg, view)
     diffs = data_differences(training_config(ckpt), data, int(cfg.seed))
     if diffs:
         log.warning("evaluation data differ from the training run's: %s; its logged val/acc is not comparable",
@@ -180,27 +176,18 @@ def evaluate(cfg) -> dict[str, Any]:
     if not parts:
         raise EvaluateError(f"there is no {split} split in {data['root']}: set data.{split}_fraction > 0"
                             if split in ("val", "test") else f"no images in split {split}")
-    crop_size, input_size, depth_mode = int(pre["crop_size"]), int(pre["input_size"]), str(pre["depth"])
-    names, centers, view_preds, gts_view, positives, rgbs, losses = [], [], [], [], [], _Images(), []
-    with torch.no_grad():
-        for part in parts:
-            store = dm.stores[part]
-            if crop == "depth":
-                store.centers = [T.crop_center("depth", p, rgb.shape, depth=d)
-                                 for p, rgb, d in zip(store.positives, store.rgb, store.depth)]
-            items = [(i, 0.0, 1.0) for i in range(len(store))]
-            ds = EvalViews(store, crop_size, input_size, depth_mode, items, dm.max_gts)
-            for batch in DataLoader(ds, batch_size=dm.val_batch_size, shuffle=False):
-                out = model(batch["x"])
-                view_preds.append(model.decode(out))
-                gts_view.append(batch["gts"])
-                losses.append(model._nearest_gt_loss(out, batch["gts"]))
-            names += list(store.names)
-            centers += list(store.centers)
-            positives += list(store.positives)
-            rgbs.refs += [(store, i) for i in range(len(store))]   # decoded again only for the gallery
-    preds = torch.cat(view_preds).double().numpy()
-    gts = torch.cat(gts_view).double().numpy()
+    names, centers, positives, rgbs, found = [], [], [], _Images(), []
+    for part in parts:
+        store = dm.stores[part]
+        found.append(detect_dataset(detector, dm.eval_dataset(part, view), dm.val_batch_size))
+        names += list(store.names)
+        centers += list(store.centers)
+        positives += list(store.positives)
+        rgbs.refs += [(store, i) for i in range(len(store))]   # decoded again only for the gallery
+    grasps = np.concatenate([f.grasps for f in found])          # N, K, 5 in view pixels
+    gts = np.concatenate([np.pad(f.gts, ((0, 0), (0, dm.max_gts - f.gts.shape[1]), (0, 0)),
+                                 constant_values=np.nan) for f in found])
+    preds = grasps[:, 0]
     scores = pair_scores(preds, gts)
     success = success_from_pairs(scores)
     best_iou, best_angle = best_iou_and_angle(scores)
@@ -213,17 +200,21 @@ def evaluate(cfg) -> dict[str, Any]:
         "accuracy": k / n,
         "accuracy_ci95": [lo, hi], "ci_method": "Wilson score interval, 95 %",
         "criterion": "IoU > 0.25 with some ground truth whose angle differs by < 30 degrees (modulo 180)",
+        "rectangles_per_image": int(grasps.shape[1]),
+        "accuracy_top_k": {str(t): float(topk_success(grasps, gts, t).mean())
+                           for t in TOP_K if t <= grasps.shape[1]},
         "accuracy_by_iou": {f"{t:.2f}": float(success_from_pairs(scores, t, 30.0).mean()) for t in IOU_THRESHOLDS},
         "accuracy_by_angle": {f"{a:g}": float(success_from_pairs(scores, 0.25, a).mean()) for a in ANGLE_THRESHOLDS},
         "mean_best_iou": float(np.nanmean(best_iou)),
-        "loss": float(torch.cat(losses).mean()),
+        "loss": float(np.concatenate([f.losses for f in found]).mean()),
         "loss_note": "mean over images of the loss to the nearest ground truth (training's val/loss)",
         "mean_angle_error_deg": float(np.degrees(np.nanmean(best_angle))),
         "angle_error": "per image, the smallest angle difference to any of its ground truths",
         "crop_center": crop,
         "crop_center_note": GT_STATEMENT,
-        "checkpoint_crop_center": pre.get("crop_center", "gt"),
-        "preprocessing": {**pre, "crop_center": crop},
+        "checkpoint_crop_center": trained_view.crop_center,
+        "preprocessing": view.to_dict(),
+        "family": detector.model.family,
         "data": {**dm.describe(), "crop_center": crop, "images": {p: len(dm.stores[p]) for p in parts}},
         "data_differences_from_training": diffs,
     }
@@ -231,7 +222,7 @@ def evaluate(cfg) -> dict[str, Any]:
     metrics.update(checkpoint_epoch=meta.get("epoch"), checkpoint_step=meta.get("global_step"))
 
     # per image, in original and in view pixels
-    orig = [transform_grasps(p, invert(view_matrix(c, crop_size, input_size))) for p, c in zip(preds, centers)]
+    orig = [to_image(p, view.matrix(c)) for p, c in zip(preds, centers)]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["image", "x", "y", "theta_deg", "w", "h", "view_x", "view_y", "view_theta_deg", "view_w", "view_h",
@@ -241,7 +232,7 @@ def evaluate(cfg) -> dict[str, Any]:
                     f"{math.degrees(ang):.4f}", int(ok)])
     out = Path(_abs(cfg.out)) if cfg.get("out") else default_out(ckpt, split, crop)
     g = cfg.get("gallery", {}) or {}
-    png = gallery_png(rgbs, positives, orig, centers, success, best_iou, best_angle, names, crop_size,
+    png = gallery_png(rgbs, positives, orig, centers, success, best_iou, best_angle, names, view,
                       int(g.get("correct", 6)), int(g.get("failures", 6)), int(g.get("columns", 3)),
                       int(g.get("tile", 200)))
     metrics["wall_time_s"] = round(time.time() - started, 3)
@@ -283,14 +274,13 @@ def _checkpoint_meta(ckpt: Path) -> dict:
 # The failure gallery (the paper's Fig. 5)
 # --------------------------------------------------------------------------
 
-def _tile(rgb, center, positives, pred_corners, crop_size: int, size: int, label: str) -> np.ndarray:
+def _tile(rgb, center, positives, pred_corners, view, size: int, label: str) -> np.ndarray:
     import cv2
 
-    from .data.transforms import view_rgb
-    from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, transform_points, view_matrix
+    from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, transform_points
 
-    m = view_matrix(center, crop_size, size)
-    img = view_rgb(rgb, center, crop_size, size)
+    m = view.matrix(center, size=size)
+    img = view.rgb(rgb, center, size=size)
     img = draw_rectangles(img, transform_points(positives, m), GT_COLOUR, 1)
     img = draw_rectangles(img, transform_points(pred_corners[None], m), PRED_COLOUR, 2)
     cv2.rectangle(img, (0, size - 16), (size - 1, size - 1), (255, 255, 255), -1)
@@ -306,7 +296,7 @@ def _panel(tiles: list[np.ndarray], columns: int, rows: int, size: int, gap: int
     return panel
 
 
-def gallery(rgbs, positives, grasps, centers, success, best_iou, best_angle, names, crop_size: int,
+def gallery(rgbs, positives, grasps, centers, success, best_iou, best_angle, names, view,
             n_correct: int = 6, n_failures: int = 6, columns: int = 3, size: int = 200) -> np.ndarray:
     """Correct predictions (left) and failures (right), GT green and prediction red, as an RGB image.
 
@@ -323,7 +313,7 @@ def gallery(rgbs, positives, grasps, centers, success, best_iou, best_angle, nam
     bad = bad[np.argsort(np.nan_to_num(best_iou[bad], nan=0.0), kind="stable")][:max(0, n_failures)]
 
     def tiles(idx):
-        return [_tile(rgbs[i], centers[i], positives[i], grasps_to_corners(grasps[i]), crop_size, size,
+        return [_tile(rgbs[i], centers[i], positives[i], grasps_to_corners(grasps[i]), view, size,
                       f"{names[i]} IoU {np.nan_to_num(best_iou[i]):.2f} "
                       f"{math.degrees(np.nan_to_num(best_angle[i])):.0f}deg") for i in idx]
 
@@ -356,18 +346,10 @@ def gallery_png(*args, **kwargs) -> bytes:
 
 # --------------------------------------------------------------------------
 
-def user_errors() -> tuple[type[BaseException], ...]:
-    from .predict import user_errors as predict_errors
-    from .data.datamodule import DataConfigError
-    from .data.splits import SplitError
-
-    return (EvaluateError, DataConfigError, SplitError, *predict_errors())
-
-
 def _main(cfg) -> None:
     try:
         m = evaluate(cfg)
-    except user_errors() as exc:
+    except USER_ERRORS as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         raise SystemExit(2) from None
     lo, hi = m["accuracy_ci95"]

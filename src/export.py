@@ -6,8 +6,10 @@ this repository nor pickle, only ``torch.jit.load`` (or onnxruntime):
     inputs   rgb     uint8  H x W x 3   (RGB, not BGR)
              depth   float  H x W       metres (0 / NaN / inf holes are filled with the mean valid depth)
              center  float  (2,)        the crop centre (x, y) in image pixels
-    output   float  (5,)                the grasp (x, y, theta, w, h) in image pixels, theta in
-                                        radians (the conventions of src/grasp.py)
+    outputs  grasps  float  (K, 5)      the detector's K grasps (x, y, theta, w, h) in image pixels,
+                                        most confident first, theta in radians (the conventions of
+                                        src/grasp.py); K = 1 for the paper's regressor
+             scores  float  (K,)        their confidences, decreasing
 
 Inside, in torch: the view of :func:`src.grasp.view_matrix` (crop ``crop_size``
 around ``center``, resize to ``input_size``) as an affine sampling grid whose
@@ -15,8 +17,10 @@ matrix is the inverse of the view matrix, computed in the graph
 (:func:`torch.nn.functional.grid_sample`, bilinear, ``padding_mode="border"`` =
 OpenCV's ``BORDER_REPLICATE``; the sampled RGB is rounded to integers like
 OpenCV's uint8 output), the depth placement of the checkpoint, Eq. 4's
-per-channel min-max to [-1, 1], the backbone and head (traced), the decoding of
-Eq. 6 and the mapping back to image pixels through the inverse view.
+per-channel min-max to [-1, 1], the network (traced), the model family's own
+decoding (traced from :meth:`src.models.family.GraspModel.export_parts`) and the
+mapping back to image pixels through the inverse view (traced from
+:func:`src.grasp.transform_grasps`).
 
 ``grid_sample`` and ``cv2.warpAffine`` (fixed-point, 1/32 px) differ slightly
 at pixel level, so the exported model matches the Python pipeline to about
@@ -28,29 +32,28 @@ at pixel level, so the exported model matches the Python pipeline to about
 
 from __future__ import annotations
 
-import copy
 import json
 import math
 import sys
 import warnings
 from pathlib import Path
-from typing import List
+from typing import List, Tuple
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .errors import ConfigError
+from .data.view import View
+from .errors import USER_ERRORS, ConfigError
+from .grasp import angle_difference
 
 FORMATS = ("torchscript", "onnx")
-# for each network input channel, its source among (r, g, b, depth)
-CHANNELS = {"blue": [0, 1, 3], "red": [3, 1, 2], "green": [0, 3, 2], "none": [0, 1, 2], "only": [3, 3, 3],
-            "rgbd4": [0, 1, 2, 3]}
 SIGNATURE = {
     "inputs": {"rgb": "uint8 H x W x 3, RGB", "depth": "float32 H x W, metres",
                "center": "float32 (2,), crop centre (x, y) in image pixels"},
-    "output": "float32 (5,): x, y, theta (radians), w, h in image pixels",
+    "outputs": {"grasps": "float32 (K, 5): x, y, theta (radians), w, h in image pixels, most confident first",
+                "scores": "float32 (K,): confidences, decreasing"},
 }
 
 
@@ -59,17 +62,15 @@ class ExportError(ConfigError):
 
 
 class ExportedGrasp(nn.Module):
-    """RGB-D + crop centre in, grasp rectangle in image pixels out (see the module docstring)."""
+    """RGB-D + crop centre in, grasp rectangles in image pixels out (see the module docstring)."""
 
-    def __init__(self, net: nn.Module, post: nn.Module, input_size: int, crop_size: int, depth: str):
+    def __init__(self, net: nn.Module, post: nn.Module, view: View):
         super().__init__()
-        if depth not in CHANNELS:
-            raise ExportError(f"unknown depth placement {depth!r}")
         self.net = net
         self.post = post
-        self.input_size = int(input_size)
-        self.crop_size = float(crop_size)
-        self.channels: List[int] = list(CHANNELS[depth])
+        self.input_size = int(view.input_size)
+        self.crop_size = float(view.crop_size)
+        self.channels: List[int] = view.channel_sources
 
     def view_matrix(self, center: torch.Tensor) -> torch.Tensor:
         """``src.grasp.view_matrix(center, crop_size, input_size)`` (no rotation, no zoom), 2 x 3."""
@@ -91,7 +92,7 @@ class ExportedGrasp(nn.Module):
                             torch.stack([ic, id_, -(ic * tx + id_ * ty)])])
 
     def preprocess(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
-        """The network input ``1 x C x S x S`` in [-1, 1], as :func:`src.data.transforms.make_view`."""
+        """The network input ``1 x C x S x S`` in [-1, 1], as :meth:`src.data.view.View.make`."""
         h = rgb.shape[0]
         w = rgb.shape[1]
         d = depth.to(torch.float32)
@@ -121,68 +122,58 @@ class ExportedGrasp(nn.Module):
         return x
 
     @torch.jit.export
-    def head_outputs(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
-        """The raw 6 outputs ``(x, y, s, c, w, h)`` of the head."""
+    def raw_outputs(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
+        """The network's raw outputs for the view (the first of the batch of one)."""
         return self.net(self.preprocess(rgb, depth, center))[0]
 
-    def forward(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
-        out = self.net(self.preprocess(rgb, depth, center))[0]
-        return self.post(out, self.invert(self.view_matrix(center)))
+    def forward(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        raw = self.net(self.preprocess(rgb, depth, center))
+        return self.post(raw, self.invert(self.view_matrix(center)))
 
 
-class _Decode(nn.Module):
-    """Head outputs ``(6,)`` -> grasp ``(5,)`` in image pixels, with the project's own geometry:
-    :func:`src.grasp.decode_grasps` (Eq. 6 inverted) and :func:`src.grasp.transform_grasps` through
-    the inverse view. Traced for TorchScript, so no copy of the geometry is kept here."""
+class _Post(nn.Module):
+    """Raw outputs of one view -> ``(grasps (K, 5) in image pixels, scores (K,))``: the family's own
+    decoding, then :func:`src.grasp.transform_grasps` through the inverse view. Traced for
+    TorchScript, so no copy of the geometry is kept here."""
 
-    def __init__(self, input_size: int, output_norm: bool, angle: str):
+    def __init__(self, decode: nn.Module):
         super().__init__()
-        self.input_size, self.output_norm, self.angle = int(input_size), bool(output_norm), str(angle)
+        self.decode = decode
 
-    def forward(self, out: torch.Tensor, inv: torch.Tensor) -> torch.Tensor:
-        from .grasp import decode_grasps, transform_grasps
+    def forward(self, raw: torch.Tensor, inv: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
+        from .grasp import transform_grasps
 
-        return transform_grasps(decode_grasps(out, self.input_size, self.output_norm, self.angle), inv)
-
-
-class _Net(nn.Module):
-    def __init__(self, backbone: nn.Module, head: nn.Module):
-        super().__init__()
-        self.backbone, self.head = backbone, head
-
-    def forward(self, x):
-        return self.head(self.backbone(x))
+        grasps, scores = self.decode(raw)
+        return transform_grasps(grasps, inv), scores
 
 
 def build_export(model, trace: bool = True) -> ExportedGrasp:
-    """The :class:`ExportedGrasp` of a loaded :class:`~src.models.module.GraspModule` (fp32).
+    """The :class:`ExportedGrasp` of a loaded model of any family (fp32; the model is left untouched).
 
-    ``trace``: the network is a traced TorchScript module, ready for
-    :func:`torch.jit.script` of the whole (the backbones are not all scriptable);
-    otherwise it stays eager (for the ONNX exporter, which traces the whole).
+    ``trace``: the network and the decoding are traced TorchScript modules, ready for
+    :func:`torch.jit.script` of the whole (the networks are not all scriptable); otherwise
+    they stay eager (for the ONNX exporter, which traces the whole).
     """
-    hp = model.hparams
-    pre = dict(hp.preprocessing)
-    # a copy: the export must not change the caller's model (memory format, dtype)
-    net = copy.deepcopy(_Net(model.backbone, model.head)).eval().float().to(memory_format=torch.contiguous_format)
-    c = 4 if pre["depth"] == "rgbd4" else 3
-    s = int(pre["input_size"])
-    post = _Decode(s, bool(hp.output_norm), str(hp.angle))
+    view = model.view
+    net, decode = model.export_parts()
+    post = _Post(decode.eval())
     if trace:
+        s = view.input_size
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore")     # torch.jit is deprecated (still supported); tracer notes
-            net = torch.jit.trace(net, torch.zeros(1, c, s, s), check_trace=False)
-            post = torch.jit.trace(post, (torch.full((6,), 0.5), torch.tensor([[0.75, 0.0, 100.0],
-                                                                                [0.0, 0.75, 50.0]])),
+            example = torch.zeros(1, view.in_channels, s, s)
+            net = torch.jit.trace(net, example, check_trace=False)
+            raw = net(example)
+            post = torch.jit.trace(post, (raw, torch.tensor([[0.75, 0.0, 100.0], [0.0, 0.75, 50.0]])),
                                    check_trace=False)
-    return ExportedGrasp(net, post, s, int(pre["crop_size"]), str(pre["depth"])).eval()
+    return ExportedGrasp(net, post, view).eval()
 
 
 def metadata(model, ckpt) -> dict:
     hp = model.hparams
-    return {"format": "rectgrasp exported detector", "checkpoint": str(ckpt),
-            "preprocessing": dict(hp.preprocessing), "backbone": hp.backbone, "output_norm": bool(hp.output_norm),
-            "angle": hp.angle, "signature": SIGNATURE,
+    return {"format": "rectgrasp exported detector", "checkpoint": str(ckpt), "family": model.family,
+            "preprocessing": model.view.to_dict(), "backbone": hp.backbone,
+            "output_norm": bool(hp.get("output_norm", True)), "angle": hp.get("angle"), "signature": SIGNATURE,
             "conventions": "x = column, y = row (down), theta = angle of the opening edge p0->p1 from +x, "
                            "clockwise on screen, in [-pi/2, pi/2); w = opening, h = jaw size"}
 
@@ -217,7 +208,8 @@ def export_onnx(model, out: Path, ckpt="", example=None) -> Path:
     try:
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            torch.onnx.export(module, example, buf, input_names=["rgb", "depth", "center"], output_names=["grasp"],
+            torch.onnx.export(module, example, buf, input_names=["rgb", "depth", "center"],
+                              output_names=["grasps", "scores"],
                               dynamic_axes={"rgb": {0: "height", 1: "width"}, "depth": {0: "height", 1: "width"}},
                               opset_version=17, dynamo=False)
     except Exception as exc:
@@ -240,21 +232,17 @@ def example_inputs(image_id: int = 100, seed: int = 0):
 
 
 def python_reference(model, rgb: np.ndarray, depth: np.ndarray, center) -> tuple[np.ndarray, np.ndarray]:
-    """Raw head outputs and the image-pixel grasp of the Lightning model + the Python preprocessing (fp32)."""
-    from .data import transforms as T
-    from .grasp import invert, transform_grasps
+    """Raw outputs and the image-pixel grasps ``(K, 5)`` of the model through the Python inference path
+    (:class:`src.inference.Detector`, fp32)."""
+    from .data.centers import Center
+    from .inference import Detector
 
-    pre = dict(model.hparams.preprocessing)
-    x, _, m = T.make_view(rgb, depth, np.zeros((0, 4, 2)), center, int(pre["crop_size"]), int(pre["input_size"]),
-                          str(pre["depth"]))
     autocast, model.autocast = model.autocast, False
     try:
-        with torch.no_grad():
-            out = model(torch.from_numpy(x)[None])
+        det = Detector(model).detect(rgb, depth, center=Center(float(center[0]), float(center[1]), "point"))
     finally:
         model.autocast = autocast
-    g = transform_grasps(model.decode(out)[0].double().numpy(), invert(m))
-    return out[0].numpy(), g
+    return det.raw, det.grasps
 
 
 def default_out(ckpt: Path, fmt: str) -> Path:
@@ -263,7 +251,7 @@ def default_out(ckpt: Path, fmt: str) -> Path:
 
 
 def run(cfg) -> dict:
-    from .predict import load_model
+    from .inference import load_model
 
     fmt = str(cfg.format)
     if fmt not in FORMATS:
@@ -278,7 +266,7 @@ def run(cfg) -> dict:
             warnings.simplefilter("ignore", FutureWarning)
             loaded = torch.jit.load(str(out))
         with torch.no_grad():
-            got = loaded(*example).numpy()
+            got = loaded(*example)[0].numpy()
     else:
         export_onnx(model, out, ckpt, example)
         got = None
@@ -292,8 +280,8 @@ def run(cfg) -> dict:
     result = {"file": str(out), "format": fmt, "size_mb": round(out.stat().st_size / 2 ** 20, 2)}
     if got is not None:
         _, ref = python_reference(model, example[0].numpy(), example[1].numpy(), tuple(example[2].tolist()))
+        got, ref = np.asarray(got, dtype=np.float64)[0], ref[0]     # the most confident grasp
         dxy = float(np.hypot(*(got[:2] - ref[:2])))
-        from .grasp import angle_difference
         dth = math.degrees(float(angle_difference(got[2], ref[2])))
         result.update(check_dxy_px=round(dxy, 4), check_dtheta_deg=round(dth, 4),
                       check_dwh_px=round(float(np.abs(got[3:] - ref[3:]).max()), 4))
@@ -301,11 +289,9 @@ def run(cfg) -> dict:
 
 
 def _main(cfg) -> None:
-    from .predict import user_errors
-
     try:
         r = run(cfg)
-    except (ExportError, *user_errors()) as exc:
+    except USER_ERRORS as exc:
         print(f"error: {exc}", file=sys.stderr, flush=True)
         raise SystemExit(2) from None
     check = (f"; on a synthetic frame it differs from the Python pipeline by {r['check_dxy_px']} px, "

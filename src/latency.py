@@ -4,7 +4,7 @@ For each backbone, at batch 1 on a real synthetic 640 x 480 RGB-D frame
 (:func:`src.data.synthetic.render`, rendered in memory), times the three
 stages of a prediction as :mod:`src.predict` runs them:
 
-* **preprocessing**: the label-free image-centre crop, :func:`src.data.transforms.make_view`
+* **preprocessing**: the label-free image-centre crop, :meth:`src.data.view.View.make`
   (one affine warp of RGB and depth, depth placement, per-channel min-max),
   to a tensor;
 * **forward**: backbone + head;
@@ -15,7 +15,8 @@ Each as the median and 95th percentile in ms over ``--runs`` runs after
 other load), and the end-to-end frames per second (1000 / median of the
 per-run total). ``first_s`` is the first call (for ``compile``: the
 compilation). The variants of a backbone are timed round-robin, so a change
-of load on a shared machine hits them alike. Variants: fp32 and bf16 (CPU autocast)
+of load on a shared machine hits them alike. Every stage is
+:class:`src.inference.Detector`'s, the one inference path of the tools. Variants: fp32 and bf16 (CPU autocast)
 x eager and :func:`torch.compile` (a variant that fails prints ``n/a``).
 Weights are random (``pretrained=false``) except EfficientNet-Lite0, whose
 ImageNet weights ship offline; weights do not change the speed.
@@ -68,11 +69,9 @@ def frame(image_id: int = 100, seed: int = 0):
 
 
 def build_model(backbone: str, input_size: int, crop_size: int, depth: str):
-    from .data.transforms import in_channels
     from .models.module import GraspModule
 
-    model = GraspModule(backbone=backbone, pretrained=backbone == "efficientnet_lite0",
-                        in_channels=in_channels(depth), input_size=input_size, backbone_autocast="off",
+    model = GraspModule(backbone=backbone, pretrained=backbone == "efficientnet_lite0", backbone_autocast="off",
                         preprocessing={"input_size": input_size, "crop_size": crop_size,
                                        "crop_center": "image", "depth": depth})
     return model.eval()
@@ -84,43 +83,29 @@ def _stats(ms: list[float]) -> tuple[float, float]:
 
 
 class Variant:
-    """One way of running the forward pass: ``fp32``/``bf16`` x eager/compiled."""
+    """One way of running the forward pass: ``fp32``/``bf16`` x eager/compiled, as a
+    :class:`~src.inference.Detector` of the model."""
 
     def __init__(self, model, name: str):
         import contextlib
 
         import torch
 
+        from .inference import Detector
+
         self.name = name
         precision, mode = name.split("-")
-        self.fn = torch.compile(model) if mode == "compile" else model
-        self.amp = ((lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if precision == "bf16"
-                    else contextlib.nullcontext)
+        amp = ((lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if precision == "bf16"
+               else contextlib.nullcontext)
+        self.detector = Detector(model, forward=torch.compile(model) if mode == "compile" else model, amp=amp)
         self.times: dict[str, list[float]] = {"pre": [], "fwd": [], "dec": [], "total": []}
         self.first_s: float | None = None
 
 
 def run_once(model, variant: Variant, rgb: np.ndarray, depth: np.ndarray) -> tuple[float, float, float]:
-    """One prediction as :mod:`src.predict` makes it; the three stage times in seconds."""
-    import torch
-
-    from .data import transforms as T
-    from .data.centers import image_center
-    from .grasp import invert, transform_grasps
-
-    pre = model.hparams.preprocessing
-    t0 = time.perf_counter()
-    center = image_center(rgb.shape).xy
-    x, _, m = T.make_view(rgb, depth, np.zeros((0, 4, 2)), center, int(pre["crop_size"]), int(pre["input_size"]),
-                          str(pre["depth"]))
-    xt = torch.from_numpy(x)[None]
-    t1 = time.perf_counter()
-    with torch.no_grad(), variant.amp():
-        out = variant.fn(xt)
-    t2 = time.perf_counter()
-    transform_grasps(model.decode(out)[0].double().numpy(), invert(m))
-    t3 = time.perf_counter()
-    return t1 - t0, t2 - t1, t3 - t2
+    """One prediction as :mod:`src.predict` makes it (image-centre crop); the three stage times in seconds."""
+    lat = variant.detector.detect(rgb, depth, "image").latency_ms
+    return (lat["center"] + lat["preprocess"]) / 1000, lat["forward"] / 1000, lat["decode"] / 1000
 
 
 def measure(model, rgb: np.ndarray, depth: np.ndarray, variants: list[str], runs: int, warmup: int) -> list[dict]:

@@ -14,6 +14,15 @@ ground truth) pair is scored in one vectorised shapely call.
 :class:`RectangleAccuracy` is the thin :class:`torchmetrics.Metric` over it.
 Ground truths may come as a list of ``(M_i, 5)`` arrays or as one
 ``(N, M, 5)`` array padded with NaN rows.
+
+A detector may give ``K`` rectangles per image, sorted by confidence
+(``(N, K, 5)``). Top-1 accuracy scores the first; top-k accuracy counts an
+image as a success when any of its first ``k`` rectangles succeeds
+(:func:`topk_success`).
+
+:func:`fixed_grasp_floor` is what a detector that ignores its input scores:
+one fixed grasp (the mean training target) for every image. A trained model
+learns from the image only where it beats that floor.
 """
 
 from __future__ import annotations
@@ -27,7 +36,7 @@ import shapely
 import torch
 from torchmetrics import Metric
 
-from .grasp import angle_difference, grasps_to_corners
+from .grasp import angle_difference, decode_grasps, encode_grasps, grasps_to_corners
 
 IOU_THRESHOLD = 0.25
 ANGLE_THRESHOLD_DEG = 30.0
@@ -124,23 +133,68 @@ def best_iou_and_angle(scores: PairScores) -> tuple[np.ndarray, np.ndarray]:
     return best_iou, best_ang
 
 
+def topk_success(preds, gts, k: int = 1, iou_threshold: float = IOU_THRESHOLD,
+                 angle_threshold: float = ANGLE_THRESHOLD_DEG) -> np.ndarray:
+    """Per image: does any of its first ``k`` rectangles pass the metric? ``(N,)`` bool.
+
+    ``preds`` is ``(N, K, 5)`` sorted by confidence (or ``(N, 5)``: ``K = 1``).
+    """
+    p = _to_numpy(preds)
+    if p.ndim == 2:
+        p = p[:, None]
+    if p.ndim != 3 or p.shape[-1] != 5:
+        raise ValueError(f"predictions must have shape (N, 5) or (N, K, 5), got {p.shape}")
+    n, kk = p.shape[:2]
+    k = max(1, min(int(k), kk))
+    g_list = _split_gts(gts, n)
+    first = p[:, :k].reshape(-1, 5)
+    ok = rectangle_success(first, [g for g in g_list for _ in range(k)], iou_threshold, angle_threshold)
+    return ok.reshape(n, k).any(1)
+
+
+def fixed_grasp_floor(train_grasps: Sequence[np.ndarray], eval_grasps: Sequence[np.ndarray], input_size: int,
+                      output_norm: bool = True, angle: str = "sincos2",
+                      iou_threshold: float = IOU_THRESHOLD, angle_threshold: float = ANGLE_THRESHOLD_DEG) -> dict:
+    """The rectangle metric of one fixed grasp for every evaluation image.
+
+    The grasp is the mean training target (in the target encoding, so the
+    angle is averaged on the circle), i.e. what a regression head that ignores
+    its input converges to. Grasps are in view pixels of each image's
+    un-augmented view; with a GT-centred crop the view is centred on the
+    labels, which makes this floor strong.
+    """
+    train = np.concatenate([np.asarray(g, dtype=np.float64).reshape(-1, 5) for g in train_grasps])
+    mean = encode_grasps(train, input_size, output_norm, angle).mean(0)
+    grasp = decode_grasps(mean, input_size, output_norm, angle)
+    ok = rectangle_success(np.repeat(grasp[None], len(eval_grasps), 0), list(eval_grasps),
+                           iou_threshold, angle_threshold)
+    return {"acc": float(ok.mean()) if len(ok) else float("nan"),
+            "grasp": [round(float(v), 4) for v in grasp], "angle_encoding": angle}
+
+
 class RectangleAccuracy(Metric):
-    """Share of predictions that pass the rectangle metric, summed over batches."""
+    """Share of images that pass the rectangle metric, summed over batches.
+
+    With ``top_k > 1`` and ``(N, K, 5)`` predictions, an image passes when any
+    of its first ``top_k`` rectangles does; ``top_k = 1`` scores the first
+    (the most confident) only.
+    """
 
     full_state_update = False
     higher_is_better = True
     is_differentiable = False
 
     def __init__(self, iou_threshold: float = IOU_THRESHOLD,
-                 angle_threshold: float = ANGLE_THRESHOLD_DEG, **kwargs):
+                 angle_threshold: float = ANGLE_THRESHOLD_DEG, top_k: int = 1, **kwargs):
         super().__init__(**kwargs)
         self.iou_threshold = iou_threshold
         self.angle_threshold = angle_threshold
+        self.top_k = int(top_k)
         self.add_state("correct", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
         self.add_state("total", default=torch.tensor(0, dtype=torch.long), dist_reduce_fx="sum")
 
     def update(self, preds: torch.Tensor, gts: torch.Tensor | Sequence) -> None:
-        ok = rectangle_success(preds, gts, self.iou_threshold, self.angle_threshold)
+        ok = topk_success(preds, gts, self.top_k, self.iou_threshold, self.angle_threshold)
         self.correct += int(ok.sum())
         self.total += len(ok)
 

@@ -23,31 +23,15 @@ from typing import Any
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
+from .errors import USER_ERRORS, ConfigError
 from .record import essentials, write_record
 from .utils import git_commit
 
 log = logging.getLogger("src.train")
 
 OPTIMISED_METRIC = "val/acc_best"
-
-
-class ConfigError(ValueError):
-    """A configuration a user can fix; the message says which key and how."""
-
-
-def user_errors() -> tuple[type[BaseException], ...]:
-    """Exceptions whose message tells the user what to fix (no traceback needed)."""
-    from .data.cache import CacheError
-    from .data.cornell import CornellFormatError
-    from .data.datamodule import DataConfigError
-    from .data.sources import SourceError
-    from .data.splits import SplitError
-    from .models.backbones import BackboneError
-
-    return (ConfigError, CornellFormatError, DataConfigError, SplitError, BackboneError,
-            CacheError, SourceError, FileNotFoundError)
 
 
 def run_dir_of(cfg: DictConfig) -> Path:
@@ -68,40 +52,43 @@ def _is_multirun() -> bool:
 
 
 def build_module(cfg: DictConfig):
-    from .data.transforms import in_channels
-    from .models.module import GraspModule
+    """The model of ``cfg.model`` (its ``_target_`` names the family's class), untrained."""
+    from .utils import instantiate
 
-    b, m = cfg.backbone, cfg.model
-    return GraspModule(
-        backbone=b.name, pretrained=bool(b.pretrained), freeze=bool(b.freeze), bn=b.bn, pool=b.pool,
-        pool_size=int(b.pool_size), in_channels=in_channels(cfg.depth.placement),
-        hidden=int(m.head.hidden), dropout=float(m.head.dropout),
-        hidden_activation=m.head.hidden_activation, out_activation=m.head.out_activation,
-        output_norm=bool(cfg.output_norm), angle=cfg.angle, input_size=int(cfg.data.input_size),
-        loss=m.loss, optimizer=OmegaConf.to_container(cfg.optimizer, resolve=True),
-        backbone_lr_mult=float(b.get("lr_mult", 0.1)), backbone_autocast=str(m.backbone_autocast),
-        channels_last=bool(m.channels_last),
-        preprocessing={"input_size": int(cfg.data.input_size), "crop_size": int(cfg.data.crop_size),
-                       "crop_center": str(cfg.data.crop_center), "depth": str(cfg.depth.placement),
-                       "augmentation": str(cfg.augmentation.name), "data_source": str(cfg.data.source)})
+    return instantiate(cfg.model, _recursive_=False, _convert_="all")
 
 
 def build_augmentation(cfg: DictConfig):
-    from .data.transforms import make_augmentation
+    from .utils import instantiate
 
-    a = cfg.augmentation
-    return make_augmentation(a.name, a.get("angles"), a.get("zooms"), a.get("zoom_range", (0.5, 1.0)))
+    return instantiate(cfg.augmentation)
 
 
 def build_datamodule(cfg: DictConfig):
-    from .data.datamodule import GraspDataModule
+    """The data module of ``cfg.data`` (``_target_``), with the run's augmentation, depth placement,
+    seed and evaluation settings."""
+    from .utils import instantiate
 
-    d = OmegaConf.to_container(cfg.data, resolve=True)
-    d["root"] = _abs(d["root"])
-    return GraspDataModule(
-        augmentation=build_augmentation(cfg), depth=cfg.depth.placement, seed=int(cfg.seed),
-        eval_augment=bool(cfg.eval.augment), eval_augment_batches=int(cfg.eval.batches),
-        eval_augment_batch_size=int(cfg.eval.batch_size), **d)
+    # partial first: the augmentation is an object, which instantiate would try to turn into a config
+    make = instantiate(cfg.data, _partial_=True)
+    return make(augmentation=build_augmentation(cfg), depth=cfg.depth.placement, seed=int(cfg.seed),
+                eval_augment=bool(cfg.eval.augment), eval_augment_batches=int(cfg.eval.batches),
+                eval_augment_batch_size=int(cfg.eval.batch_size))
+
+
+def build_callbacks(cfg: DictConfig) -> list:
+    """Every callback of ``cfg.callbacks`` that has a ``_target_``."""
+    from .utils import instantiate
+
+    return [instantiate(node) for node in (cfg.get("callbacks") or {}).values()
+            if isinstance(node, DictConfig) and "_target_" in node]
+
+
+def build_loggers(cfg: DictConfig) -> list:
+    from .utils import instantiate
+
+    return [instantiate(node) for node in (cfg.get("logger") or {}).values()
+            if isinstance(node, DictConfig) and "_target_" in node]
 
 
 def _attach_cache(cfg: DictConfig, model, dm) -> None:
@@ -110,7 +97,8 @@ def _attach_cache(cfg: DictConfig, model, dm) -> None:
 
     from .data.cache import resolve_cache, weights_digest
 
-    if not resolve_cache(str(cfg.get("cache", "auto")), model.freeze, model.hparams.bn, dm.augmentation):
+    cc = cfg.cache
+    if not resolve_cache(str(cc.mode), model.freeze, model.hparams.bn, dm.augmentation):
         return
     use_cuda = torch.cuda.is_available() and str(cfg.trainer.get("accelerator", "auto")) in ("auto", "gpu", "cuda")
     device = torch.device("cuda" if use_cuda else "cpu")
@@ -129,9 +117,8 @@ def _attach_cache(cfg: DictConfig, model, dm) -> None:
     spec = {"name": hp.backbone, "pool": hp.pool, "pool_size": hp.pool_size, "in_channels": hp.in_channels,
             "weights": weights_digest(model.backbone), "precision": precision,
             "channels_last": hp.channels_last}
-    dm.use_feature_cache(features_fn, model.feature_dim, spec, _abs(cfg.get("cache_dir", "outputs/cache")),
-                         str(cfg.get("cache_dtype", "float16")), int(cfg.get("cache_batch_size", 64)),
-                         int(cfg.get("cache_workers", 1)))
+    dm.use_feature_cache(features_fn, model.feature_dim, spec, _abs(cc.dir), str(cc.dtype), int(cc.batch_size),
+                         int(cc.workers))
 
 
 def threads_per_job(cfg: DictConfig) -> int:
@@ -194,14 +181,24 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     return record
 
 
+def _with_run_dir(cfg: DictConfig, run_dir: Path) -> DictConfig:
+    """A copy of ``cfg`` whose ``run_dir`` is the job's folder (the callbacks' and loggers' configs use it)."""
+    cfg = cfg.copy()
+    with open_dict(cfg):
+        cfg.run_dir = str(run_dir)
+    return cfg
+
+
 def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     import lightning as L
     import torch
     from lightning.pytorch.callbacks import ModelCheckpoint
     from lightning.pytorch.loggers import TensorBoardLogger
 
-    from .callbacks import GraspImageLogger, MetricsHistory
+    from .callbacks import MetricsHistory
+    from .metrics import fixed_grasp_floor
 
+    cfg = _with_run_dir(cfg, run_dir)
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     torch.set_num_threads(threads_per_job(cfg))
     try:
@@ -209,38 +206,28 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         dm = build_datamodule(cfg)
     except ValueError as exc:
         # the constructors' checks are all about config values: report them like the other user errors
-        if isinstance(exc, user_errors()):
+        if isinstance(exc, USER_ERRORS):
             raise
         raise ConfigError(str(exc)) from exc
     dm.build_source()                   # a wrong data.root fails here, before any training
     _attach_cache(cfg, model, dm)
-    ckpt_dir = run_dir / "checkpoints"
-    history = MetricsHistory()
-    cb = cfg.callbacks
-    callbacks = [
-        ModelCheckpoint(dirpath=ckpt_dir, filename="best", monitor=cb.checkpoint.monitor,
-                        mode=cb.checkpoint.mode, save_on_train_epoch_end=True, auto_insert_metric_name=False,
-                        enable_version_counter=False),
-        # last.ckpt every epoch: Lightning 2.6 refreshes save_last only when a top-k checkpoint is saved
-        ModelCheckpoint(dirpath=ckpt_dir, filename="last", monitor=None, save_top_k=1,
-                        save_on_train_epoch_end=True, auto_insert_metric_name=False,
-                        enable_version_counter=False),
-        history,
-        GraspImageLogger(cb.image_grid.every_n_epochs, cb.image_grid.n),
-    ]
-    logger = False
-    if cfg.logger.get("tensorboard", False):
-        logger = TensorBoardLogger(save_dir=str(run_dir), name="", version="tensorboard",
-                                   default_hp_metric=False)
+    callbacks = build_callbacks(cfg)
+    history = next((c for c in callbacks if isinstance(c, MetricsHistory)), None)
+    if history is None:
+        history = MetricsHistory()
+        callbacks.append(history)
+    best_ckpt = next((c for c in callbacks if isinstance(c, ModelCheckpoint) and c.monitor), None)
+    loggers = build_loggers(cfg)
+    tensorboard = next((lg for lg in loggers if isinstance(lg, TensorBoardLogger)), None)
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
-    trainer = L.Trainer(default_root_dir=str(run_dir), callbacks=callbacks, logger=logger,
+    trainer = L.Trainer(default_root_dir=str(run_dir), callbacks=callbacks, logger=loggers or False,
                         **trainer_kwargs)
     resume = _resume_path(cfg, run_dir)
     trainer.fit(model, datamodule=dm, ckpt_path=resume)
     if trainer.interrupted:
         raise KeyboardInterrupt
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
-    best_path = callbacks[0].best_model_path or None
+    best_path = (best_ckpt.best_model_path or None) if best_ckpt is not None else None
     if cfg.get("test", True) and "test" in dm.stores:
         out = trainer.test(model, datamodule=dm, ckpt_path=best_path or None, verbose=False)
         metrics.update({k: float(v) for k, v in (out[0] if out else {}).items()})
@@ -250,22 +237,23 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         "val/loss": metrics.get("val/loss", math.nan),
         "train/loss": metrics.get("train/loss", math.nan),
     }
-    if "test/acc" in metrics:
-        final["test/acc"] = metrics["test/acc"]
+    final.update({k: v for k, v in metrics.items() if k.startswith(("val/acc_top", "test/"))})
     baseline = None
     if "val" in dm.stores and not dm.eval_augment:
-        # what one fixed grasp scores: the floor a trained model must beat (see constant_baseline)
-        baseline = dm.constant_baseline(bool(cfg.output_norm), str(cfg.angle))
+        # what one fixed grasp scores: the floor a trained model must beat (see fixed_grasp_floor)
+        baseline = fixed_grasp_floor(dm.plain_view_grasps("train"), dm.plain_view_grasps("val"), dm.input_size,
+                                     bool(cfg.output_norm), str(cfg.angle))
         final["val/acc_constant"] = baseline["acc"]
     best_epoch = None
     if history.history:
         best_row = max(history.history, key=lambda r: r.get("val/acc", -1))
         best_epoch = best_row["epoch"]
-    if logger:
+    if tensorboard is not None:
         flat = {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
                 for k, v in essentials(cfg).items() if v is not None}
-        logger.log_hyperparams(flat, metrics={k: v for k, v in final.items() if not math.isnan(v)})
-        logger.finalize("success")
+        tensorboard.log_hyperparams(flat, metrics={k: v for k, v in final.items() if not math.isnan(v)})
+        tensorboard.finalize("success")
+    ckpt_dir = Path(best_ckpt.dirpath) if best_ckpt is not None else run_dir / "checkpoints"
     summary = (f"val/acc {final['val/acc']:.3f} (best {final['val/acc_best']:.3f}"
                f"{f' at epoch {best_epoch}' if best_epoch is not None else ''}"
                + (f"; one fixed grasp scores {baseline['acc']:.3f}" if baseline else "") + ")"
@@ -273,8 +261,10 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                + f" | logs: {run_dir} | checkpoints: {ckpt_dir}")
     log.info(summary)
     print(summary, flush=True)
-    return {"metrics": final, "constant_baseline": baseline, "best_epoch": best_epoch, "epochs": int(trainer.current_epoch),
+    return {"metrics": final, "constant_baseline": baseline, "best_epoch": best_epoch,
+            "epochs": int(trainer.current_epoch),
             "checkpoints": {"best": best_path, "last": str(ckpt_dir / "last.ckpt")},
+            "model": {"family": model.family, **model.parameter_counts()},
             "data": dm.describe(), "history": history.history}
 
 
@@ -283,7 +273,7 @@ def main(cfg: DictConfig) -> float:
     try:
         record = train(cfg)
     except Exception as exc:
-        if isinstance(exc, user_errors()) and not _is_multirun():
+        if isinstance(exc, USER_ERRORS) and not _is_multirun():
             # a mistake the user can fix: say what and where, without a traceback
             log.error("%s", exc)
             print(f"error: {exc}", file=sys.stderr, flush=True)

@@ -143,3 +143,23 @@ def encode_png(rgb) -> bytes:
     if not ok:
         raise OSError("could not encode PNG")
     return buf.tobytes()
+
+
+def instantiate(node, **kwargs):
+    """``hydra.utils.instantiate`` that lets a constructor's own error through.
+
+    Hydra wraps whatever a ``_target_`` raises in an ``InstantiationException``;
+    a user error (an unknown backbone, a bad setting) then reads as a Hydra
+    failure. The original exception is re-raised instead, so its one-line
+    message reaches the user.
+    """
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate as hydra_instantiate
+
+    try:
+        return hydra_instantiate(node, **kwargs)
+    except InstantiationException as exc:
+        cause = exc.__cause__
+        if isinstance(cause, Exception):
+            raise cause from None
+        raise

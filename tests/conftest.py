@@ -138,7 +138,7 @@ def full_run_overrides(root: os.PathLike | str, cache_dir: os.PathLike | str) ->
     """The session's reference run: the default pipeline (rotate_zoom, feature cache, TensorBoard,
     image grid, a test part), tiny."""
     return tiny_overrides(root) + [
-        "augmentation=rotate_zoom", "cache=auto", f"cache_dir={cache_dir}",
+        "augmentation=rotate_zoom", "cache=auto", f"cache.dir={cache_dir}",
         "logger=tensorboard", "callbacks.image_grid.every_n_epochs=1", "callbacks.image_grid.n=4",
         "data.test_fraction=0.125", "trainer.max_epochs=2",
     ]

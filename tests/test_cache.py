@@ -26,8 +26,8 @@ def _cfg(root, run_dir, cache_dir, *overrides):
             "data=cornell", f"data.root={root}", "backbone=alexnet", "backbone.pretrained=false",
             "data.input_size=64", "data.batch_size=8", "data.batches_per_epoch=3", "trainer.max_epochs=2",
             "augmentation=rotate", "logger=none", "callbacks.image_grid.every_n_epochs=0",
-            "trainer.enable_progress_bar=false", "model.backbone_autocast=off", f"cache_dir={cache_dir}",
-            "cache_workers=0", *overrides])
+            "trainer.enable_progress_bar=false", "model.backbone_autocast=off", f"cache.dir={cache_dir}",
+            "cache.workers=0", *overrides])
     with open_dict(cfg):
         cfg.run_dir = str(run_dir)
     return cfg
@@ -46,7 +46,7 @@ def _history(record):
 def test_cached_training_equals_online_in_fp32(tiny_set, tmp_path):
     online = train(_cfg(tiny_set, tmp_path / "online", tmp_path / "cache", "cache=off"))
     cached = train(_cfg(tiny_set, tmp_path / "cached", tmp_path / "cache", "cache=on",
-                        "cache_dtype=float32"))
+                        "cache.dtype=float32"))
     assert online["status"] == cached["status"] == "completed"
     # same draws, same dropout masks, same features: the same numbers, bit for bit
     assert _history(online) == _history(cached)

@@ -11,7 +11,10 @@ import torch
 
 from conftest import compose_cfg, variant_set
 from src.data import transforms as T
-from src.data.datamodule import DataConfigError, DrawBatches, EpochDraws, EvalViews, GraspDataModule, TrainViews
+from src.data.view import DEPTH_PLACEMENTS, View, minmax_channels
+from src.data.datamodule import DataConfigError, GraspDataModule
+from src.errors import ConfigError
+from src.data.sampling import DrawBatches, EpochDraws, EvalViews, TrainViews
 from src.grasp import (corners_to_grasps, decode_grasps, encode_grasps, grasps_to_corners, transform_points,
                        view_matrix)
 
@@ -55,7 +58,7 @@ def test_view_matrix_is_the_hand_formula():
 @pytest.mark.parametrize("image", [0, 5, 17])
 def test_training_label_is_a_transformed_positive_for_every_variant(tiny_dm, paper_augmentation, image):
     store = tiny_dm.stores["train"]
-    ds = TrainViews(store, CROP, INPUT, "blue")
+    ds = TrainViews(store, View(INPUT, CROP, "gt", "blue"), tiny_dm.max_gts)
     pos = store.positives[image]
     center = pos.reshape(-1, 2).mean(0)        # the mean of the rectangle centres, computed here
     assert np.allclose(store.centers[image], center)
@@ -70,6 +73,14 @@ def test_training_label_is_a_transformed_positive_for_every_variant(tiny_dm, pap
             item = ds[(image, k, angle, zoom, u)]
             assert item["x"].shape == (3, INPUT, INPUT) and item["x"].dtype == torch.float32
             label = item["grasp"].numpy().astype(np.float64)
+            # the padded view positives: exactly those whose centre is inside (all when none is)
+            gts = item["gts"].numpy()
+            assert gts.shape == (tiny_dm.max_gts, 5)
+            kept = [j for j in range(len(expected)) if inside[j]] if any(inside) else list(range(len(expected)))
+            finite = gts[np.isfinite(gts).all(1)]
+            assert len(finite) == len(kept) and np.isnan(gts[len(kept):]).all()
+            for row, j in zip(finite, kept):
+                assert same_rectangle(grasps_to_corners(row.astype(np.float64)), expected[j], atol=2e-3)
             for norm in (True, False):
                 for enc in ("sincos", "sincos2"):
                     target = encode_grasps(label, INPUT, norm, enc)
@@ -97,7 +108,7 @@ def test_image_and_rectangles_move_together():
     center, crop, size = (150.0, 120.0), 128, 64
     for angle in np.radians([0, 45, 90, 135, 180, 225, 270, 315, 17]):
         for zoom in (0.5, 0.75, 1.0):
-            x, _, m = T.make_view(rgb, depth, np.zeros((0, 4, 2)), center, crop, size, "none", angle, zoom)
+            x, _, m = View(size, crop, "image", "none").make(rgb, depth, None, center, angle, zoom)
             v = (x[0] + 1) / 2                          # R channel back to [0, 1]
             ys, xs = np.mgrid[0:size, 0:size]
             got = np.array([(v * xs).sum() / v.sum(), (v * ys).sum() / v.sum()])
@@ -133,15 +144,16 @@ def _expected_planes(constant_depth=False):
 
 
 @pytest.mark.parametrize("mode, order", [("blue", "rgd"), ("red", "dgb"), ("green", "rdb"), ("none", "rgb"),
-                                         ("only", "ddd"), ("rgbd4", "rgbd")])
+                                         ("only", "ddd"), ("only1", "d"), ("rgbd4", "rgbd")])
 @pytest.mark.parametrize("constant_depth", [False, True])
 def test_depth_placement_and_minmax(mode, order, constant_depth):
     rgb, depth = _hand_image(constant_depth)
     # crop = input = 20 around the image centre: the view is the image itself, pixel for pixel
-    x, _, m = T.make_view(rgb, depth, np.zeros((0, 4, 2)), (10.0, 10.0), 20, 20, mode)
+    view = View(input_size=20, crop_size=20, depth=mode)
+    x, _, m = view.make(rgb, depth, None, (10.0, 10.0))
     assert np.allclose(m, [[1, 0, 0], [0, 1, 0]])
     assert x.dtype == np.float32 and x.shape == (len(order), 20, 20)
-    assert T.in_channels(mode) == len(order)
+    assert view.in_channels == len(order) and DEPTH_PLACEMENTS[mode] == order
     assert np.isfinite(x).all(), "a constant channel gives 0, not NaN"
     planes = _expected_planes(constant_depth)
     for c, name in enumerate(order):
@@ -153,7 +165,7 @@ def test_minmax_range_per_channel():
     x = rng.normal(size=(4, 8, 8)).astype(np.float32) * np.array([1, 10, 1e-3, 100], np.float32)[:, None, None]
     x[2] = 5.0
     ref = x.copy()
-    out = T.minmax_channels(x)
+    out = minmax_channels(x)
     for c in (0, 1, 3):
         assert out[c].min() == pytest.approx(-1, abs=1e-6) and out[c].max() == pytest.approx(1, abs=1e-6)
         lo, hi = ref[c].min(), ref[c].max()
@@ -163,13 +175,13 @@ def test_minmax_range_per_channel():
 
 def test_unknown_depth_mode_is_refused(synth_root):
     with pytest.raises(ValueError, match="blue"):
-        T.in_channels("alpha")
-    with pytest.raises(DataConfigError, match="depth placement 'alpha'"):
+        View(depth="alpha")
+    with pytest.raises(ConfigError, match="depth placement 'alpha'"):
         GraspDataModule(root=str(synth_root), depth="alpha")
 
 
 def test_training_views_of_the_set_are_normalised(tiny_dm):
-    ds = TrainViews(tiny_dm.stores["train"], CROP, INPUT, "blue")
+    ds = TrainViews(tiny_dm.stores["train"], View(INPUT, CROP, "gt", "blue"), tiny_dm.max_gts)
     x = ds[(3, 0, 0.0, 1.0, 0.5)]["x"]
     assert x.shape == (3, INPUT, INPUT)
     assert torch.allclose(x.amin((1, 2)), torch.full((3,), -1.0)) and torch.allclose(x.amax((1, 2)), torch.ones(3))
@@ -268,7 +280,7 @@ def test_eval_views_are_unaugmented_with_all_positives(synth_root, paper_augment
         assert batch["gts"].shape[1:] == (most, 5)
         for x, gts, i in zip(batch["x"], batch["gts"], batch["image"].tolist()):
             pos = store.positives[i]
-            x_ref, _, _ = T.make_view(store.rgb[i], store.depth[i], pos, store.centers[i], CROP, INPUT, "blue")
+            x_ref, _, _ = View(INPUT, CROP, "gt", "blue").make(store.rgb[i], store.depth[i], pos, store.centers[i])
             assert torch.equal(x, torch.from_numpy(x_ref)), "angle 0, zoom 1: the plain view"
             finite = torch.isfinite(gts).all(1)
             assert int(finite.sum()) == len(pos) and bool(finite[:len(pos)].all())
@@ -321,22 +333,22 @@ def test_constant_baseline_is_the_mean_target_scored_on_the_val_loader(tiny_dm, 
     import numpy as np
     import torch
 
-    from src.data.datamodule import EvalViews
+    from src.data.sampling import EvalViews
     from src.grasp import corners_to_grasps, decode_grasps, encode_grasps
-    from src.metrics import rectangle_success
-    from src.data.transforms import make_view
+    from src.metrics import fixed_grasp_floor, rectangle_success
 
     s = tiny_dm.stores["train"]
+    view = View(64, 300, "gt", "blue")
     labels = []
     for i in range(len(s)):
-        _, corners, _ = make_view(s.rgb[i], s.depth[i], s.positives[i], s.centers[i], 300, 64, "blue")
+        _, corners, _ = view.make(s.rgb[i], s.depth[i], s.positives[i], s.centers[i])
         labels.append(corners_to_grasps(corners))
     mean = encode_grasps(np.concatenate(labels), 64, True, angle).mean(0)
     grasp = decode_grasps(mean, 64, True, angle)
     v = tiny_dm.stores["val"]
-    ds = EvalViews(v, 300, 64, "blue", [(i, 0.0, 1.0) for i in range(len(v))], tiny_dm.max_gts)
+    ds = EvalViews(v, view, [(i, 0.0, 1.0) for i in range(len(v))], tiny_dm.max_gts)
     gts = torch.stack([ds[k]["gts"] for k in range(len(ds))])
     expected = rectangle_success(np.repeat(grasp[None], len(ds), 0), gts).mean()
-    got = tiny_dm.constant_baseline(True, angle)
+    got = fixed_grasp_floor(tiny_dm.plain_view_grasps("train"), tiny_dm.plain_view_grasps("val"), 64, True, angle)
     assert got["acc"] == pytest.approx(expected)
     assert got["grasp"] == pytest.approx([round(float(g), 4) for g in grasp], abs=1e-3)

@@ -134,7 +134,7 @@ def test_checkpoint_loads_anywhere_without_downloads(trained, tmp_path):
         torch.hub.load_state_dict_from_url = api.load_state_dict_from_url = no_download
         torch.hub.download_url_to_file = no_download
         from src.models.module import GraspModule
-        from src.predict import load_model
+        from src.inference import load_model
         m = GraspModule.load_from_checkpoint({str(run / 'checkpoints' / 'best.ckpt')!r}, weights_only=True)
         p = load_model({str(path)!r})
         x = torch.zeros(1, 3, 64, 64)

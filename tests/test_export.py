@@ -60,11 +60,12 @@ def test_scripted_export_matches_python_pipeline(backbone, size, depth):
         for center in ((320.0, 240.0), tuple(rng.uniform([60, 40], [580, 440]))):  # incl. crops over the border
             c = torch.tensor(center, dtype=torch.float32)
             with torch.no_grad():
-                raw = exported.head_outputs(torch.from_numpy(rgb), torch.from_numpy(dep), c).numpy()
-                got = exported(torch.from_numpy(rgb), torch.from_numpy(dep), c).numpy().astype(np.float64)
+                raw = exported.raw_outputs(torch.from_numpy(rgb), torch.from_numpy(dep), c).numpy()
+                grasps, scores = exported(torch.from_numpy(rgb), torch.from_numpy(dep), c)
             ref_raw, ref = python_reference(model, rgb, dep, center)
             np.testing.assert_allclose(raw, ref_raw, atol=RAW_ATOL)
-            close(got, ref)
+            assert grasps.shape == (1, 5) and scores.shape == (1,) and float(scores[0]) == 1.0
+            close(grasps.numpy().astype(np.float64)[0], ref[0])
 
 
 def test_cli_export_loads_without_repo_or_pickle(tmp_path):
@@ -83,8 +84,8 @@ def test_cli_export_loads_without_repo_or_pickle(tmp_path):
         extra = {{"rectgrasp.json": ""}}
         m = torch.jit.load({str(out)!r}, _extra_files=extra)
         rgb, depth = np.load("rgb.npy"), np.load("depth.npy")
-        g = m(torch.from_numpy(rgb), torch.from_numpy(depth), torch.tensor([300.0, 200.0]))
-        print(json.dumps({{"grasp": g.tolist(), "src": any(k.startswith("src.") for k in sys.modules),
+        grasps, scores = m(torch.from_numpy(rgb), torch.from_numpy(depth), torch.tensor([300.0, 200.0]))
+        print(json.dumps({{"grasp": grasps[0].tolist(), "src": any(k.startswith("src.") for k in sys.modules),
                           "meta": json.loads(extra["rectgrasp.json"])["preprocessing"]}}))
     """)
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
@@ -94,9 +95,9 @@ def test_cli_export_loads_without_repo_or_pickle(tmp_path):
     res = json.loads(p.stdout.strip().splitlines()[-1])
     assert res["src"] is False and res["meta"]["input_size"] == 64
     from src.export import python_reference
-    from src.predict import load_model
+    from src.inference import load_model
     _, ref = python_reference(load_model(ckpt), rgb, dep, (300.0, 200.0))
-    close(np.array(res["grasp"]), ref)
+    close(np.array(res["grasp"]), ref[0])
 
 
 def test_bad_format_and_checkpoint(tmp_path, capsys):
@@ -127,4 +128,4 @@ def test_onnx_export_matches_at_any_image_size(tmp_path):
     for h, w, center in ((480, 640, (320.0, 240.0)), (300, 400, (150.0, 120.0))):
         r, d = np.ascontiguousarray(rgb[:h, :w]), np.ascontiguousarray(dep[:h, :w])
         got = sess.run(None, {"rgb": r, "depth": d, "center": np.array(center, np.float32)})[0]
-        close(got.astype(np.float64), python_reference(model, r, d, center)[1])
+        close(got.astype(np.float64)[0], python_reference(model, r, d, center)[1][0])

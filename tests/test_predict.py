@@ -60,9 +60,8 @@ def files(tmp_path_factory):
 def cfg_of(**kw):
     from hydra import compose, initialize_config_dir
 
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        return compose(config_name="predict", overrides=[f"{'depth_file' if k == 'depth' else k}={v}"
-                                                         for k, v in kw.items()])
+    with initialize_config_dir(config_dir=str(CONF_DIR / "predict"), version_base="1.3"):
+        return compose(config_name="predict", overrides=[f"{k}={v}" for k, v in kw.items()])
 
 
 def predict(capsys, **kw):
@@ -130,18 +129,23 @@ def test_pairing_rules(tmp_path):
     for stem in ("pcd0100", "pcd0101"):
         (a / f"{stem}r.png").write_bytes(b"x")
         (a / f"{stem}d.tiff").write_bytes(b"x")
-    assert [(r.name, d.name) for r, d in pair_inputs(str(a), None)] == [
-        ("pcd0100r.png", "pcd0100d.tiff"), ("pcd0101r.png", "pcd0101d.tiff")]
-    assert len(pair_inputs(str(a / "*r.png"), None)) == 2
-    assert pair_inputs(str(a / "pcd0100r.png"), None)[0][1].name == "pcd0100d.tiff"
+    pairs, unmatched = pair_inputs(str(a), None)
+    assert [(r.name, d.name) for r, d in pairs] == [("pcd0100r.png", "pcd0100d.tiff"),
+                                                    ("pcd0101r.png", "pcd0101d.tiff")] and unmatched == []
+    assert len(pair_inputs(str(a / "*r.png"), None)[0]) == 2
+    assert pair_inputs(str(a / "pcd0100r.png"), None)[0][0][1].name == "pcd0100d.tiff"
+    (a / "pcd0102r.png").write_bytes(b"x")              # no depth beside it: reported, the others go on
+    pairs, unmatched = pair_inputs(str(a), None)
+    assert len(pairs) == 2 and len(unmatched) == 1 and "pcd0102r.png" in unmatched[0]
     (b / "x.png").write_bytes(b"x"), (b / "y.png").write_bytes(b"x")
     (tmp_path / "depth").mkdir()
     (tmp_path / "depth" / "x.npy").write_bytes(b"x")
-    with pytest.raises(PredictError, match="y.png"):
-        pair_inputs(str(b), str(tmp_path / "depth"))
+    pairs, unmatched = pair_inputs(str(b), str(tmp_path / "depth"))
+    assert [(r.name, d.name) for r, d in pairs] == [("x.png", "x.npy")]
+    assert len(unmatched) == 1 and "y.png" in unmatched[0]
     (tmp_path / "depth" / "y.tiff").write_bytes(b"x")
-    assert [(r.name, d.name) for r, d in pair_inputs(str(b), str(tmp_path / "depth"))] == [
-        ("x.png", "x.npy"), ("y.png", "y.tiff")]
+    pairs, unmatched = pair_inputs(str(b), str(tmp_path / "depth"))
+    assert [(r.name, d.name) for r, d in pairs] == [("x.png", "x.npy"), ("y.png", "y.tiff")] and unmatched == []
     with pytest.raises(PredictError, match="no depth given"):
         pair_inputs(str(b / "x.png"), None)
 
@@ -157,26 +161,30 @@ def test_bad_inputs_are_clear_errors_and_write_nothing(files, tmp_path, capsys):
     torch.save({"state_dict": {"fc.weight": torch.zeros(2)}, "hyper_parameters": {"lr": 1.0}}, d / "other.ckpt")
     torch.save({"weight": torch.zeros(3)}, d / "plain.pt")
     ok = {"ckpt": files["ckpt"], "rgb": files["rgb"], "depth": files["tiff"]}
+    # (change, words in the error, exit status): 1 when an image failed (the others would go on),
+    # 2 when the run cannot start (checkpoint, settings)
     cases = [
-        (dict(depth=d / "small.tiff"), ["small.tiff", "640x480", "320x240"]),
-        (dict(rgb=d / "broken.png"), ["broken.png", "cannot be decoded"]),
-        (dict(rgb=d / "missing.png"), ["missing.png", "does not exist"]),
-        (dict(depth=d / "broken.tiff"), ["broken.tiff", "cannot be decoded"]),
-        (dict(depth=d / "nan.npy"), ["nan.npy", "no valid pixel"]),
-        (dict(ckpt=d / "corrupt.ckpt"), ["corrupt.ckpt", "not a readable PyTorch checkpoint"]),
-        (dict(ckpt=d / "other.ckpt"), ["other.ckpt", "not a rectgrasp"]),
-        (dict(ckpt=d / "plain.pt"), ["plain.pt", "not a Lightning checkpoint"]),
-        (dict(ckpt=d / "nope.ckpt"), ["nope.ckpt", "does not exist"]),
-        (dict(crop_center="point"), ["point=[x,y]"]),
-        (dict(crop_center="point", point="[900,10]"), ["outside"]),
-        (dict(crop_center="gt"), ["gt needs ground-truth labels"]),
+        (dict(depth=d / "small.tiff"), ["small.tiff", "640x480", "320x240"], 1),
+        (dict(rgb=d / "broken.png"), ["broken.png", "cannot be decoded"], 1),
+        (dict(rgb=d / "missing.png"), ["missing.png", "does not exist"], 2),
+        (dict(depth=d / "broken.tiff"), ["broken.tiff", "cannot be decoded"], 1),
+        (dict(depth=d / "nan.npy"), ["nan.npy", "no valid pixel"], 1),
+        (dict(ckpt=d / "corrupt.ckpt"), ["corrupt.ckpt", "not a readable PyTorch checkpoint"], 2),
+        (dict(ckpt=d / "other.ckpt"), ["other.ckpt", "not a rectgrasp"], 2),
+        (dict(ckpt=d / "plain.pt"), ["plain.pt", "not a Lightning checkpoint"], 2),
+        (dict(ckpt=d / "nope.ckpt"), ["nope.ckpt", "does not exist"], 2),
+        (dict(crop_center="point"), ["point=[x,y]"], 2),
+        (dict(crop_center="point", point="[900,10]"), ["outside"], 1),
+        (dict(crop_center="gt"), ["gt needs ground-truth labels"], 2),
     ]
-    for i, (change, words) in enumerate(cases):
+    for i, (change, words, status) in enumerate(cases):
         out = d / f"out{i}"
         code, _, err = predict(capsys, **{**ok, **change, "out": out})
-        assert code == 2, (change, err)
+        assert code == status, (change, err)
         for w in words:
             assert w in err, (change, err)
+        if status == 1:
+            assert "1 of 1 images failed" in err, (change, err)
         assert not out.exists(), change
     # the real command line: one line of error, no traceback
     p = subprocess.run([sys.executable, "-m", "src.predict", f"ckpt={d / 'corrupt.ckpt'}", f"rgb={files['rgb']}",
@@ -205,8 +213,11 @@ def test_depth_centre_finds_synthetic_objects():
 
 
 def test_centre_kinds_and_fallback():
-    from src.data import transforms as T
     from src.data.centers import CenterError, depth_center
+    from src.data.view import View
+
+    def crop_center(kind, corners, shape, depth=None, point=None):
+        return View().center(shape, corners, depth, point, kind).xy
 
     flat = np.full((480, 640), 0.7, np.float32) + np.random.default_rng(0).normal(0, 1e-3, (480, 640)).astype(
         np.float32)
@@ -215,15 +226,15 @@ def test_centre_kinds_and_fallback():
     assert c.xy == (320.0, 240.0) and c.method == "image (fallback)"
     box = flat.copy()
     box[100:160, 400:500] -= 0.05                      # a 5 cm box standing on the table
-    assert T.crop_center("depth", np.zeros((0, 4, 2)), box.shape, depth=box) == pytest.approx((449.5, 129.5),
+    assert crop_center("depth", np.zeros((0, 4, 2)), box.shape, depth=box) == pytest.approx((449.5, 129.5),
                                                                                            abs=0.6)
-    assert T.crop_center("point", np.zeros((0, 4, 2)), (480, 640), point=(10, 20)) == (10.0, 20.0)
+    assert crop_center("point", np.zeros((0, 4, 2)), (480, 640), point=(10, 20)) == (10.0, 20.0)
     corners = np.array([[[0, 0], [10, 0], [10, 10], [0, 10]]], float)
-    assert T.crop_center("gt", corners, (480, 640)) == (5.0, 5.0)
-    assert T.crop_center("image", corners, (480, 640)) == (320.0, 240.0)
+    assert crop_center("gt", corners, (480, 640)) == (5.0, 5.0)
+    assert crop_center("image", corners, (480, 640)) == (320.0, 240.0)
     with pytest.raises(CenterError, match="needs the depth"):
-        T.crop_center("depth", corners, (480, 640))
+        crop_center("depth", corners, (480, 640))
     with pytest.raises(CenterError, match="outside"):
-        T.crop_center("point", corners, (480, 640), point=(700, 1))
+        crop_center("point", corners, (480, 640), point=(700, 1))
     with pytest.raises(ValueError, match="unknown crop centre"):
-        T.crop_center("nowhere", corners, (480, 640))
+        crop_center("nowhere", corners, (480, 640))

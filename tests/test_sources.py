@@ -124,7 +124,7 @@ def test_short_training_with_the_example(tmp_path, monkeypatch):
         "backbone=alexnet", "backbone.pretrained=false", "data.input_size=64", "data.batch_size=4",
         "data.batches_per_epoch=2", "data.val_batch_size=8", "trainer.max_epochs=1", "trainer.accelerator=cpu",
         "trainer.enable_progress_bar=false", "logger=none", "callbacks.image_grid.every_n_epochs=0",
-        f"cache_dir={tmp_path / 'cache'}", "threads=2",
+        f"cache.dir={tmp_path / 'cache'}", "threads=2",
     ]
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         cfg = compose(config_name="train", overrides=overrides)

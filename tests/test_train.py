@@ -14,8 +14,9 @@ import torch
 from conftest import (CONF_DIR, REPO, cli_env, compose_cfg, event_tags, run_cli, tiny_overrides, train_cli,
                       variant_set)
 
-GROUPS = ("backbone", "data", "augmentation", "depth", "model", "trainer", "logger", "callbacks")
-OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONF_DIR / g).glob("*.yaml"))]
+GROUPS = ("backbone", "data", "augmentation", "depth", "model", "trainer", "logger", "callbacks", "cache")
+# options whose name starts with "_" (conf/backbone/_base.yaml) are bases the others extend
+OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONF_DIR / g).glob("*.yaml")) if not p.stem.startswith("_")]
 # backbones built fully elsewhere (test_module builds each; VGG19-BN also trains below)
 BUILT_ELSEWHERE = {"vgg19_bn", "resnet50", "convnext_tiny"}
 
@@ -32,7 +33,9 @@ def test_option_list_is_complete():
     found = {g: {o for gg, o in OPTIONS if gg == g} for g in GROUPS}
     assert {"alexnet", "vgg19_bn", "resnet50", "efficientnet_lite0"} <= found["backbone"]
     assert {"none", "rotate", "zoom", "rotate_zoom", "random"} <= found["augmentation"]
-    assert found["depth"] == {"blue", "red", "green", "none", "only", "rgbd4"}
+    from src.data.view import DEPTH_PLACEMENTS
+
+    assert found["depth"] == set(DEPTH_PLACEMENTS)
     assert {"cornell", "synthetic"} <= found["data"]
 
 
@@ -40,9 +43,9 @@ def test_option_list_is_complete():
 def test_config_option_composes_and_instantiates(group, option, synth_root):
     import lightning as L
 
-    from src.data.transforms import in_channels
+    from src.data.view import DEPTH_PLACEMENTS, View
     from src.models.backbones import BackboneError, list_backbones
-    from src.train import build_augmentation, build_datamodule, build_module
+    from src.train import build_augmentation, build_callbacks, build_datamodule, build_module
 
     overrides = [f"{group}={option}", "backbone.pretrained=false"]
     if group != "backbone":
@@ -78,7 +81,7 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
         assert dm.augmentation == aug
     elif group == "depth":
         assert dm.depth == option == cfg.depth.placement
-        assert in_channels(option) == (4 if option == "rgbd4" else 3)
+        assert View(depth=option).in_channels == len(DEPTH_PLACEMENTS[option])
     elif group == "model":
         m = build_module(cfg)
         lin = [x for x in m.head.modules() if isinstance(x, torch.nn.Linear)]
@@ -92,12 +95,20 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
         trainer = L.Trainer(**kwargs, logger=False, enable_checkpointing=False)
         assert trainer.max_epochs == cfg.trainer.max_epochs
     elif group == "logger":
-        assert cfg.logger.tensorboard is (option == "tensorboard")
+        assert ("tensorboard" in cfg.logger) is (option == "tensorboard")
     elif group == "callbacks":
-        from src.callbacks import GraspImageLogger
-        assert cfg.callbacks.checkpoint.monitor == "val/acc" and cfg.callbacks.checkpoint.mode == "max"
-        g = GraspImageLogger(cfg.callbacks.image_grid.every_n_epochs, cfg.callbacks.image_grid.n)
+        from lightning.pytorch.callbacks import ModelCheckpoint
+
+        from src.callbacks import GraspImageLogger, MetricsHistory
+        callbacks = build_callbacks(compose_cfg(overrides, run_dir="/tmp/run"))
+        best = [c for c in callbacks if isinstance(c, ModelCheckpoint) and c.monitor]
+        assert len(best) == 1 and best[0].monitor == "val/acc" and best[0].mode == "max"
+        assert best[0].dirpath == "/tmp/run/checkpoints"
+        assert sum(isinstance(c, MetricsHistory) for c in callbacks) == 1
+        g = next(c for c in callbacks if isinstance(c, GraspImageLogger))
         assert g.every_n_epochs == 5 and g.n == 8
+    elif group == "cache":
+        assert cfg.cache.mode == option and cfg.cache.dir == "outputs/cache"
 
 
 def test_paper_defaults():
@@ -388,7 +399,7 @@ def test_short_training_learns(synth_root, tmp_path):
 
     from src.train import _attach_cache, build_datamodule, build_module, train
 
-    cfg = compose_cfg(tiny_overrides(synth_root) + LEARN + [f"cache_dir={tmp_path / 'cache'}"], tmp_path / "run")
+    cfg = compose_cfg(tiny_overrides(synth_root) + LEARN + [f"cache.dir={tmp_path / 'cache'}"], tmp_path / "run")
     # the untrained model, scored the same way (and building the feature cache the run then reuses)
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     model, dm = build_module(cfg), build_datamodule(cfg)

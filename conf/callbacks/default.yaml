@@ -1,6 +1,25 @@
-checkpoint:
+# Lightning callbacks, each built from its _target_ (src.train); ${run_dir} is the job's folder.
+checkpoint:              # checkpoints/best.ckpt, by val/acc
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${run_dir}/checkpoints
+  filename: best
   monitor: val/acc
   mode: max
-image_grid:
-  every_n_epochs: 5   # 0 disables the validation image grid
+  save_on_train_epoch_end: true
+  auto_insert_metric_name: false
+  enable_version_counter: false
+last_checkpoint:         # checkpoints/last.ckpt every epoch (Lightning 2.6 refreshes save_last only with a top-k save)
+  _target_: lightning.pytorch.callbacks.ModelCheckpoint
+  dirpath: ${run_dir}/checkpoints
+  filename: last
+  monitor: null
+  save_top_k: 1
+  save_on_train_epoch_end: true
+  auto_insert_metric_name: false
+  enable_version_counter: false
+history:                 # every epoch's scalars, for metrics.json and the report's curves
+  _target_: src.callbacks.MetricsHistory
+image_grid:              # a grid of validation views in TensorBoard: ground truth green, prediction red
+  _target_: src.callbacks.GraspImageLogger
+  every_n_epochs: 5      # 0 disables it
   n: 8

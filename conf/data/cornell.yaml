@@ -1,4 +1,6 @@
-# The Cornell Grasp Dataset (see README "Getting the Cornell data set")
+# The Cornell Grasp Dataset (see README "Getting the Cornell data set"); src.train builds the data module
+# from this node (_target_), adding the augmentation, depth placement, seed and eval settings.
+_target_: src.data.datamodule.GraspDataModule
 source: cornell
 root: ${oc.env:CORNELL_ROOT,data/cornell}
 split: sequential      # sequential (paper) | image | object

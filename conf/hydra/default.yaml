@@ -11,7 +11,7 @@ job:
     override_dirname:
       kv_sep: "="
       item_sep: ","
-      exclude_keys: [experiment, hparams_search, data.root, ckpt_path, resume, cache_dir, threads,
+      exclude_keys: [experiment, hparams_search, data.root, ckpt_path, resume, cache.dir, threads,
                      logger, trainer.enable_progress_bar, data.decode_workers,
                      callbacks.image_grid.every_n_epochs]
 # after a multirun, write report.md / report.csv / gains.csv / plots/ into the sweep folder

@@ -1,1 +1,2 @@
-tensorboard: false
+# no logger: metrics.json and the checkpoints only
+{}

@@ -1,2 +1,7 @@
 # TensorBoard events in the run folder: tensorboard --logdir outputs/
-tensorboard: true
+tensorboard:
+  _target_: lightning.pytorch.loggers.TensorBoardLogger
+  save_dir: ${run_dir}
+  name: ""
+  version: tensorboard
+  default_hp_metric: false

@@ -35,10 +35,11 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from ..grasp import corners_to_grasps, transform_points, view_matrix
 from ..errors import ConfigError
 from ..utils import atomic_write_json, file_lock
-from . import transforms as T
+from .sampling import pad_grasps, train_targets
+from .transforms import Augmentation
+from .view import NORMALISATION, View
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +52,7 @@ class CacheError(ConfigError):
     """``cache=on`` where the cache cannot apply, or a bad cache setting."""
 
 
-def cache_applies(freeze: bool, bn: str, augmentation: T.Augmentation) -> tuple[bool, str]:
+def cache_applies(freeze: bool, bn: str, augmentation: Augmentation) -> tuple[bool, str]:
     """Whether features are a function of (image, variant) alone, and why not if not."""
     if not freeze:
         return False, "the backbone is fine-tuned (backbone.freeze=false)"
@@ -62,7 +63,7 @@ def cache_applies(freeze: bool, bn: str, augmentation: T.Augmentation) -> tuple[
     return True, ""
 
 
-def resolve_cache(mode: str, freeze: bool, bn: str, augmentation: T.Augmentation) -> bool:
+def resolve_cache(mode: str, freeze: bool, bn: str, augmentation: Augmentation) -> bool:
     if mode not in CACHE_MODES:
         raise CacheError(f"cache must be one of {', '.join(CACHE_MODES)}, got {mode!r}")
     ok, why = cache_applies(freeze, bn, augmentation)
@@ -140,9 +141,8 @@ def _load(path: Path, verify: bool = True) -> FeatureCache | None:
 class _VariantViews(Dataset):
     """Every (image, variant) view of a store, image-major, for the build."""
 
-    def __init__(self, store, variants, crop_size: int, input_size: int, depth: str):
-        self.store, self.variants = store, list(variants)
-        self.crop_size, self.input_size, self.depth = crop_size, input_size, depth
+    def __init__(self, store, variants, view: View):
+        self.store, self.variants, self.view = store, list(variants), view
 
     def __len__(self):
         return len(self.store) * len(self.variants)
@@ -151,18 +151,16 @@ class _VariantViews(Dataset):
         i, k = divmod(j, len(self.variants))
         angle, z = self.variants[k]
         s = self.store
-        x, _, _ = T.make_view(s.rgb[i], s.depth[i], s.positives[i][:0], s.centers[i],
-                              self.crop_size, self.input_size, self.depth, angle, z)
+        x, _, _ = self.view.make(s.rgb[i], s.depth[i], None, s.centers[i], angle, z)
         return torch.from_numpy(x)
 
 
-def build_features(features_fn, store, variants, crop_size: int, input_size: int, depth: str,
-                   out: np.ndarray, batch_size: int = 64, num_workers: int = 1,
-                   progress: bool = True) -> None:
+def build_features(features_fn, store, variants, view: View, out: np.ndarray, batch_size: int = 64,
+                   num_workers: int = 1, progress: bool = True) -> None:
     """Fill ``out`` (images x variants x F) with ``features_fn`` of every view."""
     from tqdm import tqdm
 
-    ds = _VariantViews(store, variants, crop_size, input_size, depth)
+    ds = _VariantViews(store, variants, view)
     # own generator: the build must not consume the global torch RNG, so that
     # training afterwards draws the same dropout masks as the online pipeline
     loader = DataLoader(ds, batch_size=batch_size, shuffle=False, num_workers=num_workers,
@@ -179,12 +177,18 @@ def build_features(features_fn, store, variants, crop_size: int, input_size: int
             bar.update(len(f))
 
 
+def view_spec(view: View) -> dict[str, Any]:
+    """The part of a cache key that a view contributes."""
+    return {"crop_size": view.crop_size, "crop_center": view.crop_center, "input_size": view.input_size,
+            "depth": view.depth, "normalisation": NORMALISATION, "border": view.border}
+
+
 def get_or_build(cache_root: Path, spec: dict[str, Any], n_images: int, feature_dim: int,
                  variants: Sequence[tuple[float, float]], names: Sequence[str], build_fn,
                  dtype: str = "float16", verify: bool = True) -> FeatureCache:
     """The cache for ``spec``: loaded when complete and intact, else built (once, under a lock)."""
     if dtype not in STORE_DTYPES:
-        raise CacheError(f"cache_dtype must be one of {', '.join(STORE_DTYPES)}, got {dtype!r}")
+        raise CacheError(f"cache.dtype must be one of {', '.join(STORE_DTYPES)}, got {dtype!r}")
     spec = {**spec, "version": CACHE_FORMAT_VERSION, "dtype": dtype,
             "variants": [list(map(float, v)) for v in variants]}
     key = make_key(spec)
@@ -233,25 +237,15 @@ def get_or_build(cache_root: Path, spec: dict[str, Any], n_images: int, feature_
 # Datasets over cached features
 # --------------------------------------------------------------------------
 
-def view_grasps(store, variants, crop_size: int, input_size: int) -> list[list[np.ndarray]]:
-    """Each image's positives, as grasps in each variant's view (what make_view would give)."""
-    out = []
-    for i in range(len(store)):
-        row = []
-        for angle, z in variants:
-            m = view_matrix(store.centers[i], crop_size, input_size, angle, z)
-            row.append(corners_to_grasps(transform_points(store.positives[i], m)))
-        out.append(row)
-    return out
-
-
 class CachedTrainBatches(Dataset):
-    """Whole training batches from the cache: ``ds[list_of_draws] -> batch``."""
+    """Whole training batches from the cache: ``ds[list_of_draws] -> batch``.
 
-    def __init__(self, cache: FeatureCache, grasps: list[list[np.ndarray]], input_size: int):
-        from .datamodule import select_label
-        self._select = select_label
-        self.cache, self.grasps, self.input_size = cache, grasps, input_size
+    Each sample carries its label and the view's padded positives, exactly as
+    :class:`~src.data.sampling.TrainViews` makes them online.
+    """
+
+    def __init__(self, cache: FeatureCache, grasps: list[list[np.ndarray]], input_size: int, max_gts: int):
+        self.cache, self.grasps, self.input_size, self.max_gts = cache, grasps, input_size, max_gts
 
     def __len__(self):
         return len(self.grasps)
@@ -260,17 +254,16 @@ class CachedTrainBatches(Dataset):
         i = np.fromiter((d[0] for d in draws), dtype=np.int64, count=len(draws))
         k = np.fromiter((d[1] for d in draws), dtype=np.int64, count=len(draws))
         feats = torch.from_numpy(np.array(self.cache.features[i, k], dtype=np.float32))
-        labels = np.stack([self._select(self.grasps[a][b], d[4], self.input_size)
-                           for a, b, d in zip(i, k, draws)]).astype(np.float32)
-        return {"features": feats, "grasp": torch.from_numpy(labels)}
+        targets = [train_targets(self.grasps[a][b], d[4], self.input_size, self.max_gts)
+                   for a, b, d in zip(i, k, draws)]
+        return {"features": feats, "grasp": torch.stack([t["grasp"] for t in targets]),
+                "gts": torch.stack([t["gts"] for t in targets])}
 
 
 class CachedEvalViews(Dataset):
     """Validation / test items from the cache: features and all ground truths."""
 
     def __init__(self, cache: FeatureCache, items: list[tuple[int, int]], grasps, max_gts: int):
-        from .datamodule import pad_grasps
-        self._pad = pad_grasps
         self.cache, self.items, self.grasps, self.max_gts = cache, items, grasps, max_gts
 
     def __len__(self):
@@ -279,5 +272,5 @@ class CachedEvalViews(Dataset):
     def __getitem__(self, j):
         i, k = self.items[j]
         feats = torch.from_numpy(np.array(self.cache.features[i, k], dtype=np.float32))
-        return {"features": feats, "gts": torch.from_numpy(self._pad(self.grasps[i][k], self.max_gts)),
+        return {"features": feats, "gts": torch.from_numpy(pad_grasps(self.grasps[i][k], self.max_gts)),
                 "image": i}

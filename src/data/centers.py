@@ -50,9 +50,6 @@ from ..errors import DataError
 
 log = logging.getLogger(__name__)
 
-LABEL_FREE_CENTERS = ("image", "point", "depth")
-
-
 class CenterError(DataError):
     """A crop centre that cannot be computed as asked (bad point, no depth)."""
 
@@ -192,20 +189,3 @@ def depth_center(depth: np.ndarray, min_height: float = 0.005, k_sigma: float = 
     return Center(cx, cy, "depth", detail, {"area_px": area, "max_height_m": round(top, 4),
                                              "threshold_m": round(thr, 4), "table_sigma_m": round(sigma, 5),
                                              "regions": int(n - 1)})
-
-
-def find_center(kind: str, shape: Sequence[int], depth: np.ndarray | None = None,
-                point: Sequence[float] | None = None) -> Center:
-    """A label-free crop centre of kind ``image``, ``point`` or ``depth``."""
-    if kind == "image":
-        return image_center(shape)
-    if kind == "point":
-        return point_center(point, shape)
-    if kind == "depth":
-        if depth is None:
-            raise CenterError("crop centre 'depth' needs the depth image")
-        if tuple(np.shape(depth)[:2]) != tuple(shape[:2]):
-            raise CenterError(f"depth is {np.shape(depth)[1]}x{np.shape(depth)[0]} but the image is "
-                              f"{shape[1]}x{shape[0]}")
-        return depth_center(depth)
-    raise CenterError(f"unknown label-free crop centre {kind!r}; choose one of {', '.join(LABEL_FREE_CENTERS)}")

@@ -1,76 +1,127 @@
-"""The LightningModule: a pluggable (frozen) backbone and the normalised 6-output head.
+"""The regressor family: a pluggable (frozen) backbone and the normalised 6-output head.
 
-Hyperparameters are saved as primitives only (the backbone *name*, not the
-module; the optimizer as a ``_target_`` dict), so a checkpoint loads in a
-fresh process with ``weights_only=True`` and needs nothing but this package.
+The paper's model (``hypotheses=1``, ``assign=random``): the head regresses
+one rectangle ``(x, y, s, c, w, h)`` per image against a random positive
+label each step. Two generalisations, both off by default:
+
+* ``assign=nearest``: each sample trains against the positive of its view
+  nearest to the prediction, in the loss's own space (the minimum of the
+  per-pair loss over the view's positives), instead of a random one. The MSE
+  optimum of random assignment is the *mean* of an image's positives, which
+  for a mug or a ring is no grasp at all.
+* ``hypotheses=K``: the head gives ``K`` rectangles and ``K`` confidence
+  logits, trained winner-takes-all: the hypothesis nearest to the assigned
+  label (``random``), or the (hypothesis, positive) pair nearest overall
+  (``nearest``), gets the regression loss; the others get
+  ``others_weight`` times theirs, so that none dies; a cross-entropy loss
+  (weight ``confidence_weight``) trains the logits to predict the winner.
+  Decoding sorts the hypotheses by confidence.
 """
 
 from __future__ import annotations
 
-import contextlib
+import copy
 import logging
-from typing import Any
 
-import lightning as L
 import torch
 import torch.nn.functional as F
-from hydra.utils import instantiate
 from torch import nn
-from torchmetrics import MaxMetric, MeanMetric
 
+from ..data.view import View
+from ..errors import ConfigError
 from ..grasp import ANGLE_ENCODINGS, decode_grasps, encode_grasps
-from ..metrics import RectangleAccuracy
 from .backbones import build_backbone
+from .family import GraspModel, constructor_args, register_family
 from .head import GraspHead
-from .speed import resolve_autocast
 
 log = logging.getLogger(__name__)
 
 BN_MODES = ("eval", "train")
+#: the head's settings (``model.head.*``): the paper's 512-512-6 Tanh head with one hypothesis
+HEAD_DEFAULTS = {"hidden": 512, "dropout": 0.5, "hidden_activation": "tanh", "out_activation": "tanh",
+                 "hypotheses": 1, "confidence": "shared"}
+ASSIGNMENTS = ("random", "nearest")
+#: element-wise training losses (``reduction="none"``)
 LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
 
 
-class GraspModule(L.LightningModule):
+def rank_hypotheses(grasps: torch.Tensor, logits: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(B, K, 5)`` grasps and ``(B, K)`` logits -> both sorted by decreasing confidence (softmax);
+    one hypothesis has confidence 1."""
+    if logits is None:
+        return grasps, torch.ones(grasps.shape[:-1], dtype=grasps.dtype, device=grasps.device)
+    scores = logits.softmax(-1)
+    order = scores.argsort(-1, descending=True)
+    return grasps.gather(-2, order[..., None].expand_as(grasps)), scores.gather(-1, order)
+
+
+@register_family("regressor")
+class GraspModule(GraspModel):
+    checkpoint_prefixes = ("backbone.", "head.")
+
     def __init__(self, backbone: str = "alexnet", pretrained: bool = False, freeze: bool = True,
-                 bn: str = "eval", pool: str = "native", pool_size: int = 4, in_channels: int = 3,
-                 hidden: int = 512, dropout: float = 0.5, hidden_activation: str = "tanh",
-                 out_activation: str = "tanh", output_norm: bool = True, angle: str = "sincos",
-                 input_size: int = 224, loss: str = "mse", optimizer: dict | None = None,
+                 bn: str = "eval", pool: str = "native", pool_size: int = 4, in_channels: int | None = None,
+                 head: dict | None = None, output_norm: bool = True, angle: str = "sincos",
+                 input_size: int | None = None, loss: str = "mse", optimizer: dict | None = None,
                  backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
                  backbone_autocast: str = "auto", channels_last: bool = True,
-                 preprocessing: dict | None = None):
+                 preprocessing: dict | None = None, assign: str = "random", others_weight: float = 0.05,
+                 confidence_weight: float = 1.0, topk: tuple | list = (5,), family: str = "regressor"):
+        args = constructor_args(locals())
         super().__init__()
         if bn not in BN_MODES:
-            raise ValueError(f"backbone.bn must be one of {', '.join(BN_MODES)}, got {bn!r}")
+            raise ConfigError(f"backbone.bn must be one of {', '.join(BN_MODES)}, got {bn!r}")
         if angle not in ANGLE_ENCODINGS:
-            raise ValueError(f"unknown angle encoding {angle!r}; choose one of {', '.join(ANGLE_ENCODINGS)}")
+            raise ConfigError(f"unknown angle encoding {angle!r}; choose one of {', '.join(ANGLE_ENCODINGS)}")
         if loss not in LOSSES:
-            raise ValueError(f"unknown model.loss {loss!r}; choose one of {', '.join(LOSSES)}")
-        optimizer = dict(optimizer or {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 5e-4})
-        # how inputs were made (crop, centre, size, depth placement): evaluation and
-        # prediction rebuild the same preprocessing from the checkpoint alone
-        preprocessing = dict(preprocessing or {"input_size": input_size, "crop_size": 300,
-                                               "crop_center": "gt", "depth": "blue"})
-        self.save_hyperparameters({**locals_hparams(locals()), "optimizer": optimizer,
-                                   "preprocessing": preprocessing})
+            raise ConfigError(f"unknown model.loss {loss!r}; choose one of {', '.join(LOSSES)}")
+        if assign not in ASSIGNMENTS:
+            raise ConfigError(f"unknown model.assign {assign!r}; choose one of {', '.join(ASSIGNMENTS)}")
+        if others_weight < 0 or confidence_weight < 0:
+            raise ConfigError("model.others_weight and model.confidence_weight must be >= 0")
+        optimizer = self.default_optimizer(optimizer)
+        head = {**HEAD_DEFAULTS, **(head or {})}
+        unknown = sorted(set(head) - set(HEAD_DEFAULTS))
+        if unknown:
+            raise ConfigError(f"unknown model.head key(s) {', '.join(unknown)}; known: {', '.join(HEAD_DEFAULTS)}")
+        # how inputs were made: evaluation and prediction rebuild the same view from the checkpoint alone
+        view = self._view_from(preprocessing, input_size)
+        in_channels = view.in_channels if in_channels is None else int(in_channels)
+        self.save_hyperparameters({**args, "head": head, "optimizer": optimizer, "preprocessing": view.to_dict(),
+                                   "input_size": view.input_size, "in_channels": in_channels,
+                                   "topk": list(topk), "family": self.family})
         self.backbone, self.feature_dim = build_backbone(backbone, pretrained, pool, pool_size, in_channels)
-        self.head = GraspHead(self.feature_dim, hidden, dropout, hidden_activation, out_activation)
+        self.head = GraspHead(self.feature_dim, **head)
         self.freeze = bool(freeze)
         if self.freeze:
             self.backbone.requires_grad_(False)
         self.channels_last = bool(channels_last)
         if self.channels_last:
             self.backbone.to(memory_format=torch.channels_last)
-        self.autocast = resolve_autocast(backbone_autocast)
         self.loss_fn = LOSSES[loss]
-        self.val_acc = RectangleAccuracy(iou_threshold, angle_threshold)
-        self.test_acc = RectangleAccuracy(iou_threshold, angle_threshold)
-        self.val_loss = MeanMetric()
-        self.val_acc_best = MaxMetric()
+        self.setup_shared(head["hypotheses"], iou_threshold, angle_threshold, topk, backbone_autocast, optimizer)
         # Lightning (>= 2.2) no longer calls .train() when fitting starts: apply the
         # frozen-backbone modes now, so a fresh module (and a feature-cache build)
         # never runs the backbone's BatchNorm / drop-connect in training mode
         self.train()
+
+    @staticmethod
+    def _view_from(preprocessing: dict | None, input_size: int | None) -> View:
+        if preprocessing is not None:
+            return View.from_dict(preprocessing)
+        return View() if input_size is None else View(input_size=int(input_size))
+
+    @classmethod
+    def upgrade_hparams(cls, hp: dict) -> dict:
+        """Hyper-parameters of an older checkpoint in this version's form (the head's settings
+        were once top-level arguments)."""
+        hp = dict(hp)
+        head = dict(hp.pop("head", None) or {})
+        for key in HEAD_DEFAULTS:
+            if key in hp:
+                head.setdefault(key, hp.pop(key))
+        hp["head"] = head
+        return hp
 
     # --------------------------------------------------------------- modes
     def train(self, mode: bool = True):
@@ -85,112 +136,117 @@ class GraspModule(L.LightningModule):
                         m.train()
         return self
 
-    # ------------------------------------------------------------- forward
-    def _autocast(self, device: torch.device):
-        if self.autocast and device.type == "cpu":
-            return torch.autocast("cpu", dtype=torch.bfloat16)
-        return contextlib.nullcontext()
+    def on_train_start(self):
+        # the modes of :meth:`train`, even where the module was put in eval mode before fit
+        self.train()
 
+    # ------------------------------------------------------------- forward
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """Backbone features, fp32. No graph is kept through a frozen backbone."""
         if self.channels_last and x.dim() == 4:
             x = x.contiguous(memory_format=torch.channels_last)
         grad = torch.enable_grad() if (not self.freeze and torch.is_grad_enabled()) else torch.no_grad()
-        with grad, self._autocast(x.device):
+        with grad, self.autocast_context(x.device):
             f = self.backbone(x)
         return f.float()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Raw 6 outputs ``(x, y, s, c, w, h)`` in the target encoding."""
+        """Raw outputs: ``6 K`` rectangle outputs ``(x, y, s, c, w, h)`` in the target encoding, then ``K`` logits."""
         return self.head(self.features(x))
 
-    def head_outputs(self, batch: dict) -> torch.Tensor:
-        if "features" in batch:
+    def raw_outputs(self, batch: dict) -> torch.Tensor:
+        if "features" in batch:             # the feature-cache path
             return self.head(batch["features"].float())
         return self(batch["x"])
-
-    def decode(self, outputs: torch.Tensor) -> torch.Tensor:
-        hp = self.hparams
-        return decode_grasps(outputs.float(), hp.input_size, hp.output_norm, hp.angle)
 
     def encode(self, grasps: torch.Tensor) -> torch.Tensor:
         hp = self.hparams
         return encode_grasps(grasps.float(), hp.input_size, hp.output_norm, hp.angle)
 
-    @torch.no_grad()
-    def predict_grasps(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, 5)`` grasps in view pixels for ``(B, C, S, S)`` preprocessed inputs."""
-        return self.decode(self(x))
+    def decode_rectangles(self, rects: torch.Tensor) -> torch.Tensor:
+        hp = self.hparams
+        return decode_grasps(rects.float(), hp.input_size, hp.output_norm, hp.angle)
 
-    # --------------------------------------------------------------- steps
-    def training_step(self, batch, batch_idx):
-        out = self.head_outputs(batch)
-        loss = self.loss_fn(out, self.encode(batch["grasp"]))
-        self.log("train/loss", loss, on_step=False, on_epoch=True, prog_bar=True,
-                 batch_size=len(out))
+    def decode(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        rects, logits = self.head.split(raw.float())
+        return rank_hypotheses(self.decode_rectangles(rects), logits)
+
+    # ---------------------------------------------------------------- loss
+    def pair_errors(self, rects: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+        """``(B, K, M)``: the training loss of each hypothesis against each target, averaged over the 6 outputs."""
+        a, b = torch.broadcast_tensors(rects[:, :, None], targets[:, None])
+        return self.loss_fn(a, b, reduction="none").mean(-1)
+
+    def hypothesis_errors(self, rects: torch.Tensor, batch: dict) -> torch.Tensor:
+        """``(B, K)``: each hypothesis' loss against the sample's assigned label (``random``)
+        or against its nearest positive in the view (``nearest``)."""
+        if self.hparams.assign == "random":
+            return self.pair_errors(rects, self.encode(batch["grasp"])[:, None])[..., 0]
+        gts = batch["gts"]
+        valid = torch.isfinite(gts).all(-1)                                  # B, M
+        err = self.pair_errors(rects, self.encode(torch.nan_to_num(gts, nan=0.0)))
+        err = torch.where(valid[:, None], err, torch.full_like(err, float("inf")))
+        return err.min(-1).values
+
+    def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
+        rects, logits = self.head.split(raw)
+        if self.hypotheses == 1 and self.hparams.assign == "random":
+            return self.loss_fn(rects[:, 0], self.encode(batch["grasp"]))       # the paper's loss, exactly
+        err = self.hypothesis_errors(rects, batch)                               # B, K
+        winner = err.detach().argmin(1)
+        win = err.gather(1, winner[:, None])[:, 0]
+        loss = win
+        if self.hypotheses > 1:
+            others = (err.sum(1) - win) / (self.hypotheses - 1)
+            loss = win + self.hparams.others_weight * others
+        loss = loss.mean()
+        if logits is not None:
+            loss = loss + self.hparams.confidence_weight * F.cross_entropy(logits.float(), winner)
         return loss
 
-    def _nearest_gt_loss(self, out: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
-        """Per-sample loss against the closest ground truth (gts NaN-padded)."""
-        enc = self.encode(torch.nan_to_num(gts, nan=0.0))                   # B, M, 6
-        err = ((out.unsqueeze(1) - enc) ** 2).mean(-1)                      # B, M
+    def eval_loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
+        """Per sample: the squared error of the most confident rectangle to the closest ground truth."""
+        rects, logits = self.head.split(raw.float())
+        best = rects[:, 0] if logits is None else rects[torch.arange(len(rects)), logits.argmax(-1)]
+        gts = batch["gts"]
+        enc = self.encode(torch.nan_to_num(gts, nan=0.0))                       # B, M, 6
+        err = ((best.unsqueeze(1) - enc) ** 2).mean(-1)                          # B, M
         err = torch.where(torch.isfinite(gts).all(-1), err, torch.full_like(err, float("inf")))
         return err.min(1).values
 
-    def _eval_step(self, batch, metric: RectangleAccuracy):
-        out = self.head_outputs(batch)
-        metric.update(self.decode(out), batch["gts"])
-        return out
-
-    def validation_step(self, batch, batch_idx):
-        out = self._eval_step(batch, self.val_acc)
-        self.val_loss.update(self._nearest_gt_loss(out, batch["gts"]))
-
-    def on_validation_epoch_end(self):
-        acc = self.val_acc.compute()
-        self.val_acc_best.update(acc)
-        self.log("val/acc", acc, prog_bar=True)
-        self.log("val/loss", self.val_loss.compute())
-        self.log("val/acc_best", self.val_acc_best.compute(), prog_bar=True)
-        self.val_acc.reset()
-        self.val_loss.reset()
-
-    def test_step(self, batch, batch_idx):
-        self._eval_step(batch, self.test_acc)
-
-    def on_test_epoch_end(self):
-        self.log("test/acc", self.test_acc.compute())
-        self.test_acc.reset()
-
-    def on_train_start(self):
-        # the modes of :meth:`train`, even where the module was put in eval mode before fit
-        self.train()
-
-    def on_train_epoch_start(self):
-        opt = self.optimizers()
-        if not isinstance(opt, list):
-            self.log("lr", opt.param_groups[0]["lr"], on_step=False, on_epoch=True)
-
     # ----------------------------------------------------------- optimiser
-    def configure_optimizers(self):
-        hp = self.hparams
+    def param_groups(self):
         groups = [{"params": self.head.parameters()}]
         if not self.freeze:
-            base_lr = hp.optimizer.get("lr", 1e-3)
-            groups.append({"params": self.backbone.parameters(), "lr": base_lr * hp.backbone_lr_mult})
-        return instantiate(hp.optimizer)(groups)
+            base_lr = self.hparams.optimizer.get("lr", 1e-3)
+            groups.append({"params": self.backbone.parameters(), "lr": base_lr * self.hparams.backbone_lr_mult})
+        return groups
 
-    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        # the best-so-far tracker restarts from the checkpoint's own record
-        best = checkpoint.get("rectgrasp", {}).get("val_acc_best")
-        if best is not None:
-            self.val_acc_best.update(torch.tensor(best))
-
-    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
-        if self.val_acc_best.update_called:
-            checkpoint["rectgrasp"] = {"val_acc_best": float(self.val_acc_best.compute())}
+    # -------------------------------------------------------------- export
+    def export_parts(self) -> tuple[nn.Module, nn.Module]:
+        net = copy.deepcopy(_Net(self.backbone, self.head)).eval().float().to(memory_format=torch.contiguous_format)
+        return net, _Decode(self)
 
 
-def locals_hparams(scope: dict) -> dict:
-    """The constructor's arguments, minus ``self`` and ``__class__``."""
-    return {k: v for k, v in scope.items() if k not in ("self", "__class__")}
+class _Net(nn.Module):
+    def __init__(self, backbone: nn.Module, head: nn.Module):
+        super().__init__()
+        self.backbone, self.head = backbone, head
+
+    def forward(self, x):
+        return self.head(self.backbone(x))
+
+
+class _Decode(nn.Module):
+    """One view's raw outputs ``(1, D)`` -> ``(grasps (K, 5), scores (K,))``, through the model's own decode."""
+
+    def __init__(self, model: GraspModule):
+        super().__init__()
+        self.head = copy.deepcopy(model.head).eval()
+        hp = model.hparams
+        self.input_size, self.output_norm, self.angle = int(hp.input_size), bool(hp.output_norm), str(hp.angle)
+
+    def forward(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        rects, logits = self.head.split(raw.float())
+        grasps, scores = rank_hypotheses(decode_grasps(rects, self.input_size, self.output_norm, self.angle), logits)
+        return grasps[0], scores[0]

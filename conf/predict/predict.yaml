@@ -1,5 +1,5 @@
 # python -m src.predict ckpt=PATH rgb=FILE|DIR|GLOB [depth=FILE|DIR|GLOB] [crop_center=image|point|depth]
-# The model and its preprocessing come from the checkpoint; see src/predict.py for the pairing rules.
+# The model and its view come from the checkpoint; see src/predict.py for the pairing rules.
 defaults:
   - _self_
   - override hydra/job_logging: stdout
@@ -7,8 +7,9 @@ defaults:
 ckpt: ???            # a rectgrasp checkpoint (checkpoints/best.ckpt of a training run)
 rgb: null            # RGB image, folder or glob
 # depth image (float tiff in m, 16-bit png in mm, .npy), folder or glob; null: Cornell pairing.
-# On the command line write depth=FILE: src.predict renames it to depth_file (conf/depth/ is a config group).
-depth_file: null
+# (This folder holds only this command's config, so `depth` here is the depth image; the depth
+# placement of training is the checkpoint's.)
+depth: null
 out: outputs/predict # <stem>_grasp.json and <stem>_grasp.png per image
 crop_center: image   # image | point | depth (label-free; gt needs labels)
 point: null          # [x, y] in original image pixels, for crop_center=point

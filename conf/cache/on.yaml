@@ -1,0 +1,3 @@
+# the feature cache, and an error where it cannot apply
+defaults: [auto, _self_]
+mode: "on"

@@ -1,0 +1,200 @@
+"""The view: how one network input is made from an RGB-D image, as one frozen spec.
+
+A :class:`View` holds everything that turns an image into the network's
+input: the crop size and how its centre is chosen, the input size, where
+depth goes and how borders are filled. It is saved in every checkpoint (the
+``preprocessing`` hyper-parameter) and read back by every tool, so training,
+validation, the feature cache, evaluation, prediction, the latency benchmark
+and export all make the same input. This module is the one place that lists
+the depth placements and the crop-centre kinds.
+
+One view is made in three steps, always the same:
+
+1. **Geometry.** :func:`src.grasp.view_matrix` crops ``crop_size`` pixels
+   around a centre, rotates by the variant's angle, zooms by its factor and
+   resizes to ``input_size``; RGB, depth and rectangles go through that one
+   matrix (:func:`src.grasp.warp_sample`). Borders replicate the nearest
+   source pixel (see :func:`src.grasp.warp_image`).
+2. **Depth placement** (``depth=``): ``blue`` replaces the blue channel with
+   depth (the paper); ``red`` / ``green`` replace those; ``none`` keeps RGB;
+   ``only`` repeats depth to three channels; ``only1`` is depth alone as one
+   channel (GG-CNN); ``rgbd4`` stacks RGB and depth as four channels.
+3. **Normalisation** (Eq. 4): each channel of the view is min-max scaled to
+   ``[-1, 1]`` on its own. A constant channel becomes 0 rather than dividing
+   by zero.
+
+Views are ``C x S x S`` float32 arrays throughout.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..grasp import view_matrix, warp_sample
+from .centers import Center, CenterError, depth_center, image_center, point_center
+
+#: depth placement -> the network's channels, each one of r, g, b or d(epth)
+DEPTH_PLACEMENTS: dict[str, str] = {"blue": "rgd", "red": "dgb", "green": "rdb", "none": "rgb",
+                                    "only": "ddd", "only1": "d", "rgbd4": "rgbd"}
+#: where a crop is centred: on the labels (the literature's, optimistic) or by none
+CROP_CENTERS = ("gt", "image", "depth", "point")
+LABEL_FREE_CENTERS = ("image", "depth", "point")
+BORDERS = ("replicate",)
+NORMALISATION = "per-channel min-max to [-1, 1] (Eq. 4)"
+#: the view of checkpoints written before the view carried its crop centre
+LEGACY_CROP_CENTER = "gt"
+
+
+def _plane_index(ch: str) -> int:
+    return "rgbd".index(ch)
+
+
+@dataclass(frozen=True)
+class View:
+    """How an input is made: crop ``crop_size`` px around a centre of kind
+    ``crop_center``, resize to ``input_size``, place ``depth``, min-max."""
+
+    input_size: int = 224
+    crop_size: int = 300
+    crop_center: str = "gt"
+    depth: str = "blue"
+    border: str = "replicate"
+
+    def __post_init__(self):
+        for key in ("input_size", "crop_size"):
+            v = getattr(self, key)
+            try:
+                ok = not isinstance(v, bool) and int(v) == v and int(v) >= 1
+            except (TypeError, ValueError):
+                ok = False
+            if not ok:
+                raise ConfigError(f"data.{key} must be a positive integer, got {v!r}")
+            object.__setattr__(self, key, int(v))
+        if self.crop_center not in CROP_CENTERS:
+            raise ConfigError(f"unknown data.crop_center {self.crop_center!r}; choose one of "
+                              f"{', '.join(CROP_CENTERS)}")
+        if self.depth not in DEPTH_PLACEMENTS:
+            raise ConfigError(f"unknown depth placement {self.depth!r}; choose one of "
+                              f"{', '.join(DEPTH_PLACEMENTS)}")
+        if self.border not in BORDERS:
+            raise ConfigError(f"unknown view border {self.border!r}; choose one of {', '.join(BORDERS)}")
+
+    # ------------------------------------------------------------ the spec
+    @property
+    def channels(self) -> str:
+        """The network's channels, each ``r``, ``g``, ``b`` or ``d``."""
+        return DEPTH_PLACEMENTS[self.depth]
+
+    @property
+    def in_channels(self) -> int:
+        return len(self.channels)
+
+    @property
+    def channel_sources(self) -> list[int]:
+        """For each network channel, its source plane among ``(r, g, b, depth)``."""
+        return [_plane_index(c) for c in self.channels]
+
+    @property
+    def label_free(self) -> bool:
+        return self.crop_center in LABEL_FREE_CENTERS
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "normalisation": NORMALISATION}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any] | None) -> "View":
+        """A view from a saved ``preprocessing`` dict; keys that are not part of a view are ignored."""
+        d = dict(d or {})
+        fields = {f.name for f in dataclasses.fields(cls)}
+        kw = {k: v for k, v in d.items() if k in fields}
+        kw.setdefault("crop_center", LEGACY_CROP_CENTER)
+        return cls(**kw)
+
+    def replace(self, **changes) -> "View":
+        return dataclasses.replace(self, **changes)
+
+    # ------------------------------------------------------------ centres
+    def center(self, shape: Sequence[int], corners: np.ndarray | None = None, depth: np.ndarray | None = None,
+               point: Sequence[float] | None = None, kind: str | None = None) -> Center:
+        """The crop centre of kind ``kind`` (default: the view's own) for one image.
+
+        ``gt`` is the mean of the ground-truth rectangle centres (the image
+        centre when there is none); ``image``, ``point`` and ``depth`` use no
+        label (:mod:`src.data.centers`).
+        """
+        kind = kind or self.crop_center
+        if kind == "gt":
+            corners = np.zeros((0, 4, 2)) if corners is None else np.asarray(corners)
+            if len(corners) == 0:
+                return image_center(shape)
+            c = corners.reshape(-1, 4, 2).mean(1).mean(0)
+            return Center(float(c[0]), float(c[1]), "gt", "the mean of the ground-truth rectangle centres")
+        if kind == "image":
+            return image_center(shape)
+        if kind == "point":
+            return point_center(point, shape)
+        if kind == "depth":
+            if depth is None:
+                raise CenterError("crop centre 'depth' needs the depth image")
+            if tuple(np.shape(depth)[:2]) != tuple(shape[:2]):
+                raise CenterError(f"depth is {np.shape(depth)[1]}x{np.shape(depth)[0]} but the image is "
+                                  f"{shape[1]}x{shape[0]}")
+            return depth_center(depth)
+        raise ConfigError(f"unknown crop centre {kind!r}; choose one of {', '.join(CROP_CENTERS)}")
+
+    # --------------------------------------------------------- the input
+    def matrix(self, center: Sequence[float], angle: float = 0.0, zoom: float = 1.0,
+               size: int | None = None) -> np.ndarray:
+        """Original image pixels -> view pixels (``size`` defaults to the input size)."""
+        return view_matrix(center, self.crop_size, size or self.input_size, angle, zoom)
+
+    def make(self, rgb: np.ndarray, depth: np.ndarray, corners: np.ndarray | None, center: Sequence[float],
+             angle: float = 0.0, zoom: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """One network input and its rectangles.
+
+        Returns ``(x, corners_in_view, matrix)``: ``x`` is ``C x S x S``
+        float32 in ``[-1, 1]``, the corners are in view pixels, and
+        ``matrix`` maps original image pixels to view pixels (invert it to go
+        back).
+        """
+        corners = np.zeros((0, 4, 2)) if corners is None else corners
+        m = self.matrix(center, angle, zoom)
+        (rgb_v, depth_v), corners_v = warp_sample([rgb, depth], corners, m, self.input_size)
+        x = minmax_channels(place_depth(rgb_v, depth_v, self.depth))
+        return x, corners_v, m
+
+    def rgb(self, rgb: np.ndarray, center: Sequence[float], angle: float = 0.0, zoom: float = 1.0,
+            size: int | None = None) -> np.ndarray:
+        """The RGB of a view, uint8, for drawing (same geometry as :meth:`make`)."""
+        size = size or self.input_size
+        m = self.matrix(center, angle, zoom, size)
+        return warp_sample([rgb], np.zeros((0, 4, 2)), m, size)[0][0]
+
+
+def place_depth(rgb: np.ndarray, depth: np.ndarray, mode: str) -> np.ndarray:
+    """Stack colour and depth as the network's channels, ``C x H x W`` float32."""
+    if mode not in DEPTH_PLACEMENTS:
+        raise ConfigError(f"unknown depth placement {mode!r}; choose one of {', '.join(DEPTH_PLACEMENTS)}")
+    planes = (rgb[..., 0], rgb[..., 1], rgb[..., 2], depth)
+    order = DEPTH_PLACEMENTS[mode]
+    out = np.empty((len(order),) + depth.shape[:2], dtype=np.float32)
+    for i, ch in enumerate(order):
+        out[i] = planes[_plane_index(ch)]
+    return out
+
+
+def minmax_channels(x: np.ndarray) -> np.ndarray:
+    """Eq. 4: scale each channel (first axis) of one view to ``[-1, 1]``; constants -> 0. In place."""
+    flat = x.reshape(x.shape[0], -1)
+    lo, hi = flat.min(1), flat.max(1)
+    span = hi - lo
+    scale = np.where(span > 0, 2.0 / np.where(span > 0, span, 1.0), 0.0).astype(np.float32)
+    flat -= lo[:, None]
+    flat *= scale[:, None]
+    flat -= (span > 0).astype(np.float32)[:, None]
+    return x

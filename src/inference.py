@@ -1,0 +1,231 @@
+"""One inference path: checkpoint -> view -> forward -> decode -> image pixels.
+
+Every tool that runs a trained detector goes through this module:
+:mod:`src.predict` (your own RGB-D images), :mod:`src.evaluate` (a data set
+split, batched), :mod:`src.latency` (the batch-1 benchmark) and
+:mod:`src.export` (its Python reference). Training's validation uses the same
+batched core, :meth:`src.models.family.GraspModel.detect`.
+
+* :func:`inspect_checkpoint` / :func:`load_model`: a rectgrasp checkpoint,
+  checked and loaded with ``weights_only=True`` (no pickled code), its family
+  found by name (:mod:`src.models.family`), the backbone rebuilt with
+  ``pretrained=False`` (every weight comes from the checkpoint, so nothing is
+  downloaded).
+* :class:`Detector`: the model and its :class:`~src.data.view.View`. For one
+  image, :meth:`Detector.detect` finds the crop centre, makes the view,
+  runs the network, decodes its ``K`` rectangles (sorted by confidence) and
+  maps them back to the original image's pixels through the inverse of the
+  view matrix, timing each stage; :meth:`Detector.detect_views` is the
+  batched form on views already made.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import pickle
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+import torch
+
+from .data.centers import Center
+from .data.view import View
+from .errors import CheckpointError, DataError, RectgraspError
+from .grasp import grasps_to_corners, invert, transform_grasps
+from .models import family_class
+from .models.family import GraspModel
+
+
+# --------------------------------------------------------------------------
+# Checkpoints
+# --------------------------------------------------------------------------
+
+def inspect_checkpoint(path: str | Path) -> dict:
+    """The checkpoint's contents (memory-mapped), checked to be a rectgrasp one; else :class:`CheckpointError`."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"checkpoint {path} does not exist")
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
+    except pickle.UnpicklingError as exc:
+        raise CheckpointError(
+            f"checkpoint {path} cannot be loaded safely (weights_only=True): it holds pickled Python "
+            f"objects, which a rectgrasp checkpoint never does ({str(exc).splitlines()[0]})") from None
+    except Exception as exc:
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        raise CheckpointError(f"checkpoint {path} is not a readable PyTorch checkpoint (corrupt, truncated or "
+                              f"another format: {type(exc).__name__}: {first})") from None
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt or "hyper_parameters" not in ckpt:
+        raise CheckpointError(f"checkpoint {path} is not a Lightning checkpoint of a rectgrasp model "
+                              f"(no 'state_dict' / 'hyper_parameters')")
+    hp = ckpt["hyper_parameters"]
+    pre = hp.get("preprocessing") if isinstance(hp, dict) else None
+    if not isinstance(pre, dict) or "backbone" not in hp or any(k not in pre for k in ("input_size", "crop_size",
+                                                                                        "depth")):
+        raise CheckpointError(f"checkpoint {path} is not a rectgrasp checkpoint (its hyper-parameters lack "
+                              f"'backbone' / 'preprocessing' with input_size, crop_size and depth)")
+    try:
+        cls = family_class(hp.get("family"))
+    except Exception as exc:
+        raise CheckpointError(f"checkpoint {path}: {exc}") from None
+    keys = list(ckpt["state_dict"])
+    missing = [p for p in cls.checkpoint_prefixes if not any(k.startswith(p) for k in keys)]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} has no {'/'.join(missing)} weights: not a rectgrasp "
+                              f"{cls.family} checkpoint")
+    return ckpt
+
+
+def load_model(path: str | Path, device: str = "cpu") -> GraspModel:
+    """The model of a rectgrasp checkpoint, in eval mode (see the module docstring)."""
+    path = Path(path)
+    ckpt = inspect_checkpoint(path)
+    cls = family_class(ckpt["hyper_parameters"].get("family"))
+    try:
+        hp = cls.upgrade_hparams(dict(ckpt["hyper_parameters"]))
+        hp["pretrained"] = False
+        model = cls(**hp)
+        model.load_state_dict(ckpt["state_dict"])
+    except RectgraspError:
+        raise
+    except Exception as exc:
+        raise CheckpointError(f"checkpoint {path} does not match the {cls.family} model it describes "
+                              f"({type(exc).__name__}: {str(exc).splitlines()[0]})") from None
+    model.on_load_checkpoint(ckpt)
+    return model.to(device).eval()
+
+
+# --------------------------------------------------------------------------
+# Detection
+# --------------------------------------------------------------------------
+
+@dataclass
+class Detection:
+    """A detector's rectangles for one image, most confident first."""
+
+    grasps: np.ndarray                # (K, 5) x, y, theta, w, h in original image pixels
+    scores: np.ndarray                # (K,) confidence, decreasing
+    view_grasps: np.ndarray           # (K, 5) in view (network input) pixels
+    matrix: np.ndarray                # 2 x 3, original image -> view
+    center: Center
+    raw: np.ndarray                   # the network's raw outputs for this view
+    latency_ms: dict = field(default_factory=dict)
+
+    @property
+    def grasp(self) -> np.ndarray:
+        return self.grasps[0]
+
+    @property
+    def corners(self) -> np.ndarray:
+        """``(K, 4, 2)`` corners in original image pixels."""
+        return grasps_to_corners(self.grasps)
+
+
+def to_image(view_grasps, matrix: np.ndarray) -> np.ndarray:
+    """Grasps in view pixels -> original image pixels, through the inverse of the view matrix."""
+    return transform_grasps(np.asarray(view_grasps, dtype=np.float64), invert(matrix))
+
+
+class Detector:
+    """A trained model and its view: image in, rectangles in image pixels out.
+
+    ``forward`` replaces the model's forward (a compiled one, say) and ``amp``
+    gives the context it runs in (bf16 autocast, say); by default the model
+    runs as it is.
+    """
+
+    def __init__(self, model: GraspModel, forward: Callable | None = None,
+                 amp: Callable[[], Any] | None = None):
+        self.model = model.eval()
+        self.view: View = model.view
+        self.forward = forward or model
+        self.amp = amp or contextlib.nullcontext
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, device: str = "cpu") -> "Detector":
+        return cls(load_model(path, device))
+
+    def warm_up(self) -> None:
+        """One forward pass on a blank view, so that later timings are the steady-state ones."""
+        s = self.view.input_size
+        self.detect_views(torch.zeros(1, self.view.in_channels, s, s))
+
+    def center(self, rgb: np.ndarray, depth: np.ndarray, crop_center: str | None = None,
+               point: Sequence[float] | None = None) -> Center:
+        kind = crop_center or ("image" if self.view.crop_center == "gt" else self.view.crop_center)
+        if kind == "gt":
+            raise DataError("crop_center=gt needs ground-truth labels; use image, point or depth")
+        return self.view.center(rgb.shape, None, depth, point, kind)
+
+    @torch.no_grad()
+    def run(self, x: torch.Tensor) -> torch.Tensor:
+        """The network's raw outputs for ``(B, C, S, S)`` views."""
+        with self.amp():
+            return self.forward(x)
+
+    def detect_views(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Batched: ``(B, C, S, S)`` views -> ``(grasps (B, K, 5) in view pixels, scores (B, K))``."""
+        return self.model.decode(self.run(x))
+
+    @torch.no_grad()
+    def detect(self, rgb: np.ndarray, depth: np.ndarray, crop_center: str | None = None,
+               point: Sequence[float] | None = None, center: Center | None = None) -> Detection:
+        """Detect grasps in one RGB-D image (depth in metres, no holes), timing each stage."""
+        if rgb.shape[:2] != depth.shape[:2]:
+            raise DataError(f"RGB is {rgb.shape[1]}x{rgb.shape[0]} but depth is "
+                            f"{depth.shape[1]}x{depth.shape[0]}")
+        t0 = time.perf_counter()
+        center = center or self.center(rgb, depth, crop_center, point)
+        t1 = time.perf_counter()
+        x, _, m = self.view.make(rgb, depth, None, center.xy)
+        xt = torch.from_numpy(x)[None]
+        t2 = time.perf_counter()
+        raw = self.run(xt)
+        t3 = time.perf_counter()
+        grasps, scores = self.model.decode(raw)
+        view_grasps = grasps[0].double().cpu().numpy()
+        image_grasps = to_image(view_grasps, m)
+        t4 = time.perf_counter()
+
+        def ms(a, b):
+            return round((b - a) * 1000, 3)
+
+        lat = {"center": ms(t0, t1), "preprocess": ms(t1, t2), "forward": ms(t2, t3), "decode": ms(t3, t4),
+               "total": ms(t0, t4)}
+        return Detection(image_grasps, scores[0].float().cpu().numpy(), view_grasps, m, center,
+                         raw[0].float().cpu().numpy(), lat)
+
+
+@dataclass
+class SplitDetections:
+    """A detector's rectangles for every view of an evaluation dataset, in view pixels."""
+
+    grasps: np.ndarray                # (N, K, 5), most confident first
+    scores: np.ndarray                # (N, K)
+    gts: np.ndarray                   # (N, M, 5), NaN-padded ground truths of each view
+    losses: np.ndarray                # (N,) the model's eval_loss (val/loss) per view
+    images: np.ndarray                # (N,) index of each view's image in its store
+
+
+@torch.no_grad()
+def detect_dataset(detector: Detector, dataset, batch_size: int = 64) -> SplitDetections:
+    """Run ``detector`` over an evaluation dataset of :mod:`src.data.sampling` (``x``, ``gts``, ``image``)."""
+    from torch.utils.data import DataLoader
+
+    grasps, scores, gts, losses, images = [], [], [], [], []
+    model = detector.model
+    for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):
+        raw = detector.run(batch["x"])
+        g, s = model.decode(raw)
+        grasps.append(g.double().cpu().numpy())
+        scores.append(s.float().cpu().numpy())
+        gts.append(batch["gts"].double().numpy())
+        losses.append(model.eval_loss(raw, batch).float().cpu().numpy())
+        images.append(np.asarray(batch["image"]))
+    if not grasps:
+        raise DataError("the evaluation split has no image")
+    return SplitDetections(np.concatenate(grasps), np.concatenate(scores), np.concatenate(gts),
+                           np.concatenate(losses), np.concatenate(images))

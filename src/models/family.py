@@ -1,0 +1,217 @@
+"""The model-family seam: what every grasp detector is to the rest of rectgrasp.
+
+A family is a LightningModule subclass of :class:`GraspModel`, registered by
+name with :func:`register_family` and chosen by configuration
+(``model=regressor`` / ``model=dense``; each ``conf/model/*.yaml`` names its
+class as ``_target_``). The data views, the depth placements, the rectangle
+metric, the callbacks and image grid, the report, evaluation, prediction,
+export and the latency benchmark talk to a detector only through this
+interface:
+
+* ``forward(x)``: ``(B, C, S, S)`` views -> the raw output tensor;
+* :meth:`GraspModel.decode`: raw outputs -> ``(grasps, scores)``, ``(B, K, 5)``
+  rectangles ``(x, y, theta, w, h)`` in view pixels, sorted by decreasing
+  score, and their ``(B, K)`` scores;
+* :meth:`GraspModel.loss` (training) and :meth:`GraspModel.eval_loss`
+  (``val/loss``, per sample) on a batch of :mod:`src.data.sampling`;
+* :meth:`GraspModel.export_parts`: the network and the decoding as two
+  traceable modules, for :mod:`src.export`.
+
+The base class holds what the families share: the :class:`~src.data.view.View`
+saved as the ``preprocessing`` hyper-parameter, the top-1 / top-k rectangle
+metric and its logging, the optimiser built from its ``_target_`` dict, bf16
+autocast on CPUs with bf16 units, and the best-accuracy tracker kept across
+resumes. Hyper-parameters are primitives only (names, numbers, dicts), so a
+checkpoint loads with ``weights_only=True`` in a fresh process.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from typing import Any, Callable
+
+import lightning as L
+import torch
+from hydra.utils import instantiate
+from torch import nn
+from torchmetrics import MaxMetric, MeanMetric
+
+from ..data.view import View
+from ..errors import ConfigError
+from ..metrics import RectangleAccuracy
+from .speed import resolve_autocast
+
+_FAMILIES: dict[str, type["GraspModel"]] = {}
+
+#: the model family of checkpoints written before families had names
+LEGACY_FAMILY = "regressor"
+
+
+def register_family(name: str) -> Callable[[type], type]:
+    """Class decorator: make a :class:`GraspModel` subclass available as family ``name``."""
+    def deco(cls):
+        if name in _FAMILIES:
+            raise ValueError(f"model family {name!r} is registered twice")
+        cls.family = name
+        _FAMILIES[name] = cls
+        return cls
+    return deco
+
+
+def list_families() -> list[str]:
+    return sorted(_FAMILIES)
+
+
+def family_class(name: str | None) -> type["GraspModel"]:
+    name = name or LEGACY_FAMILY
+    if name not in _FAMILIES:
+        raise ConfigError(f"unknown model family {name!r}; registered families: {', '.join(list_families())}")
+    return _FAMILIES[name]
+
+
+def constructor_args(scope: dict) -> dict:
+    """A constructor's arguments (its ``locals()``), minus ``self`` and ``__class__``."""
+    return {k: v for k, v in scope.items() if k not in ("self", "__class__")}
+
+
+class GraspModel(L.LightningModule):
+    """The interface of a grasp-detector family, and what the families share."""
+
+    family = "base"
+    #: state-dict key prefixes every checkpoint of the family has (checked before loading)
+    checkpoint_prefixes: tuple[str, ...] = ()
+
+    # ------------------------------------------------------------- set-up
+    def setup_shared(self, hypotheses: int, iou_threshold: float, angle_threshold: float, topk,
+                     backbone_autocast: str | bool, optimizer: dict | None) -> None:
+        """Metrics, speed settings and the optimiser spec; call after ``save_hyperparameters``."""
+        self.hypotheses = int(hypotheses)
+        self.topk = sorted({int(k) for k in (topk or ()) if 1 < int(k) <= self.hypotheses})
+        self.val_acc = RectangleAccuracy(iou_threshold, angle_threshold)
+        self.test_acc = RectangleAccuracy(iou_threshold, angle_threshold)
+        self.val_acc_topk = nn.ModuleDict({str(k): RectangleAccuracy(iou_threshold, angle_threshold, k)
+                                           for k in self.topk})
+        self.test_acc_topk = nn.ModuleDict({str(k): RectangleAccuracy(iou_threshold, angle_threshold, k)
+                                            for k in self.topk})
+        self.val_loss = MeanMetric()
+        self.val_acc_best = MaxMetric()
+        self.autocast = resolve_autocast(backbone_autocast)
+
+    @staticmethod
+    def default_optimizer(optimizer: dict | None) -> dict:
+        return dict(optimizer or {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 5e-4})
+
+    @property
+    def view(self) -> View:
+        """How this model's inputs are made (saved in the checkpoint as ``preprocessing``)."""
+        return View.from_dict(self.hparams.preprocessing)
+
+    # ------------------------------------------------- the family interface
+    def raw_outputs(self, batch: dict) -> torch.Tensor:
+        """The raw outputs for a batch of :mod:`src.data.sampling` (views under ``x``)."""
+        return self(batch["x"])
+
+    def decode(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(grasps (B, K, 5) in view pixels, scores (B, K))``, sorted by decreasing score."""
+        raise NotImplementedError
+
+    def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
+        raise NotImplementedError
+
+    def eval_loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
+        """Per-sample loss against the evaluation batch's ground truths (``val/loss``)."""
+        raise NotImplementedError
+
+    def export_parts(self) -> tuple[nn.Module, nn.Module]:
+        """``(net, decode)``: ``net(x) -> raw`` and ``decode(raw) -> (grasps, scores)`` of one view
+        (``(K, 5)`` and ``(K,)``), both traceable; fp32 copies that leave this model untouched."""
+        raise NotImplementedError
+
+    @classmethod
+    def upgrade_hparams(cls, hp: dict) -> dict:
+        """A checkpoint's hyper-parameters in this version's form (older layouts are converted)."""
+        return dict(hp)
+
+    def param_groups(self) -> list[dict[str, Any]]:
+        """Parameter groups for the optimiser (default: every trainable parameter)."""
+        return [{"params": [p for p in self.parameters() if p.requires_grad]}]
+
+    # ---------------------------------------------------------- inference
+    def autocast_context(self, device: torch.device):
+        if self.autocast and device.type == "cpu":
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    @torch.no_grad()
+    def detect(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Batched detection: ``(B, C, S, S)`` views -> ``(grasps (B, K, 5), scores (B, K))``."""
+        return self.decode(self(x))
+
+    @torch.no_grad()
+    def predict_grasps(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, 5)``: the most confident grasp of each view, in view pixels."""
+        return self.detect(x)[0][:, 0]
+
+    # --------------------------------------------------------------- steps
+    def training_step(self, batch, batch_idx):
+        loss = self.loss(self.raw_outputs(batch), batch)
+        self.log("train/loss", loss, on_step=False, on_epoch=True, prog_bar=True,
+                 batch_size=len(batch["grasp"]))
+        return loss
+
+    def _eval_step(self, batch, acc: RectangleAccuracy, acc_topk: nn.ModuleDict) -> torch.Tensor:
+        raw = self.raw_outputs(batch)
+        grasps, _ = self.decode(raw)
+        acc.update(grasps[:, 0], batch["gts"])
+        for k, metric in acc_topk.items():
+            metric.update(grasps, batch["gts"])
+        return raw
+
+    def validation_step(self, batch, batch_idx):
+        raw = self._eval_step(batch, self.val_acc, self.val_acc_topk)
+        self.val_loss.update(self.eval_loss(raw, batch))
+
+    def on_validation_epoch_end(self):
+        acc = self.val_acc.compute()
+        self.val_acc_best.update(acc)
+        self.log("val/acc", acc, prog_bar=True)
+        for k, metric in self.val_acc_topk.items():
+            self.log(f"val/acc_top{k}", metric.compute())
+            metric.reset()
+        self.log("val/loss", self.val_loss.compute())
+        self.log("val/acc_best", self.val_acc_best.compute(), prog_bar=True)
+        self.val_acc.reset()
+        self.val_loss.reset()
+
+    def test_step(self, batch, batch_idx):
+        self._eval_step(batch, self.test_acc, self.test_acc_topk)
+
+    def on_test_epoch_end(self):
+        self.log("test/acc", self.test_acc.compute())
+        self.test_acc.reset()
+        for k, metric in self.test_acc_topk.items():
+            self.log(f"test/acc_top{k}", metric.compute())
+            metric.reset()
+
+    def on_train_epoch_start(self):
+        opt = self.optimizers()
+        if not isinstance(opt, list):
+            self.log("lr", opt.param_groups[0]["lr"], on_step=False, on_epoch=True)
+
+    # ----------------------------------------------------------- optimiser
+    def configure_optimizers(self):
+        return instantiate(self.hparams.optimizer)(self.param_groups())
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        # the best-so-far tracker restarts from the checkpoint's own record
+        best = checkpoint.get("rectgrasp", {}).get("val_acc_best")
+        if best is not None:
+            self.val_acc_best.update(torch.tensor(best))
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        if self.val_acc_best.update_called:
+            checkpoint["rectgrasp"] = {"val_acc_best": float(self.val_acc_best.compute())}
+
+    def parameter_counts(self) -> dict[str, int]:
+        return {"parameters": int(sum(p.numel() for p in self.parameters())),
+                "trainable_parameters": int(sum(p.numel() for p in self.parameters() if p.requires_grad))}
