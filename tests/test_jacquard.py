@@ -260,8 +260,8 @@ def test_short_training_on_synthetic_jacquard(synth_jacquard, tmp_path):
     from src.train import train
 
     overrides = [
-        "data=synthetic_jacquard", f"data.root={synth_jacquard}", f"data.synthetic.images={N_SYNTH}",
-        "data.synthetic.seed=0", "backbone=alexnet", "backbone.pretrained=false", "data.input_size=64",
+        "data=synthetic_jacquard", f"data.root={synth_jacquard}", f"data.source_options.images={N_SYNTH}",
+        "data.source_options.seed=0", "backbone=alexnet", "backbone.pretrained=false", "data.input_size=64",
         "data.batch_size=4", "data.batches_per_epoch=2", "data.val_batch_size=8", "trainer.max_epochs=1",
         "trainer.accelerator=cpu", "trainer.enable_progress_bar=false", "logger=none",
         "callbacks.image_grid.every_n_epochs=0", f"cache.dir={tmp_path / 'cache'}", "threads=2",
@@ -275,6 +275,6 @@ def test_short_training_on_synthetic_jacquard(synth_jacquard, tmp_path):
     assert S.is_complete(synth_jacquard, N_SYNTH, 0, "jacquard")       # used, not regenerated as Cornell
     for key in ("train/loss", "val/loss", "val/acc"):
         assert math.isfinite(record["metrics"][key]), key
-    assert record["data"]["source"] == "jacquard" and record["data"]["split"] == "object"
+    assert record["data"]["source"] == "synthetic_jacquard" and record["data"]["split"] == "object"
     images = record["data"]["images"]
     assert images["train"] + images["val"] == N_SYNTH and images["val"] > 0

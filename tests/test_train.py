@@ -231,7 +231,7 @@ def test_no_image_grid_when_disabled(synth_root, tmp_path):
 def test_multirun_writes_one_folder_per_job(synth_root, tmp_path):
     sweep = tmp_path / "sweep"
     res = run_cli(["backbone=alexnet,resnet18", "backbone.pretrained=false", "data=synthetic",
-                   f"data.root={synth_root}", "data.synthetic.images=32", "data.input_size=64",
+                   f"data.root={synth_root}", "data.source_options.images=32", "data.input_size=64",
                    "data.batch_size=8", "data.batches_per_epoch=2", "data.val_batch_size=16", "trainer.max_epochs=1",
                    "trainer.enable_progress_bar=false", "logger=tensorboard", "callbacks.image_grid.every_n_epochs=0",
                    "cache=off", "hydra.callbacks.report.enabled=false", f"hydra.sweep.dir={sweep}"],

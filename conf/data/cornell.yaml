@@ -18,4 +18,4 @@ num_workers: 0         # DataLoader workers for online preprocessing
 decode_workers: 2      # threads decoding images at setup
 in_memory: auto        # keep decoded images in memory: auto (unless over half the free memory) | true | false
 max_images: null       # use only the first N usable images (quick tests)
-synthetic: null
+source_options: {}     # keyword arguments of the source's class

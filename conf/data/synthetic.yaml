@@ -1,8 +1,10 @@
-# Synthetic tabletop scenes in Cornell's exact format, generated on first use
+# Synthetic tabletop scenes in Cornell's exact format: the registered source `synthetic` generates them at
+# data.root on first use (src/data/synthetic/; atomically, under a lock), then reads them as Cornell.
 defaults:
   - cornell
   - _self_
-root: outputs/data/synthetic-${data.synthetic.seed}-${data.synthetic.images}
-synthetic:
+source: synthetic
+root: outputs/data/synthetic-${data.source_options.seed}-${data.source_options.images}
+source_options:
   images: 885
   seed: 0

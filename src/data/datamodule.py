@@ -59,7 +59,7 @@ class GraspDataModule(L.LightningDataModule):
                  augmentation: Augmentation | None = None, depth: str = View.depth,
                  eval_augment: bool = False, eval_augment_batches: int = 100,
                  eval_augment_batch_size: int = 10, seed: int = 0, max_images: int | None = None,
-                 source_options: dict | None = None, synthetic: dict | None = None,
+                 source_options: dict | None = None,
                  decode_workers: int = 2, in_memory: str = "auto"):
         super().__init__()
         self.source_name, self.root = source, str(Path(str(root)).absolute()) if str(root) else ""
@@ -73,7 +73,6 @@ class GraspDataModule(L.LightningDataModule):
         self.eval_augment_batches, self.eval_augment_batch_size = eval_augment_batches, eval_augment_batch_size
         self.seed, self.max_images = int(seed), max_images
         self.source_options = dict(source_options or {})
-        self.synthetic = dict(synthetic) if synthetic else None
         self.decode_workers = decode_workers
         self.in_memory = str(in_memory).lower()
         for key in ("batch_size", "batches_per_epoch", "val_batch_size"):
@@ -111,14 +110,11 @@ class GraspDataModule(L.LightningDataModule):
 
     # ------------------------------------------------------------------ setup
     def prepare_data(self) -> None:
-        if self.synthetic is not None:
-            from .synthetic import ensure_synthetic
-            ensure_synthetic(self.root, images=int(self.synthetic["images"]), seed=int(self.synthetic["seed"]),
-                             format=str(self.synthetic.get("format", "cornell")))
+        """Build the source once (a source that generates its data, like ``synthetic``, does it here)."""
+        self.build_source()
 
     def build_source(self) -> GraspSource:
         if self.source is None:
-            self.prepare_data()
             self.source = build_source(self.source_name, self.root, **self.source_options)
         return self.source
 
