@@ -8,7 +8,7 @@ import lightning as L
 import numpy as np
 import torch
 
-from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners
+from .grasp import GT_COLOUR, draw_detections, draw_heatmap, draw_rectangles, grasps_to_corners
 
 
 class MetricsHistory(L.Callback):
@@ -56,13 +56,18 @@ class MetricsHistory(L.Callback):
         self.history = sorted(self.history + rows, key=lambda r: r["epoch"])
 
 
-def grasp_grid(rgb: np.ndarray, gts: torch.Tensor, preds: torch.Tensor, columns: int = 4) -> np.ndarray:
-    """Views with ground truths (green) and predictions (red), tiled; ``H x W x 3`` uint8."""
+def grasp_grid(rgb: np.ndarray, gts: torch.Tensor, preds: torch.Tensor, columns: int = 4,
+               maps: torch.Tensor | None = None) -> np.ndarray:
+    """Views with ground truths (green) and predictions (red: the most confident bold, the others
+    thin), tiled; ``H x W x 3`` uint8. ``preds`` is ``(B, 5)`` or ``(B, K, 5)``; with ``maps``
+    (``(B, S, S)`` in [0, 1], a dense model's grasp quality) each view has its map beside it."""
     tiles = []
-    for img, g, p in zip(rgb, gts, preds):
+    for b, (img, g, p) in enumerate(zip(rgb, gts, preds)):
         g = g[torch.isfinite(g).all(-1)].cpu().numpy()
         out = draw_rectangles(img, grasps_to_corners(g), GT_COLOUR, 1)
-        out = draw_rectangles(out, grasps_to_corners(p.cpu().numpy()[None]), PRED_COLOUR, 2)
+        out = draw_detections(out, p.cpu().numpy().reshape(-1, 5))
+        if maps is not None:
+            out = np.concatenate([out, draw_heatmap(maps[b].float().cpu().numpy(), out.shape[0])], 1)
         tiles.append(out)
     n = len(tiles)
     cols = min(columns, n)
@@ -99,7 +104,10 @@ class GraspImageLogger(L.Callback):
         was_training = pl_module.training
         pl_module.eval()
         with torch.no_grad():
-            preds = pl_module.predict_grasps(b["x"].to(pl_module.device))
+            x = b["x"].to(pl_module.device)
+            raw = pl_module(x)
+            preds, _ = pl_module.decode(raw)
+            maps = pl_module.display_maps(raw)
         pl_module.train(was_training)
-        grid = grasp_grid(b["rgb"], b["gts"], preds)
+        grid = grasp_grid(b["rgb"], b["gts"], preds, maps=maps)
         experiment.add_image("val/predictions", grid, global_step=trainer.global_step, dataformats="HWC")

@@ -30,3 +30,14 @@ class CheckpointError(RectgraspError, ValueError):
 
 #: what the command-line tools report as one line: ours, and a missing file named by the OS
 USER_ERRORS: tuple[type[BaseException], ...] = (RectgraspError, FileNotFoundError)
+
+
+def run_or_exit(fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``; a user error becomes one ``error:`` line on stderr and exit status 2."""
+    import sys
+
+    try:
+        return fn(*args, **kwargs)
+    except USER_ERRORS as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None

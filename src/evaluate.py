@@ -32,14 +32,13 @@ import csv
 import io
 import logging
 import math
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import USER_ERRORS, ConfigError
+from .errors import ConfigError, run_or_exit
 
 log = logging.getLogger("src.evaluate")
 
@@ -347,11 +346,7 @@ def gallery_png(*args, **kwargs) -> bytes:
 # --------------------------------------------------------------------------
 
 def _main(cfg) -> None:
-    try:
-        m = evaluate(cfg)
-    except USER_ERRORS as exc:
-        print(f"error: {exc}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+    m = run_or_exit(evaluate, cfg)
     lo, hi = m["accuracy_ci95"]
     print(f"accuracy {m['accuracy']:.4f} (95% CI {lo:.3f}-{hi:.3f}) on {m['n_images']} {m['split']} images, "
           f"crop centre {m['crop_center']}; mean best IoU {m['mean_best_iou']:.3f}, mean angle error "

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import warnings
 from pathlib import Path
 from typing import List, Tuple
@@ -45,7 +44,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from .data.view import View
-from .errors import USER_ERRORS, ConfigError
+from .errors import ConfigError, run_or_exit
 from .grasp import angle_difference
 
 FORMATS = ("torchscript", "onnx")
@@ -289,11 +288,7 @@ def run(cfg) -> dict:
 
 
 def _main(cfg) -> None:
-    try:
-        r = run(cfg)
-    except USER_ERRORS as exc:
-        print(f"error: {exc}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+    r = run_or_exit(run, cfg)
     check = (f"; on a synthetic frame it differs from the Python pipeline by {r['check_dxy_px']} px, "
              f"{r['check_dtheta_deg']} deg, {r['check_dwh_px']} px in w/h" if "check_dxy_px" in r else "")
     print(f"exported {r['format']} to {r['file']} ({r['size_mb']} MB){check}", flush=True)

@@ -270,7 +270,8 @@ def _angle_multiplier(angle: str) -> int:
 # --------------------------------------------------------------------------
 
 GT_COLOUR = (0, 200, 0)       # green, RGB
-PRED_COLOUR = (230, 0, 0)     # red, RGB
+PRED_COLOUR = (230, 0, 0)     # red, RGB: the most confident prediction
+OTHER_COLOUR = (255, 140, 140)  # light red, RGB: the less confident ones
 
 
 def draw_rectangles(image: np.ndarray, corners, colour=PRED_COLOUR, thickness: int = 1) -> np.ndarray:
@@ -291,3 +292,22 @@ def draw_rectangles(image: np.ndarray, corners, colour=PRED_COLOUR, thickness: i
             col = colour if i in (1, 3) else dim
             cv2.line(out, tuple(map(int, p[i])), tuple(map(int, p[(i + 1) % 4])), col, thickness, cv2.LINE_AA)
     return out
+
+
+def draw_detections(image: np.ndarray, grasps, best_colour=PRED_COLOUR, others_colour=OTHER_COLOUR) -> np.ndarray:
+    """Draw a detector's grasps ``(K, 5)`` (most confident first): the first bold, the others thin."""
+    g = np.asarray(grasps, dtype=np.float64).reshape(-1, 5)
+    out = image
+    if len(g) > 1:
+        out = draw_rectangles(out, grasps_to_corners(g[1:]), others_colour, 1)
+    return draw_rectangles(out, grasps_to_corners(g[:1]), best_colour, 2)
+
+
+def draw_heatmap(values: np.ndarray, size: int | None = None) -> np.ndarray:
+    """A map of values in [0, 1] (e.g. a grasp-quality map) as an RGB uint8 image (OpenCV's viridis)."""
+    v = np.clip(np.nan_to_num(np.asarray(values, dtype=np.float32)), 0.0, 1.0)
+    img = cv2.applyColorMap(np.round(v * 255).astype(np.uint8), cv2.COLORMAP_VIRIDIS)
+    img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    if size is not None and img.shape[:2] != (size, size):
+        img = cv2.resize(img, (size, size), interpolation=cv2.INTER_NEAREST)
+    return img

@@ -51,15 +51,14 @@ from typing import Sequence
 import numpy as np
 
 from .data.rgbd import DEPTH_EXTS, RGB_EXTS, read_depth, read_rgb
-from .errors import USER_ERRORS, DataError
-from .grasp import PRED_COLOUR, draw_rectangles, grasps_to_corners, invert, transform_points
+from .errors import DataError, run_or_exit
+from .grasp import draw_detections, draw_rectangles, invert, transform_points
 from .inference import Detection, Detector
 from .utils import atomic_write_bytes, atomic_write_text, encode_png
 
 log = logging.getLogger("src.predict")
 
 CROP_WINDOW_COLOUR = (255, 210, 0)  # yellow, RGB
-OTHER_COLOUR = (255, 140, 140)      # light red, RGB: the less confident rectangles
 CONVENTIONS = ("pixels of the original image; x = column (right), y = row (down); theta = angle of the "
                "edge p0->p1 (the gripper opening) from +x, positive clockwise on screen, wrapped to "
                "[-90, 90) degrees; w = |p1 - p0| opening, h = |p2 - p1| jaw size (src/grasp.py)")
@@ -200,9 +199,7 @@ def overlay(rgb: np.ndarray, det: Detection, input_size: int) -> np.ndarray:
     out = draw_rectangles(rgb, window[None], CROP_WINDOW_COLOUR, 1)
     cx, cy = (int(round(v)) for v in det.center.xy)
     cv2.drawMarker(out, (cx, cy), CROP_WINDOW_COLOUR, cv2.MARKER_CROSS, 12, 1)
-    if len(det.grasps) > 1:
-        out = draw_rectangles(out, grasps_to_corners(det.grasps[1:]), OTHER_COLOUR, 1)
-    return draw_rectangles(out, det.corners[:1], PRED_COLOUR, 2)
+    return draw_detections(out, det.grasps)
 
 
 def predict_pair(detector: Detector, ckpt, rgb_path: Path, depth_path: Path, out: Path, crop_center: str,
@@ -294,11 +291,7 @@ def run(cfg) -> int:
 
 
 def _main(cfg) -> None:
-    try:
-        status = run(cfg)
-    except USER_ERRORS as exc:
-        print(f"error: {exc}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+    status = run_or_exit(run, cfg)
     if status:
         raise SystemExit(status)
 

@@ -181,6 +181,40 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     return record
 
 
+#: the crop centre a GT-centred run is also scored with, and the metric prefix each protocol gets
+LABEL_FREE_CENTER = "image"
+PROTOCOL_PREFIX = {"label_free": "val_labelfree", "gt": "val_gt"}
+
+
+def other_protocol(cfg: DictConfig, dm, best_path: str | None) -> dict[str, Any]:
+    """The best checkpoint scored on the validation images under the other crop protocol.
+
+    A GT-centred run (the literature's protocol) is also scored with a label-free image-centred
+    crop, and a label-free run with the GT-centred one, so that every accuracy can stand beside
+    both: ``val_labelfree/acc`` (``val_gt/acc``), ``.../acc_top{k}`` and the fixed-grasp floor of
+    the same training targets under that protocol, ``.../acc_constant``. Evaluation only.
+    """
+    from .inference import Detector, detect_dataset
+    from .metrics import fixed_grasp_floor, topk_success
+
+    if not best_path or "val" not in dm.stores or dm.eval_augment or not cfg.get("score_other_protocol", True):
+        return {}
+    kind = "label_free" if dm.crop_center == "gt" else "gt"
+    view = dm.view.replace(crop_center=LABEL_FREE_CENTER if kind == "label_free" else "gt")
+    detector = Detector.from_checkpoint(best_path)
+    found = detect_dataset(detector, dm.eval_dataset("val", view), dm.val_batch_size)
+    prefix = PROTOCOL_PREFIX[kind]
+    metrics = {f"{prefix}/acc": float(topk_success(found.grasps, found.gts, 1).mean())}
+    for k in detector.model.topk:
+        metrics[f"{prefix}/acc_top{k}"] = float(topk_success(found.grasps, found.gts, k).mean())
+    floor = fixed_grasp_floor(dm.plain_view_grasps("train"), dm.plain_view_grasps("val", view), dm.input_size,
+                              bool(cfg.output_norm), str(cfg.angle))
+    metrics[f"{prefix}/acc_constant"] = floor["acc"]
+    log.info("%s scored %s: %s", best_path, "label-free (image-centred crop)" if kind == "label_free"
+             else "with the GT-centred crop", ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
+    return {"protocol": kind, "crop_center": view.crop_center, "checkpoint": best_path, "metrics": metrics}
+
+
 def _with_run_dir(cfg: DictConfig, run_dir: Path) -> DictConfig:
     """A copy of ``cfg`` whose ``run_dir`` is the job's folder (the callbacks' and loggers' configs use it)."""
     cfg = cfg.copy()
@@ -244,6 +278,8 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         baseline = fixed_grasp_floor(dm.plain_view_grasps("train"), dm.plain_view_grasps("val"), dm.input_size,
                                      bool(cfg.output_norm), str(cfg.angle))
         final["val/acc_constant"] = baseline["acc"]
+    other = other_protocol(cfg, dm, best_path)
+    final.update(other.pop("metrics", {}))
     best_epoch = None
     if history.history:
         best_row = max(history.history, key=lambda r: r.get("val/acc", -1))
@@ -254,17 +290,21 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         tensorboard.log_hyperparams(flat, metrics={k: v for k, v in final.items() if not math.isnan(v)})
         tensorboard.finalize("success")
     ckpt_dir = Path(best_ckpt.dirpath) if best_ckpt is not None else run_dir / "checkpoints"
-    summary = (f"val/acc {final['val/acc']:.3f} (best {final['val/acc_best']:.3f}"
-               f"{f' at epoch {best_epoch}' if best_epoch is not None else ''}"
-               + (f"; one fixed grasp scores {baseline['acc']:.3f}" if baseline else "") + ")"
-               + (f", test/acc {final['test/acc']:.3f}" if "test/acc" in final else "")
-               + f" | logs: {run_dir} | checkpoints: {ckpt_dir}")
+    parts = [f"val/acc {final['val/acc']:.3f} (best {final['val/acc_best']:.3f}"
+             + (f" at epoch {best_epoch}" if best_epoch is not None else "")
+             + (f"; one fixed grasp scores {baseline['acc']:.3f}" if baseline else "") + ")"]
+    if other:
+        p = PROTOCOL_PREFIX[other["protocol"]]
+        parts.append(f"{p}/acc {final[p + '/acc']:.3f} (floor {final[p + '/acc_constant']:.3f})")
+    if "test/acc" in final:
+        parts.append(f"test/acc {final['test/acc']:.3f}")
+    summary = ", ".join(parts) + f" | logs: {run_dir} | checkpoints: {ckpt_dir}"
     log.info(summary)
     print(summary, flush=True)
     return {"metrics": final, "constant_baseline": baseline, "best_epoch": best_epoch,
             "epochs": int(trainer.current_epoch),
             "checkpoints": {"best": best_path, "last": str(ckpt_dir / "last.ckpt")},
-            "model": {"family": model.family, **model.parameter_counts()},
+            "model": {"family": model.family, **model.parameter_counts()}, "other_protocol": other or None,
             "data": dm.describe(), "history": history.history}
 
 

@@ -32,6 +32,7 @@ def tiny_overrides(root: os.PathLike | str) -> list[str]:
         "backbone=alexnet", "backbone.pretrained=false",
         "data=cornell", f"data.root={root}",
         "data.input_size=64", "data.crop_size=300", "data.batch_size=8", "data.batches_per_epoch=2",
+        "data.crop_center=gt",   # the thresholds of the learning tests were measured with the GT-centred crop
         "data.val_batch_size=16", "data.decode_workers=2",
         "trainer.max_epochs=1", "trainer.enable_progress_bar=false", "trainer.accelerator=cpu",
         "logger=none", "callbacks.image_grid.every_n_epochs=0", "cache=off",
@@ -104,10 +105,10 @@ def synth_root(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def tiny_dm(synth_root):
-    """A set-up datamodule on the tiny set (sequential split, no augmentation, depth=blue)."""
+    """A set-up datamodule on the tiny set (sequential split, no augmentation, depth=blue, GT-centred crop)."""
     from src.data.datamodule import GraspDataModule
 
-    dm = GraspDataModule(root=str(synth_root), input_size=64, crop_size=300, batch_size=8,
+    dm = GraspDataModule(root=str(synth_root), input_size=64, crop_size=300, batch_size=8, crop_center="gt",
                          batches_per_epoch=2, val_batch_size=16, depth="blue", seed=0)
     dm.setup("fit")
     return dm

@@ -14,7 +14,7 @@ from src.data import transforms as T
 from src.data.view import DEPTH_PLACEMENTS, View, minmax_channels
 from src.data.datamodule import DataConfigError, GraspDataModule
 from src.errors import ConfigError
-from src.data.sampling import DrawBatches, EpochDraws, EvalViews, TrainViews
+from src.data.sampling import DrawBatches, EpochDraws, TrainViews
 from src.grasp import (corners_to_grasps, decode_grasps, encode_grasps, grasps_to_corners, transform_points,
                        view_matrix)
 
@@ -266,7 +266,7 @@ def test_images_without_positives_are_excluded_and_counted(synth_root, tmp_path,
 # --------------------------------------------------------------------------
 
 def test_eval_views_are_unaugmented_with_all_positives(synth_root, paper_augmentation):
-    dm = GraspDataModule(root=str(synth_root), input_size=INPUT, crop_size=CROP, val_batch_size=3,
+    dm = GraspDataModule(root=str(synth_root), input_size=INPUT, crop_size=CROP, val_batch_size=3, crop_center="gt",
                          augmentation=paper_augmentation)
     dm.setup()
     store = dm.stores["val"]
@@ -316,7 +316,7 @@ def test_stores_hold_uint8_rgb_and_float16_depth(tiny_dm, synth_root):
             assert rgb.dtype == np.uint8 and rgb.shape == (480, 640, 3)
             assert depth.dtype == np.float16 and depth.shape == (480, 640)
     # decoded on access: the same arrays
-    lazy = GraspDataModule(root=str(synth_root), input_size=INPUT, in_memory="false")
+    lazy = GraspDataModule(root=str(synth_root), input_size=INPUT, in_memory="false", crop_center="gt")
     lazy.setup()
     s, ref = lazy.stores["val"], tiny_dm.stores["val"]
     for j in range(len(ref)):

@@ -8,14 +8,13 @@ import math
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 import torch
 
-from conftest import CONF_DIR, REPO, cli_env, compose_cfg, tiny_overrides
+from conftest import CONF_DIR, cli_env, compose_cfg, tiny_overrides
 
 # enough training for a non-zero val/acc on the 16 validation images (about 25 s on 2 cores)
 TRAIN = ["data.val_fraction=0.5", "data.batch_size=16", "data.batches_per_epoch=15", "data.val_batch_size=16",
@@ -146,3 +145,28 @@ def test_checkpoint_loads_anywhere_without_downloads(trained, tmp_path):
                        timeout=120)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["ok", "64"]
+
+
+def test_the_run_records_its_label_free_score(trained, synth_root, tmp_path):
+    """A GT-centred run also scores its best checkpoint label-free (image-centred crop); src.evaluate,
+    which builds the image-centred views from scratch, gives the same accuracy, and the floor is the
+    mean training target scored on those views."""
+    from src.evaluate import evaluate
+    from src.grasp import corners_to_grasps, transform_points
+    from src.metrics import fixed_grasp_floor
+    from src.train import build_datamodule
+
+    run, record = trained
+    other = record["other_protocol"]
+    assert other["protocol"] == "label_free" and other["crop_center"] == "image"
+    got = record["metrics"]["val_labelfree/acc"]
+    m = evaluate(eval_cfg([f"ckpt={run / 'checkpoints' / 'best.ckpt'}", *data_overrides(synth_root),
+                           "crop_center=image", f"out={tmp_path / 'lf'}"]))
+    assert m["crop_center"] == "image" and m["accuracy"] == pytest.approx(got)
+    dm = build_datamodule(compose_cfg(tiny_overrides(synth_root) + TRAIN))
+    dm.setup("fit")
+    val = dm.stores["val"]
+    centre = (320.0, 240.0)                              # the 640 x 480 image centre, by hand
+    val_grasps = [corners_to_grasps(transform_points(p, dm.view.matrix(centre))) for p in val.positives]
+    floor = fixed_grasp_floor(dm.plain_view_grasps("train"), val_grasps, 64, True, "sincos")
+    assert record["metrics"]["val_labelfree/acc_constant"] == pytest.approx(floor["acc"])

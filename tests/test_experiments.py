@@ -48,9 +48,13 @@ PAPER = {
     **{f"data.{k}": v for k, v in paper.SPLIT.items()},
     SETTING_PATHS["backbone"]: paper.BACKBONE, SETTING_PATHS["crop_center"]: paper.CROP_CENTER,
 }
+#: the experiments that stand beside the paper's figures keep its GT-centred crop; the others are label-free
+BESIDE_THE_PAPER = ("paper", "paper_backbones", "paper_ablation", "improved", "crop_protocol")
+LABEL_FREE = {"data.crop_center": "image"}
 #: what an experiment changes on purpose, besides its sweep
-CHANGES = {"fair_ablation": {"model.head.out_activation": "identity"}, "improved": {"angle": "sincos2"},
-           "splits_cv": {"data.folds": 5}}
+CHANGES = {"fair_ablation": {"model.head.out_activation": "identity", **LABEL_FREE},
+           "improved": {"angle": "sincos2"}, "splits_cv": {"data.folds": 5, **LABEL_FREE},
+           **{name: LABEL_FREE for name in ("depth_placement", "angle_encoding", "resnet_gap", "splits")}}
 
 
 def _compose(overrides):

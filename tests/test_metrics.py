@@ -324,3 +324,27 @@ def test_rectangle_accuracy_thresholds():
     with warnings.catch_warnings():            # torchmetrics warns about compute before update
         warnings.simplefilter("ignore")
         assert RectangleAccuracy().compute().item() == 0.0     # nothing seen: 0 / max(0, 1)
+
+
+def test_top_k_accuracy_by_hand():
+    from src.metrics import topk_success
+
+    gt = np.array([[100.0, 100.0, 0.0, 40.0, 20.0]])
+    right = gt[0]
+    wrong = np.array([100.0, 100.0, math.pi / 2, 40.0, 20.0])       # the same place, turned 90 degrees
+    far = np.array([300.0, 300.0, 0.0, 40.0, 20.0])
+    preds = np.stack([np.stack([right, wrong, far]),                # top-1 hit
+                      np.stack([wrong, right, far]),                # hit at rank 2
+                      np.stack([far, wrong, right]),                # hit at rank 3
+                      np.stack([far, wrong, far])])                 # never
+    gts = [gt, gt, gt, gt]
+    assert topk_success(preds, gts, 1).tolist() == [True, False, False, False]
+    assert topk_success(preds, gts, 2).tolist() == [True, True, False, False]
+    assert topk_success(preds, gts, 3).tolist() == [True, True, True, False]
+    assert topk_success(preds, gts, 10).tolist() == [True, True, True, False]     # k beyond K: all K
+    assert topk_success(preds[:, 0], gts, 5).tolist() == [True, False, False, False]   # (N, 5): K = 1
+    for k, expect in ((1, 0.25), (2, 0.5), (3, 0.75)):
+        m = RectangleAccuracy(top_k=k)
+        m.update(torch.from_numpy(preds[:2]), gts[:2])
+        m.update(torch.from_numpy(preds[2:]), gts[2:])
+        assert float(m.compute()) == pytest.approx(expect)

@@ -282,3 +282,95 @@ print(json.dumps({{"y": y.tolist(), "backbone": m.hparams.backbone}}))
     assert got["backbone"] == "alexnet"
     assert all(math.isfinite(v) for row in got["y"] for v in row)
     assert torch.allclose(torch.tensor(got["y"]), torch.tensor(expected), atol=1e-5)
+
+
+# --------------------------------------------------------------------------
+# label assignment and winner-takes-all (hand-computed codes, output_norm at 224)
+# --------------------------------------------------------------------------
+
+S = 224
+# two hand-placed labels; with output_norm (Eq. 6) and angle=sincos their codes are
+# (x/S, y/S, (sin 0 + 1)/2, (cos 0 + 1)/2, w/S, h/S)
+G1 = (56.0, 56.0, 0.0, 56.0, 28.0)          # code (0.25, 0.25, 0.5, 1, 0.25, 0.125)
+G2 = (168.0, 168.0, 0.0, 56.0, 28.0)        # code (0.75, 0.75, 0.5, 1, 0.25, 0.125)
+E1 = torch.tensor([0.25, 0.25, 0.5, 1.0, 0.25, 0.125])
+E2 = torch.tensor([0.75, 0.75, 0.5, 1.0, 0.25, 0.125])
+NAN = (float("nan"),) * 5
+
+
+def _batch(label, *gts):
+    return {"grasp": torch.tensor([label]), "gts": torch.tensor([list(gts) + [NAN]])}
+
+
+def _grad(model, raw, batch):
+    raw = raw.clone().requires_grad_(True)
+    loss = model.loss(raw, batch)
+    loss.backward()
+    return float(loss.detach()), raw.grad[0]
+
+
+@pytest.mark.parametrize("assign", ["random", "nearest"])
+def test_nearest_assignment_pulls_only_towards_the_nearer_label(assign):
+    model = GraspModule(backbone="alexnet", input_size=S, assign=assign)
+    p = torch.tensor([[0.30, 0.30, 0.5, 1.0, 0.25, 0.125]])      # 0.05 from G1 in x and y, far from G2
+    # the random label drawn for this step is G2; nearest ignores it and takes G1
+    loss, grad = _grad(model, p, _batch(G2, G1, G2))
+    target = E1 if assign == "nearest" else E2
+    # MSE over the 6 outputs: loss = mean((p - e)^2), d loss / d p = 2 (p - e) / 6
+    assert loss == pytest.approx(float(((p[0] - target) ** 2).mean()), rel=1e-6)
+    torch.testing.assert_close(grad, 2 * (p[0] - target) / 6)
+    if assign == "nearest":
+        assert loss == pytest.approx(2 * 0.05 ** 2 / 6, rel=1e-5)
+        assert grad[0] > 0 and grad[1] > 0 and torch.all(grad[2:] == 0)   # descent moves x, y down, to G1
+
+
+def test_winner_takes_all_gradients_by_hand():
+    ow, cw = 0.05, 1.0
+    model = GraspModule(backbone="alexnet", input_size=S, head={"hypotheses": 2}, others_weight=ow,
+                        confidence_weight=cw)
+    h0 = torch.tensor([0.70, 0.70, 0.5, 1.0, 0.25, 0.125])     # near G2
+    h1 = torch.tensor([0.30, 0.30, 0.5, 1.0, 0.25, 0.125])     # near G1: the winner for label G1
+    raw = torch.cat([h0, h1, torch.zeros(2)])[None]           # 2 x 6 rectangle outputs, then 2 logits (0, 0)
+    loss, grad = _grad(model, raw, _batch(G1, G1, G2))
+    e0, e1 = float(((h0 - E1) ** 2).mean()), float(((h1 - E1) ** 2).mean())
+    # winner's loss + ow x the other's + cw x cross-entropy of logits (0, 0) against class 1 (= ln 2)
+    assert loss == pytest.approx(e1 + ow * e0 + cw * math.log(2), rel=1e-5)
+    torch.testing.assert_close(grad[6:12], 2 * (h1 - E1) / 6)              # the winner: the full gradient
+    torch.testing.assert_close(grad[:6], ow * 2 * (h0 - E1) / 6)           # the other: ow of its own
+    torch.testing.assert_close(grad[12:], cw * torch.tensor([0.5, -0.5]))  # softmax - one-hot(winner)
+
+
+def test_nearest_winner_takes_all_picks_the_closest_pair():
+    model = GraspModule(backbone="alexnet", input_size=S, head={"hypotheses": 2}, assign="nearest",
+                        others_weight=0.0, confidence_weight=0.0)
+    h0 = torch.tensor([0.74, 0.74, 0.5, 1.0, 0.25, 0.125])     # 0.01 from G2
+    h1 = torch.tensor([0.30, 0.30, 0.5, 1.0, 0.25, 0.125])     # 0.05 from G1
+    raw = torch.cat([h0, h1, torch.zeros(2)])[None]
+    loss, grad = _grad(model, raw, _batch(G1, G1, G2))
+    assert loss == pytest.approx(float(((h0 - E2) ** 2).mean()), rel=1e-5)   # pair (h0, G2) is the closest
+    torch.testing.assert_close(grad[:6], 2 * (h0 - E2) / 6)
+    assert torch.all(grad[6:] == 0)
+
+
+def test_hypotheses_are_decoded_in_confidence_order():
+    model = GraspModule(backbone="alexnet", input_size=S, head={"hypotheses": 3}).eval()
+    codes = torch.stack([E1, E2, E1 * 0 + 0.5])
+    raw = torch.cat([codes.flatten(), torch.tensor([0.0, 2.0, -1.0])])[None]
+    grasps, scores = model.decode(raw)
+    p = torch.softmax(torch.tensor([0.0, 2.0, -1.0]), 0)
+    torch.testing.assert_close(scores[0], p[[1, 0, 2]])
+    torch.testing.assert_close(grasps[0, 0].double(), torch.tensor(G2, dtype=torch.float64), atol=1e-4, rtol=0)
+    torch.testing.assert_close(grasps[0, 1].double(), torch.tensor(G1, dtype=torch.float64), atol=1e-4, rtol=0)
+    assert model.topk == [] and GraspModule(backbone="alexnet", head={"hypotheses": 5}).topk == [5]
+
+
+def test_head_with_hypotheses_and_confidence_heads():
+    for kind, extra in (("shared", [(512, 4)]), ("separate", [(64, 512), (512, 4)])):
+        head = GraspHead(64, hypotheses=4, confidence=kind).eval()
+        lin = [(m.in_features, m.out_features) for m in head.modules() if isinstance(m, nn.Linear)]
+        assert lin == [(64, 512), (512, 512), (512, 24)] + extra
+        out = head(torch.zeros(2, 64))
+        assert out.shape == (2, 4 * 6 + 4)
+        rects, logits = head.split(out)
+        assert rects.shape == (2, 4, 6) and logits.shape == (2, 4)
+        assert torch.all(rects.abs() < 1)                      # the Tanh output applies to the rectangles only

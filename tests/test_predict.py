@@ -22,23 +22,35 @@ SIZE, CROP = 64, 300
 VIEW_GRASP = (16.0, 48.0, math.radians(30.0), 0.3 * SIZE, 0.1 * SIZE)
 
 
-def make_checkpoint(path: Path, view_grasp=VIEW_GRASP, backbone="alexnet", size=SIZE, depth="blue") -> Path:
+def make_checkpoint(path: Path, view_grasp=VIEW_GRASP, backbone="alexnet", size=SIZE, depth="blue",
+                    logits=None) -> Path:
     """A rectgrasp checkpoint whose head always outputs ``view_grasp`` (last layer: zero weights,
-    bias = atanh of the Eq. 6 code), saved as Lightning saves one."""
+    bias = atanh of the Eq. 6 code), saved as Lightning saves one. With ``logits`` (one per
+    hypothesis), ``view_grasp`` lists K grasps and the confidence layer always outputs ``logits``."""
     from src.grasp import encode_grasps
     from src.models.module import GraspModule
 
-    model = GraspModule(backbone=backbone, pretrained=False, input_size=size, in_channels=4 if depth == "rgbd4" else 3,
+    k = 1 if logits is None else len(logits)
+    model = GraspModule(backbone=backbone, pretrained=False, head={"hypotheses": k},
                         preprocessing={"input_size": size, "crop_size": CROP, "crop_center": "gt", "depth": depth})
     if view_grasp is not None:
-        code = encode_grasps(np.asarray(view_grasp, dtype=np.float64), size)
+        code = encode_grasps(np.asarray(view_grasp, dtype=np.float64).reshape(k, 5), size).reshape(-1)
         last = model.head.net[-2]
         with torch.no_grad():
             last.weight.zero_()
             last.bias.copy_(torch.from_numpy(np.arctanh(code)).float())
+            if logits is not None:
+                model.head.confidence.weight.zero_()
+                model.head.confidence.bias.copy_(torch.tensor(logits, dtype=torch.float32))
     torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams),
                 "pytorch-lightning_version": lightning.__version__, "epoch": 0, "global_step": 0}, path)
     return path
+
+
+#: three hand-placed view grasps and their confidence logits (sorted by softmax: 1, 0, 2)
+K_GRASPS = [VIEW_GRASP, (40.0, 20.0, math.radians(-45.0), 0.25 * SIZE, 0.1 * SIZE),
+            (32.0, 32.0, math.radians(10.0), 0.2 * SIZE, 0.15 * SIZE)]
+K_LOGITS = [0.5, 2.0, -1.0]
 
 
 @pytest.fixture(scope="module")
@@ -238,3 +250,43 @@ def test_centre_kinds_and_fallback():
         crop_center("point", corners, (480, 640), point=(700, 1))
     with pytest.raises(ValueError, match="unknown crop centre"):
         crop_center("nowhere", corners, (480, 640))
+
+
+def test_k_hypotheses_are_listed_by_confidence(files, tmp_path, capsys):
+    ckpt = make_checkpoint(tmp_path / "k.ckpt", K_GRASPS, logits=K_LOGITS)
+    cx, cy = 200.0, 150.0
+    code, out, err = predict(capsys, ckpt=ckpt, rgb=files["rgb"], depth=files["tiff"], out=tmp_path,
+                             crop_center="point", point=f"[{cx},{cy}]")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "scene_grasp.json").read_text())
+    e = np.exp(K_LOGITS)
+    order = [1, 0, 2]
+    assert [g["score"] for g in rec["grasps"]] == pytest.approx(list((e / e.sum())[order]), abs=1e-6)
+    k = CROP / SIZE
+    for g, j in zip(rec["grasps"], order):
+        x, y, theta, w, h = K_GRASPS[j]
+        expect = (cx - CROP / 2 + x * k, cy - CROP / 2 + y * k, theta, w * k, h * k)
+        np.testing.assert_allclose([g["x"], g["y"], g["theta_rad"], g["w"], g["h"]], expect, atol=1e-3)
+    assert rec["grasp"] == {key: rec["grasps"][0][key] for key in rec["grasp"]}
+    assert rec["corners"] == rec["grasps"][0]["corners"] and rec["score"] == rec["grasps"][0]["score"]
+    assert "(+2 more)" in out
+
+
+def test_k_hypotheses_in_the_export(files, tmp_path):
+    from src.export import build_export
+    from src.inference import load_model
+
+    model = load_model(make_checkpoint(tmp_path / "k.ckpt", K_GRASPS, logits=K_LOGITS))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        exported = torch.jit.script(build_export(model))
+    sc = files["scene"]
+    with torch.no_grad():
+        grasps, scores = exported(torch.from_numpy(sc.rgb), torch.from_numpy(sc.depth.astype(np.float32)),
+                                  torch.tensor([200.0, 150.0]))
+    e = np.exp(K_LOGITS)
+    np.testing.assert_allclose(scores.numpy(), (e / e.sum())[[1, 0, 2]], atol=1e-6)
+    k = CROP / SIZE
+    expect = [(200 - CROP / 2 + x * k, 150 - CROP / 2 + y * k, t, w * k, h * k)
+              for x, y, t, w, h in (K_GRASPS[j] for j in (1, 0, 2))]
+    np.testing.assert_allclose(grasps.numpy(), expect, atol=1e-3)

@@ -45,6 +45,7 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
 
     from src.data.view import DEPTH_PLACEMENTS, View
     from src.models.backbones import BackboneError, list_backbones
+    from src.models.dense_nets import list_dense_nets
     from src.train import build_augmentation, build_callbacks, build_datamodule, build_module
 
     overrides = [f"{group}={option}", "backbone.pretrained=false"]
@@ -54,7 +55,14 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
     assert cfg[group] is not None
     dm = build_datamodule(cfg)                        # constructs without touching the disk
     aug = build_augmentation(cfg)
-    if group == "backbone":
+    if group == "backbone" and option in list_dense_nets():
+        # a network of the dense family: it composes with model=dense, and the regressor refuses it
+        assert cfg.backbone.name == option and cfg.backbone.pretrained is False and cfg.backbone.freeze is False
+        with pytest.raises(BackboneError, match=option):
+            build_module(cfg)
+        m = build_module(compose_cfg(overrides + ["model=dense"]))
+        assert m.family == "dense" and m.hparams.backbone == option
+    elif group == "backbone":
         assert cfg.backbone.name == option and option in list_backbones()
         assert cfg.backbone.pool == "native" and cfg.backbone.freeze is True
         if option in BUILT_ELSEWHERE:
@@ -83,10 +91,13 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
         assert dm.depth == option == cfg.depth.placement
         assert View(depth=option).in_channels == len(DEPTH_PLACEMENTS[option])
     elif group == "model":
+        from src.models import family_class
         m = build_module(cfg)
-        lin = [x for x in m.head.modules() if isinstance(x, torch.nn.Linear)]
-        assert [(x.in_features, x.out_features) for x in lin] == [(9216, 512), (512, 512), (512, 6)]
+        assert isinstance(m, family_class(option)) and m.family == option == cfg.model.family
         assert isinstance(m.configure_optimizers(), torch.optim.Adam)
+        if option == "regressor":
+            lin = [x for x in m.head.modules() if isinstance(x, torch.nn.Linear)]
+            assert [(x.in_features, x.out_features) for x in lin] == [(9216, 512), (512, 512), (512, 6)]
     elif group == "trainer":
         kwargs = dict(cfg.trainer)
         if kwargs["accelerator"] == "gpu" and not torch.cuda.is_available():

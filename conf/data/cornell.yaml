@@ -13,7 +13,7 @@ batches_per_epoch: 100
 val_batch_size: 64
 input_size: 224
 crop_size: 300
-crop_center: gt        # gt: mean of the ground-truth centres (literature, optimistic) | image: image centre | depth: object found in depth (both label-free)
+crop_center: image     # image: image centre | depth: object found in depth (both label-free) | gt: mean of the ground-truth centres (literature, optimistic)
 num_workers: 0         # DataLoader workers for online preprocessing
 decode_workers: 2      # threads decoding images at setup
 in_memory: auto        # keep decoded images in memory: auto (unless over half the free memory) | true | false

@@ -7,6 +7,8 @@ defaults:
   - _self_
 
 experiment_name: angle_encoding
+data:
+  crop_center: image   # label-free (no label places the crop); the report adds each checkpoint's GT-centred score
 hydra:
   sweeper:
     params:

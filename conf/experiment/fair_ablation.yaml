@@ -8,6 +8,8 @@ defaults:
   - _self_
 
 experiment_name: fair_ablation
+data:
+  crop_center: image   # label-free (no label places the crop); the report adds each checkpoint's GT-centred score
 model:
   head:
     out_activation: identity

@@ -10,6 +10,8 @@ defaults:
   - _self_
 
 experiment_name: resnet_gap
+data:
+  crop_center: image   # label-free (no label places the crop); the report adds each checkpoint's GT-centred score
 backbone:
   pool_size: 4
 hydra:

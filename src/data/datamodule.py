@@ -225,7 +225,8 @@ class GraspDataModule(L.LightningDataModule):
         return self._loader(ds, self.batch_size, draws)
 
     def eval_dataset(self, part: str, view: View | None = None):
-        """The evaluation views of ``part`` (online with ``view``, else as training evaluates)."""
+        """The evaluation views of ``part``: as training evaluates them, or made online with ``view``
+        (crop centres recomputed when its centre kind differs)."""
         if part not in self.stores:
             raise DataConfigError(f"there is no {part} split: set data.{part}_fraction > 0")
         if self.caches and view is None:
@@ -233,7 +234,8 @@ class GraspDataModule(L.LightningDataModule):
                                      self.max_gts)
         variants = self.eval_variants()
         items = [(i, *variants[k]) for i, k in self.eval_items(part)]
-        return EvalViews(self.stores[part], view or self.view, items, self.max_gts)
+        view = view or self.view
+        return EvalViews(self.recentred(part, view), view, items, self.max_gts)
 
     def _eval_dataloader(self, part):
         bs = self.eval_augment_batch_size if self.eval_augment else self.val_batch_size
@@ -261,11 +263,8 @@ class GraspDataModule(L.LightningDataModule):
 
     def plain_view_grasps(self, part: str, view: View | None = None) -> list[np.ndarray]:
         """Each image's positives as grasps in its un-augmented view (no image needed)."""
-        store = self.stores[part]
         view = view or self.view
-        if view.crop_center != self.view.crop_center:
-            store = self.recentred(part, view)
-        return plain_view_grasps(store, view)
+        return plain_view_grasps(self.recentred(part, view), view)
 
     def recentred(self, part: str, view: View) -> ImageStore:
         """The store of ``part`` with its crop centres recomputed for ``view``'s centre kind."""

@@ -61,7 +61,7 @@ class View:
 
     input_size: int = 224
     crop_size: int = 300
-    crop_center: str = "gt"
+    crop_center: str = "image"
     depth: str = "blue"
     border: str = "replicate"
 

@@ -125,12 +125,23 @@ class LiteTrunk(nn.Module):
         self.out_channels = classifier._bn1.num_features
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.stages(x)[-1]
+
+    def stages(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """The last feature map at each resolution, finest first (strides 2, 4, 8, 16, 32; the last
+        one is the head convolution's), for decoders over the encoder (:mod:`src.models.dense_nets`)."""
         x = self.stem(x)
+        outs = [x]
         n = len(self.blocks)
         for i, block in enumerate(self.blocks):
             rate = self.drop_connect_rate * i / n
             x = block(x, drop_connect_rate=rate or None)
-        return self.head(x)
+            if x.shape[-2:] == outs[-1].shape[-2:]:
+                outs[-1] = x
+            else:
+                outs.append(x)
+        outs[-1] = self.head(x)
+        return outs
 
 
 @register_backbone("efficientnet_lite0")

@@ -132,6 +132,11 @@ class GraspModel(L.LightningModule):
         """A checkpoint's hyper-parameters in this version's form (older layouts are converted)."""
         return dict(hp)
 
+    def display_maps(self, raw: torch.Tensor) -> torch.Tensor | None:
+        """``(B, S, S)`` maps in [0, 1] to show beside the views in the image grid (a dense model's
+        grasp quality), or None."""
+        return None
+
     def param_groups(self) -> list[dict[str, Any]]:
         """Parameter groups for the optimiser (default: every trainable parameter)."""
         return [{"params": [p for p in self.parameters() if p.requires_grad]}]

@@ -1,0 +1,7 @@
+# A small U-Net for model=dense (three stride levels with skip connections), trained from scratch
+defaults: [_base, _self_]
+name: unet
+pretrained: false
+freeze: false
+channels: 32       # 32: about 0.68M parameters
+dropout: 0.0

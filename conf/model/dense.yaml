@@ -1,0 +1,33 @@
+# The dense family (GG-CNN, GR-ConvNet): a network predicts grasp quality, cos 2t, sin 2t and opening
+# width for every pixel of the view; the rectangles are read out at the quality map's peaks (src/maps.py).
+# backbone=grconvnet | ggcnn | unet (from scratch) or an image backbone (a U-Net decoder over its encoder).
+_target_: src.models.dense.DenseGraspModule
+family: dense
+backbone: ${backbone.name}
+pretrained: ${backbone.pretrained}
+freeze: ${backbone.freeze}
+backbone_lr_mult: ${backbone.lr_mult}
+channels: ${oc.select:backbone.channels,32}   # the network's width (GR-ConvNet: 32)
+dropout: ${oc.select:backbone.dropout,0.0}
+quality_loss: bce        # bce (on the quality logit) | mse | smooth_l1 (on the quality, as GR-ConvNet)
+loss: mse                # on cos 2t, sin 2t and width: mse | smooth_l1
+masked: true             # angle and width losses on the grasp pixels only (true) or on every pixel
+quality_fraction: 0.333333   # the middle part of each rectangle along its opening that is a grasp pixel (GG-CNN: a third)
+decode:
+  peaks: 5               # rectangles per view, most quality first (top-1 and top-k accuracy)
+  sigma: 2.0             # Gaussian smoothing of the quality map, pixels
+  min_distance: 4        # non-maximum suppression window half-width, pixels
+  threshold: 0.1         # peaks below this quality are dropped (the best pixel is always kept)
+  jaw_rule: ratio        # ratio: h = jaw_value * w (GG-CNN: 0.5) | fixed: h = jaw_value pixels
+  jaw_value: 0.5
+topk: [5]
+iou_threshold: 0.25
+angle_threshold: 30.0
+backbone_autocast: auto  # bf16 autocast on CPUs with AVX-512 BF16 / AMX: auto | on | off
+channels_last: true
+optimizer: ${optimizer}
+preprocessing:
+  input_size: ${data.input_size}
+  crop_size: ${data.crop_size}
+  crop_center: ${data.crop_center}
+  depth: ${depth.placement}

@@ -1,0 +1,128 @@
+"""Dense grasp maps: rectangles -> per-pixel targets, and per-pixel predictions -> rectangles.
+
+The dense family (GG-CNN, Morrison et al. RSS 2018; GR-ConvNet, Kumra et al.
+IROS 2020) predicts four maps over a view, one value per pixel:
+
+* **quality** ``q``: 1 where a grasp centred at that pixel succeeds, else 0;
+* **cos 2θ** and **sin 2θ**: the grasp angle, doubled so that θ and θ + π
+  (the same parallel-jaw grasp) have one code;
+* **width**: the gripper opening ``w`` divided by the input size.
+
+Targets (:func:`rasterise`) are drawn from a view's positive rectangles in
+view pixels, i.e. *after* the view's warp (:meth:`src.data.view.View.make`
+moves the rectangles with the image through :mod:`src.grasp`), so maps and
+rectangles cannot disagree. A pixel belongs to a rectangle when its centre
+(pixel ``(row, col)`` sits at ``x = col, y = row``, OpenCV's convention) lies
+in the rectangle's middle ``quality_fraction`` along the opening (GG-CNN uses
+the central third: grasps near the rectangle's ends would close on an edge)
+and within its full jaw size across it. Where rectangles overlap, the later
+one in the label order sets angle and width (as GG-CNN paints them in turn).
+
+Decoding (:func:`decode_maps`): the quality map is smoothed with a Gaussian
+(``sigma`` px), peaks are kept by non-maximum suppression (a local maximum in
+a ``(2 d + 1)``-pixel window, ``d = min_distance``, at least ``threshold``)
+and the ``k`` highest become rectangles: the centre is the peak pixel,
+θ = ½·atan2(sin 2θ, cos 2θ), ``w`` = width map × input size, and the jaw size
+by ``jaw_rule``: ``ratio`` gives ``h = jaw_value · w`` (GG-CNN's ``w / 2`` is
+``jaw_value = 0.5``), ``fixed`` gives ``h = jaw_value`` pixels. The most
+quality-rich pixel is always a candidate, so there is always a first
+rectangle; where fewer than ``k`` peaks pass, the rest are NaN with score 0.
+Everything is torch, batched, and traceable (for :mod:`src.export`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+
+from .grasp import wrap_angle
+
+#: the maps, in channel order
+MAPS = ("quality", "cos2", "sin2", "width")
+JAW_RULES = ("ratio", "fixed")
+
+
+def pixel_grid(size: int, device=None, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(x, y)`` coordinates of every pixel centre of a ``size`` square, each ``(size, size)``."""
+    r = torch.arange(size, device=device, dtype=dtype)
+    return r[None, :].expand(size, size), r[:, None].expand(size, size)
+
+
+def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3) -> dict[str, torch.Tensor]:
+    """Per-pixel targets of ``(B, M, 5)`` grasps in view pixels (NaN rows are padding).
+
+    Returns ``quality`` (0/1), ``cos2``, ``sin2`` and ``width`` (``w / size``), each
+    ``(B, size, size)`` float; angle and width are 0 where quality is 0.
+    """
+    g = grasps.float()
+    b, m = g.shape[:2]
+    valid = torch.isfinite(g).all(-1)                                        # B, M
+    g = torch.nan_to_num(g, nan=0.0)
+    x, y, theta, w, h = (g[..., i, None, None] for i in range(5))             # B, M, 1, 1
+    px, py = pixel_grid(size, g.device)
+    dx, dy = px - x, py - y                                                   # B, M, S, S
+    c, s = torch.cos(theta), torch.sin(theta)
+    along = dx * c + dy * s                                                   # along the opening
+    across = -dx * s + dy * c                                                 # along the jaws
+    inside = (along.abs() <= quality_fraction * w / 2) & (across.abs() <= h / 2) & valid[..., None, None]
+    # the last rectangle (in label order) covering a pixel sets its angle and width
+    order = torch.arange(1, m + 1, device=g.device, dtype=torch.float32)[None, :, None, None]
+    last = (inside.float() * order).argmax(1, keepdim=True)                   # B, 1, S, S
+    quality = inside.any(1).float()
+
+    def pick(v):
+        return torch.gather(v.expand(b, m, size, size), 1, last)[:, 0] * quality
+
+    return {"quality": quality, "cos2": pick(torch.cos(2 * theta)), "sin2": pick(torch.sin(2 * theta)),
+            "width": pick(w / size)}
+
+
+def gaussian_kernel(sigma: float) -> torch.Tensor:
+    """A normalised ``(1, 1, k, k)`` Gaussian, ``k = 2 ceil(2 sigma) + 1``."""
+    r = max(1, math.ceil(2 * sigma))
+    t = torch.arange(-r, r + 1, dtype=torch.float32)
+    g = torch.exp(-t ** 2 / (2 * sigma ** 2))
+    k = g[:, None] * g[None, :]
+    return (k / k.sum())[None, None]
+
+
+def smooth(q: torch.Tensor, sigma: float) -> torch.Tensor:
+    """``(B, S, S)`` maps blurred by a Gaussian of ``sigma`` pixels (replicated borders); none for 0."""
+    if sigma <= 0:
+        return q
+    k = gaussian_kernel(sigma).to(q)
+    r = k.shape[-1] // 2
+    return F.conv2d(F.pad(q[:, None], (r, r, r, r), mode="replicate"), k)[:, 0]
+
+
+def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance: int = 4,
+                threshold: float = 0.1, jaw_rule: str = "ratio", jaw_value: float = 0.5
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+    """``(B, 4, S, S)`` maps (quality in [0, 1], cos 2θ, sin 2θ, width / S) -> ``(grasps (B, k, 5),
+    scores (B, k))`` in view pixels, most quality first (see the module docstring)."""
+    if jaw_rule not in JAW_RULES:
+        raise ValueError(f"unknown jaw rule {jaw_rule!r}; choose one of {', '.join(JAW_RULES)}")
+    b, _, size, _ = maps.shape
+    q = smooth(maps[:, 0].float(), sigma)
+    d = max(0, int(min_distance))
+    local_max = F.max_pool2d(q[:, None], 2 * d + 1, stride=1, padding=d)[:, 0] if d else q
+    flat = q.reshape(b, -1)
+    best = flat.argmax(1, keepdim=True)
+    peak = ((q >= local_max) & (q >= threshold)).reshape(b, -1)
+    peak = peak.scatter(1, best, torch.ones_like(best, dtype=torch.bool))     # the top pixel always counts
+    score = torch.where(peak, flat, torch.full_like(flat, -1.0))
+    top, idx = score.topk(min(k, size * size), dim=1)
+    row, col = torch.div(idx, size, rounding_mode="floor"), idx % size
+
+    def at(channel: int) -> torch.Tensor:
+        return maps[:, channel].float().reshape(b, -1).gather(1, idx)
+
+    theta = wrap_angle(0.5 * torch.atan2(at(2), at(1)))
+    w = at(3).clamp(min=0) * size
+    h = w * jaw_value if jaw_rule == "ratio" else torch.full_like(w, float(jaw_value))
+    grasps = torch.stack([col.float(), row.float(), theta, w, h], -1)
+    ok = top >= 0
+    grasps = torch.where(ok[..., None], grasps, torch.full_like(grasps, float("nan")))
+    return grasps, torch.where(ok, top, torch.zeros_like(top))

@@ -1,0 +1,162 @@
+"""The dense family: a network predicts grasp maps over the whole view, read out at their peaks.
+
+``model=dense`` with ``backbone=grconvnet | ggcnn | unet`` (trained from
+scratch) or ``backbone=<image backbone>`` (a U-Net decoder over its
+pretrained encoder, frozen with ``backbone.freeze=true`` or fine-tuned).
+The data pipeline, views, depth placements, metric and tools are the
+regressor's; only the head, the loss and the decoding differ:
+
+* **targets** are rasterised from the batch's view positives (``gts``) by
+  :func:`src.maps.rasterise`, after the view's warp, so maps and rectangles
+  cannot disagree;
+* **loss**: binary cross-entropy of the quality logits (``quality_loss=bce``;
+  or ``mse`` / ``smooth_l1`` on the quality itself, as GR-ConvNet does), plus
+  ``loss`` (``mse`` | ``smooth_l1``) on cos 2θ, sin 2θ and width, on the
+  grasp pixels only with ``masked=true`` (elsewhere they mean nothing) or on
+  every pixel;
+* **decoding**: :func:`src.maps.decode_maps` (smoothing, peaks by non-maximum
+  suppression, ``peaks`` rectangles, the jaw size by ``jaw_rule``), mapped
+  back to image pixels through the inverse view like the regressor's.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..data.view import View
+from ..errors import ConfigError
+from ..maps import JAW_RULES, decode_maps, rasterise
+from .dense_nets import EncoderUNet, build_dense_net
+from .family import GraspModel, constructor_args, register_family
+
+QUALITY_LOSSES = ("bce", "mse", "smooth_l1")
+MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
+DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "ratio",
+                   "jaw_value": 0.5}
+
+
+@register_family("dense")
+class DenseGraspModule(GraspModel):
+    checkpoint_prefixes = ("net.",)
+
+    def __init__(self, backbone: str = "grconvnet", pretrained: bool = False, freeze: bool = False,
+                 channels: int = 32, dropout: float = 0.0, preprocessing: dict | None = None,
+                 quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
+                 quality_fraction: float = 1 / 3, decode: dict | None = None, optimizer: dict | None = None,
+                 backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
+                 backbone_autocast: str = "auto", channels_last: bool = True, topk: tuple | list = (5,),
+                 family: str = "dense"):
+        args = constructor_args(locals())
+        super().__init__()
+        if quality_loss not in QUALITY_LOSSES:
+            raise ConfigError(f"unknown model.quality_loss {quality_loss!r}; choose one of {', '.join(QUALITY_LOSSES)}")
+        if loss not in MAP_LOSSES:
+            raise ConfigError(f"unknown model.loss {loss!r}; choose one of {', '.join(MAP_LOSSES)}")
+        if not 0 < quality_fraction <= 1:
+            raise ConfigError(f"model.quality_fraction must be in (0, 1], got {quality_fraction}")
+        decode = {**DECODE_DEFAULTS, **(decode or {})}
+        unknown = sorted(set(decode) - set(DECODE_DEFAULTS))
+        if unknown:
+            raise ConfigError(f"unknown model.decode key(s) {', '.join(unknown)}; known: {', '.join(DECODE_DEFAULTS)}")
+        if decode["jaw_rule"] not in JAW_RULES:
+            raise ConfigError(f"unknown model.decode.jaw_rule {decode['jaw_rule']!r}; choose one of {', '.join(JAW_RULES)}")
+        if int(decode["peaks"]) < 1:
+            raise ConfigError(f"model.decode.peaks must be >= 1, got {decode['peaks']}")
+        optimizer = self.default_optimizer(optimizer)
+        view = View.from_dict(preprocessing) if preprocessing is not None else View()
+        self.save_hyperparameters({**args, "decode": decode, "optimizer": optimizer, "preprocessing": view.to_dict(),
+                                   "topk": list(topk), "family": self.family})
+        self.net = build_dense_net(backbone, view.in_channels, pretrained=pretrained, freeze=freeze,
+                                   channels=channels, dropout=dropout)
+        self.channels_last = bool(channels_last)
+        if self.channels_last:
+            self.net.to(memory_format=torch.channels_last)
+        self.map_loss = MAP_LOSSES[loss]
+        self.setup_shared(int(decode["peaks"]), iou_threshold, angle_threshold, topk, backbone_autocast, optimizer)
+
+    # ------------------------------------------------------------- forward
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, 4, S, S)`` raw maps: quality logit (or value), cos 2θ, sin 2θ, width / S."""
+        if self.channels_last and x.dim() == 4:
+            x = x.contiguous(memory_format=torch.channels_last)
+        with self.autocast_context(x.device):
+            out = self.net(x)
+        return out.float().contiguous()
+
+    def maps(self, raw: torch.Tensor) -> torch.Tensor:
+        """Raw outputs -> the maps of :mod:`src.maps` (quality in [0, 1])."""
+        return maps_of(raw, self.hparams.quality_loss)
+
+    def decode(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return decode_maps(self.maps(raw), **_decode_args(self.hparams.decode))
+
+    def display_maps(self, raw: torch.Tensor) -> torch.Tensor:
+        return self.maps(raw)[:, 0]
+
+    # ---------------------------------------------------------------- loss
+    def per_sample_loss(self, raw: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
+        """``(B,)``: the quality loss plus the angle and width losses of each view."""
+        hp = self.hparams
+        raw = raw.float()
+        t = rasterise(gts, raw.shape[-1], hp.quality_fraction)
+        q = t["quality"]
+        if hp.quality_loss == "bce":
+            lq = F.binary_cross_entropy_with_logits(raw[:, 0], q, reduction="none")
+        else:
+            lq = MAP_LOSSES[hp.quality_loss](raw[:, 0], q, reduction="none")
+        lq = lq.flatten(1).mean(1)
+        weight = q if hp.masked else torch.ones_like(q)
+        norm = weight.flatten(1).sum(1).clamp(min=1.0)
+        rest = sum(self.map_loss(raw[:, c], t[name], reduction="none") for c, name in
+                   ((1, "cos2"), (2, "sin2"), (3, "width")))
+        return lq + (rest * weight).flatten(1).sum(1) / norm
+
+    def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
+        return self.per_sample_loss(raw, batch["gts"]).mean()
+
+    def eval_loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
+        return self.per_sample_loss(raw, batch["gts"])
+
+    # ----------------------------------------------------------- optimiser
+    def param_groups(self):
+        net = self.net
+        if isinstance(net, EncoderUNet):
+            decoder = [p for n, p in net.named_parameters() if not n.startswith("encoder.")]
+            groups = [{"params": decoder}]
+            if not net.freeze:
+                lr = self.hparams.optimizer.get("lr", 1e-3) * self.hparams.backbone_lr_mult
+                groups.append({"params": list(net.encoder.parameters()), "lr": lr})
+            return groups
+        return [{"params": list(net.parameters())}]
+
+    # -------------------------------------------------------------- export
+    def export_parts(self) -> tuple[nn.Module, nn.Module]:
+        net = copy.deepcopy(self.net).eval().float().to(memory_format=torch.contiguous_format)
+        return net, _Decode(self.hparams.quality_loss, self.hparams.decode)
+
+
+def maps_of(raw: torch.Tensor, quality_loss: str) -> torch.Tensor:
+    q = torch.sigmoid(raw[:, :1]) if quality_loss == "bce" else raw[:, :1].clamp(0.0, 1.0)
+    return torch.cat([q, raw[:, 1:]], 1)
+
+
+def _decode_args(decode: dict) -> dict:
+    return {"k": int(decode["peaks"]), "sigma": float(decode["sigma"]), "min_distance": int(decode["min_distance"]),
+            "threshold": float(decode["threshold"]), "jaw_rule": str(decode["jaw_rule"]),
+            "jaw_value": float(decode["jaw_value"])}
+
+
+class _Decode(nn.Module):
+    """One view's raw maps ``(1, 4, S, S)`` -> ``(grasps (K, 5), scores (K,))``, through :func:`decode_maps`."""
+
+    def __init__(self, quality_loss: str, decode: dict):
+        super().__init__()
+        self.quality_loss, self.args = str(quality_loss), _decode_args(decode)
+
+    def forward(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        grasps, scores = decode_maps(maps_of(raw.float(), self.quality_loss), **self.args)
+        return grasps[0], scores[0]

@@ -1,0 +1,257 @@
+"""Networks of the dense family: ``(B, C, S, S)`` views -> ``(B, 4, S, S)`` grasp maps.
+
+The four output channels are the maps of :mod:`src.maps` in order: the grasp
+quality *logit*, cos 2θ, sin 2θ and the opening width / S. Registered by name
+(``backbone=<name> model=dense``) with :func:`register_dense_net`; a name that
+is not registered here but is an image backbone of
+:mod:`src.models.backbones` gets :class:`EncoderUNet`, a U-Net decoder over
+that (pretrained, frozen or fine-tuned) encoder's multi-scale features.
+
+* ``grconvnet`` -- GR-ConvNet's shape (Kumra et al., IROS 2020): a 9x9
+  convolution, two stride-2 4x4 convolutions, five residual blocks,
+  transposed convolutions back to the input size and four output heads;
+  ``channels`` (32 in the paper: about 1.9M parameters) sets the width.
+* ``ggcnn`` -- GG-CNN (Morrison et al., RSS 2018): three strided convolutions
+  (9x9/3, 5x5/2, 3x3/2) and three transposed ones back, about 62k
+  parameters, meant for depth alone (``depth=only1``).
+* ``unet`` -- a small U-Net trained from scratch: three stride levels with
+  skip connections (``channels`` 32: about 0.68M parameters).
+
+Every network is trained from scratch except the encoder of ``EncoderUNet``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from ..errors import ConfigError
+from .backbones import BackboneError, build_backbone, list_backbones
+
+OUT_MAPS = 4
+_NETS: dict[str, Callable[..., nn.Module]] = {}
+
+
+def register_dense_net(name: str):
+    """Decorator: make a builder ``fn(in_channels, **options) -> nn.Module`` available as a dense network."""
+    def deco(fn):
+        if name in _NETS:
+            raise ValueError(f"dense network {name!r} is registered twice")
+        _NETS[name] = fn
+        return fn
+    return deco
+
+
+def list_dense_nets() -> list[str]:
+    return sorted(_NETS)
+
+
+def build_dense_net(name: str, in_channels: int, pretrained: bool = False, freeze: bool = False,
+                    **options) -> nn.Module:
+    """A registered dense network, or a U-Net decoder over the image backbone ``name``."""
+    if name in _NETS:
+        return _NETS[name](in_channels=in_channels, **options)
+    if name in list_backbones():
+        return EncoderUNet(name, in_channels, pretrained=pretrained, freeze=freeze,
+                           channels=int(options.get("channels", 32)))
+    raise ConfigError(f"unknown dense network {name!r}; dense networks: {', '.join(list_dense_nets())}, "
+                      f"or an image backbone for a U-Net decoder over it: {', '.join(list_backbones())}")
+
+
+def conv_bn(cin: int, cout: int, k: int = 3, stride: int = 1, padding: int | None = None) -> nn.Sequential:
+    return nn.Sequential(nn.Conv2d(cin, cout, k, stride, k // 2 if padding is None else padding, bias=False),
+                         nn.BatchNorm2d(cout), nn.ReLU(inplace=True))
+
+
+class Heads(nn.Module):
+    """Four 1-channel output convolutions (quality logit, cos 2θ, sin 2θ, width), concatenated."""
+
+    def __init__(self, channels: int, dropout: float = 0.0, kernel: int = 3):
+        super().__init__()
+        self.dropout = nn.Dropout(dropout) if dropout > 0 else nn.Identity()
+        self.heads = nn.ModuleList(nn.Conv2d(channels, 1, kernel, padding=kernel // 2) for _ in range(OUT_MAPS))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.dropout(x)
+        return torch.cat([h(x) for h in self.heads], 1)
+
+
+def _to_size(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """``y`` resized to ``x``'s height and width where strides left it off by a few pixels."""
+    if y.shape[-2:] != x.shape[-2:]:
+        y = F.interpolate(y, size=x.shape[-2:], mode="bilinear", align_corners=False)
+    return y
+
+
+# --------------------------------------------------------------------------
+# GR-ConvNet
+# --------------------------------------------------------------------------
+
+class Residual(nn.Module):
+    def __init__(self, channels: int):
+        super().__init__()
+        self.body = nn.Sequential(nn.Conv2d(channels, channels, 3, 1, 1, bias=False), nn.BatchNorm2d(channels),
+                                  nn.ReLU(inplace=True), nn.Conv2d(channels, channels, 3, 1, 1, bias=False),
+                                  nn.BatchNorm2d(channels))
+
+    def forward(self, x):
+        return F.relu(x + self.body(x))
+
+
+class GRConvNet(nn.Module):
+    def __init__(self, in_channels: int = 4, channels: int = 32, dropout: float = 0.0, residuals: int = 5):
+        super().__init__()
+        c = int(channels)
+        self.down = nn.Sequential(conv_bn(in_channels, c, 9), conv_bn(c, 2 * c, 4, 2, 1), conv_bn(2 * c, 4 * c, 4, 2, 1))
+        self.res = nn.Sequential(*(Residual(4 * c) for _ in range(residuals)))
+        self.up = nn.Sequential(
+            nn.ConvTranspose2d(4 * c, 2 * c, 4, 2, 1, bias=False), nn.BatchNorm2d(2 * c), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(2 * c, c, 4, 2, 1, bias=False), nn.BatchNorm2d(c), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(c, c, 9, 1, 4))
+        self.heads = Heads(c, dropout)
+
+    def forward(self, x):
+        return self.heads(_to_size(self.up(self.res(self.down(x))), x))
+
+
+@register_dense_net("grconvnet")
+def grconvnet(in_channels: int, channels: int = 32, dropout: float = 0.0, **_) -> nn.Module:
+    return GRConvNet(in_channels, channels, dropout)
+
+
+# --------------------------------------------------------------------------
+# GG-CNN
+# --------------------------------------------------------------------------
+
+class GGCNN(nn.Module):
+    def __init__(self, in_channels: int = 1, filters=(32, 16, 8)):
+        super().__init__()
+        a, b, c = filters
+        self.net = nn.Sequential(
+            nn.Conv2d(in_channels, a, 9, 3, 4), nn.ReLU(inplace=True),
+            nn.Conv2d(a, b, 5, 2, 2), nn.ReLU(inplace=True),
+            nn.Conv2d(b, c, 3, 2, 1), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(c, c, 3, 2, 1, output_padding=1), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(c, b, 5, 2, 2, output_padding=1), nn.ReLU(inplace=True),
+            nn.ConvTranspose2d(b, a, 9, 3, 3, output_padding=0), nn.ReLU(inplace=True))
+        self.heads = Heads(a, kernel=3)
+
+    def forward(self, x):
+        return self.heads(_to_size(self.net(x), x))
+
+
+@register_dense_net("ggcnn")
+def ggcnn(in_channels: int, **_) -> nn.Module:
+    return GGCNN(in_channels)
+
+
+# --------------------------------------------------------------------------
+# U-Nets: from scratch, and over a pretrained encoder
+# --------------------------------------------------------------------------
+
+class Up(nn.Module):
+    """Upsample ×2, concatenate the skip connection, two 3x3 convolutions."""
+
+    def __init__(self, cin: int, skip: int, cout: int):
+        super().__init__()
+        self.conv = nn.Sequential(conv_bn(cin + skip, cout), conv_bn(cout, cout))
+
+    def forward(self, x, skip):
+        x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
+        return self.conv(torch.cat([x, skip], 1))
+
+
+class UNet(nn.Module):
+    """Three stride levels with skip connections: ``c`` at full, ``2c`` at 1/2, ``4c`` at 1/4, ``8c`` at 1/8."""
+
+    def __init__(self, in_channels: int = 3, channels: int = 32, dropout: float = 0.0):
+        super().__init__()
+        c = int(channels)
+        self.enc0 = nn.Sequential(conv_bn(in_channels, c), conv_bn(c, c))
+        self.enc1 = nn.Sequential(conv_bn(c, 2 * c, 3, 2), conv_bn(2 * c, 2 * c))
+        self.enc2 = nn.Sequential(conv_bn(2 * c, 4 * c, 3, 2), conv_bn(4 * c, 4 * c))
+        self.enc3 = nn.Sequential(conv_bn(4 * c, 4 * c, 3, 2), conv_bn(4 * c, 4 * c))
+        self.up2 = Up(4 * c, 4 * c, 2 * c)
+        self.up1 = Up(2 * c, 2 * c, c)
+        self.up0 = Up(c, c, c)
+        self.heads = Heads(c, dropout)
+
+    def forward(self, x):
+        e0 = self.enc0(x)
+        e1 = self.enc1(e0)
+        e2 = self.enc2(e1)
+        e3 = self.enc3(e2)
+        return self.heads(self.up0(self.up1(self.up2(e3, e2), e1), e0))
+
+
+@register_dense_net("unet")
+def unet(in_channels: int, channels: int = 32, dropout: float = 0.0, **_) -> nn.Module:
+    return UNet(in_channels, channels, dropout)
+
+
+def stage_outputs(trunk: nn.Module, x: torch.Tensor) -> list[torch.Tensor]:
+    """The last feature map at each resolution of an image backbone's trunk, finest first.
+
+    A trunk with a ``stages`` method gives its own; a ``nn.Sequential`` trunk is
+    run child by child and the output before each change of resolution is kept.
+    """
+    if hasattr(trunk, "stages"):
+        return list(trunk.stages(x))
+    if not isinstance(trunk, nn.Sequential):
+        raise BackboneError(f"cannot read multi-scale features of a {type(trunk).__name__} trunk")
+    outs: list[torch.Tensor] = []
+    for child in trunk:
+        x = child(x)
+        if outs and outs[-1].shape[-2:] == x.shape[-2:]:
+            outs[-1] = x
+        else:
+            outs.append(x)
+    return outs
+
+
+class EncoderUNet(nn.Module):
+    """A U-Net decoder over an image backbone's multi-scale features (``freeze``: the encoder is fixed
+    and kept in eval mode; its parameters are ``encoder.*``, the decoder's the rest)."""
+
+    def __init__(self, backbone: str, in_channels: int = 3, pretrained: bool = True, freeze: bool = True,
+                 channels: int = 32, levels: int = 4):
+        super().__init__()
+        module, _ = build_backbone(backbone, pretrained, "global", 1, in_channels)
+        self.encoder = module[0]                 # the trunk, before pooling and flattening
+        self.freeze = bool(freeze)
+        if self.freeze:
+            self.encoder.requires_grad_(False)
+        with torch.no_grad():
+            was = self.encoder.training
+            self.encoder.eval()
+            probe = stage_outputs(self.encoder, torch.zeros(1, in_channels, 64, 64))
+            self.encoder.train(was)
+        self.levels = min(int(levels), len(probe))
+        chans = [p.shape[1] for p in probe][:self.levels]
+        c = int(channels)
+        widths = [c * 2 ** i for i in range(self.levels)]
+        self.stem = nn.Sequential(conv_bn(in_channels, c), conv_bn(c, c))       # full resolution
+        self.lateral = nn.ModuleList(nn.Conv2d(ch, w, 1) for ch, w in zip(chans, widths))
+        self.ups = nn.ModuleList(Up(widths[i + 1], widths[i], widths[i]) for i in range(self.levels - 1))
+        self.final = Up(widths[0], c, c)
+        self.heads = Heads(c)
+
+    def train(self, mode: bool = True):
+        super().train(mode)
+        if self.freeze:
+            self.encoder.eval()
+        return self
+
+    def forward(self, x):
+        grad = torch.no_grad() if self.freeze else torch.enable_grad() if torch.is_grad_enabled() \
+            else torch.no_grad()
+        with grad:
+            feats = stage_outputs(self.encoder, x)[:self.levels]
+        feats = [lat(f.float()) for lat, f in zip(self.lateral, feats)]
+        y = feats[-1]
+        for i in range(self.levels - 2, -1, -1):
+            y = self.ups[i](y, feats[i])
+        return self.heads(self.final(y, self.stem(x)))
