@@ -42,6 +42,7 @@ from .grasp import wrap_angle
 #: the maps, in channel order
 MAPS = ("quality", "cos2", "sin2", "width")
 JAW_RULES = ("ratio", "fixed")
+EDGE_TOL = 1e-4    # pixels
 
 
 def pixel_grid(size: int, device=None, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
@@ -66,7 +67,9 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3) 
     c, s = torch.cos(theta), torch.sin(theta)
     along = dx * c + dy * s                                                   # along the opening
     across = -dx * s + dy * c                                                 # along the jaws
-    inside = (along.abs() <= quality_fraction * w / 2) & (across.abs() <= h / 2) & valid[..., None, None]
+    # a pixel centre on the boundary is inside (EDGE_TOL absorbs float rounding of cos/sin at right angles)
+    inside = ((along.abs() <= quality_fraction * w / 2 + EDGE_TOL) & (across.abs() <= h / 2 + EDGE_TOL)
+              & valid[..., None, None])
     # the last rectangle (in label order) covering a pixel sets its angle and width
     order = torch.arange(1, m + 1, device=g.device, dtype=torch.float32)[None, :, None, None]
     last = (inside.float() * order).argmax(1, keepdim=True)                   # B, 1, S, S

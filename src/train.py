@@ -95,9 +95,15 @@ def _attach_cache(cfg: DictConfig, model, dm) -> None:
     """Train the head on cached features where the cache applies (``cache=auto|on|off``)."""
     import torch
 
-    from .data.cache import resolve_cache, weights_digest
+    from .data.cache import CacheError, resolve_cache, weights_digest
 
     cc = cfg.cache
+    if not model.caches_features:
+        if str(cc.mode) == "on":
+            raise CacheError(f"cache=on, but the {model.family} family trains its whole network, so there are no "
+                             f"frozen features to cache; use cache=auto or cache=off")
+        log.info("feature cache: off, because the %s family trains its whole network", model.family)
+        return
     if not resolve_cache(str(cc.mode), model.freeze, model.hparams.bn, dm.augmentation):
         return
     use_cuda = torch.cuda.is_available() and str(cfg.trainer.get("accelerator", "auto")) in ("auto", "gpu", "cuda")

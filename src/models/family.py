@@ -80,6 +80,8 @@ class GraspModel(L.LightningModule):
     family = "base"
     #: state-dict key prefixes every checkpoint of the family has (checked before loading)
     checkpoint_prefixes: tuple[str, ...] = ()
+    #: whether the family can train from cached frozen-backbone features (src.data.cache)
+    caches_features = False
 
     # ------------------------------------------------------------- set-up
     def setup_shared(self, hypotheses: int, iou_threshold: float, angle_threshold: float, topk,

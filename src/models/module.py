@@ -58,6 +58,7 @@ def rank_hypotheses(grasps: torch.Tensor, logits: torch.Tensor | None) -> tuple[
 @register_family("regressor")
 class GraspModule(GraspModel):
     checkpoint_prefixes = ("backbone.", "head.")
+    caches_features = True
 
     def __init__(self, backbone: str = "alexnet", pretrained: bool = False, freeze: bool = True,
                  bn: str = "eval", pool: str = "native", pool_size: int = 4, in_channels: int | None = None,

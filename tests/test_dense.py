@@ -1,0 +1,136 @@
+"""The dense family: chosen by configuration alone, learns a handful of images, and goes through the same
+training, evaluation, prediction and export as the regressor."""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from conftest import CONF_DIR, compose_cfg, tiny_overrides
+
+DENSE = ["model=dense", "backbone=ggcnn", "depth=only1", "data.input_size=48", "augmentation=rotate",
+         "data.batch_size=8", "data.batches_per_epoch=3", "trainer.max_epochs=2", "optimizer.lr=3e-3"]
+
+
+def test_family_is_chosen_by_configuration_alone():
+    from src.models.dense import DenseGraspModule
+    from src.models.module import GraspModule
+    from src.train import build_module
+
+    regressor = build_module(compose_cfg(["backbone=alexnet", "backbone.pretrained=false"]))
+    dense = build_module(compose_cfg(["model=dense", "backbone=grconvnet", "depth=rgbd4"]))
+    assert type(regressor) is GraspModule and regressor.family == "regressor"
+    assert type(dense) is DenseGraspModule and dense.family == "dense"
+    # GR-ConvNet's shape: a 9x9 input convolution over RGB-D, about 1.9M parameters at width 32
+    first = next(m for m in dense.net.modules() if isinstance(m, torch.nn.Conv2d))
+    assert first.kernel_size == (9, 9) and first.in_channels == 4
+    assert 1.8e6 < dense.parameter_counts()["parameters"] < 2.0e6
+    x = torch.zeros(2, 4, 64, 64)
+    assert dense(x).shape == (2, 4, 64, 64)
+    grasps, scores = dense.decode(dense(x))
+    assert grasps.shape == (2, 5, 5) and scores.shape == (2, 5)
+    ggcnn = build_module(compose_cfg(["model=dense", "backbone=ggcnn", "depth=only1"]))
+    assert 5e4 < ggcnn.parameter_counts()["parameters"] < 8e4 and ggcnn.view.in_channels == 1
+
+
+def test_a_small_grconvnet_overfits_a_handful_of_images(tiny_dm):
+    """Four views, 100 steps: the loss falls to under a tenth and at least three of the four are decoded
+    as a correct grasp (measured: 3.10 -> 0.045, 3 of 4, in about 20 s on two busy cores)."""
+    from src.data.sampling import EvalViews
+    from src.data.view import View
+    from src.metrics import topk_success
+    from src.models.dense import DenseGraspModule
+
+    view = View(64, 300, "gt", "rgbd4")
+    ds = EvalViews(tiny_dm.stores["train"], view, [(i, 0.0, 1.0) for i in range(4)], tiny_dm.max_gts)
+    batch = {k: torch.stack([ds[j][k] for j in range(4)]) for k in ("x", "gts")}
+    torch.manual_seed(0)
+    model = DenseGraspModule(backbone="grconvnet", channels=8, preprocessing=view.to_dict(), backbone_autocast="off")
+    opt = torch.optim.Adam(model.parameters(), 3e-3)
+    model.train()
+    losses = []
+    for _ in range(100):
+        loss = model.loss(model(batch["x"]), batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss.detach()))
+    assert losses[-1] < 0.1 * losses[0], losses[::10]
+    model.eval()
+    grasps, _ = model.detect(batch["x"])
+    assert topk_success(grasps, batch["gts"], 1).sum() >= 3
+
+
+@pytest.fixture(scope="module")
+def dense_run(synth_root, tmp_path_factory):
+    from src.train import train
+
+    run = tmp_path_factory.mktemp("dense_run")
+    record = train(compose_cfg(tiny_overrides(synth_root) + DENSE, run_dir=run))
+    return run, record
+
+
+def test_dense_training_records_and_checkpoints(dense_run):
+    run, record = dense_run
+    assert record["status"] == "completed" and record["model"]["family"] == "dense"
+    m = record["metrics"]
+    for key in ("val/acc", "val/acc_top5", "val/loss", "train/loss", "val/acc_constant", "val_labelfree/acc",
+                "val_labelfree/acc_top5", "val_labelfree/acc_constant"):
+        assert math.isfinite(m[key]), key
+    assert m["val/acc_top5"] >= m["val/acc"]
+    assert record["config"]["family"] == "dense" and record["config"]["backbone"] == "ggcnn"
+    ck = torch.load(run / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
+    assert ck["hyper_parameters"]["family"] == "dense" and any(k.startswith("net.") for k in ck["state_dict"])
+
+
+def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_root, tmp_path, capsys):
+    from hydra import compose, initialize_config_dir
+
+    from src.data.synthetic import render
+    from src.evaluate import evaluate
+    from src.export import build_export, python_reference
+    from src.grasp import angle_difference
+    from src.inference import load_model
+    from src.predict import _main as predict_main
+
+    run, record = dense_run
+    ckpt = run / "checkpoints" / "best.ckpt"
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="evaluate", overrides=[f"ckpt={ckpt}", "data=cornell", f"data.root={synth_root}",
+                                                          f"out={tmp_path / 'eval'}"])
+    m = evaluate(cfg)
+    assert m["family"] == "dense" and m["rectangles_per_image"] == 5
+    best = next(r for r in record["history"] if r["epoch"] == record["best_epoch"])
+    assert m["accuracy"] == pytest.approx(best["val/acc"])
+    assert m["accuracy_top_k"]["5"] >= m["accuracy"]
+
+    sc = render(107, 0)
+    import cv2
+    cv2.imwrite(str(tmp_path / "s.png"), cv2.cvtColor(sc.rgb, cv2.COLOR_RGB2BGR))
+    np.save(tmp_path / "s.npy", sc.depth.astype(np.float32))
+    with initialize_config_dir(config_dir=str(CONF_DIR / "predict"), version_base="1.3"):
+        pcfg = compose(config_name="predict", overrides=[f"ckpt={ckpt}", f"rgb={tmp_path / 's.png'}",
+                                                          f"depth={tmp_path / 's.npy'}", f"out={tmp_path / 'p'}"])
+    predict_main(pcfg)
+    rec = json.loads((tmp_path / "p" / "s_grasp.json").read_text())
+    assert len(rec["grasps"]) == 5
+    scores = [g["score"] for g in rec["grasps"]]
+    assert scores == sorted(scores, reverse=True)
+
+    model = load_model(ckpt)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        exported = torch.jit.script(build_export(model))
+    rgb, depth = sc.rgb, sc.depth.astype(np.float32)
+    with torch.no_grad():
+        grasps, got_scores = exported(torch.from_numpy(rgb), torch.from_numpy(depth), torch.tensor([320.0, 240.0]))
+    _, ref = python_reference(model, rgb, depth, (320.0, 240.0))
+    g, r = grasps[0].double().numpy(), ref[0]
+    assert math.hypot(*(g[:2] - r[:2])) <= 1.0 and math.degrees(angle_difference(g[2], r[2])) <= 1.0
+    assert abs(g[3] - r[3]) <= 1.0
+    assert grasps.shape == (5, 5) and got_scores.shape == (5,)

@@ -1,0 +1,99 @@
+"""src.maps: rectangles rasterised into grasp maps (hand-computed pixels) and peaks decoded back."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from src.maps import decode_maps, gaussian_kernel, rasterise, smooth
+
+NAN = [float("nan")] * 5
+
+
+def _maps(grasps, size, fraction=1 / 3):
+    t = rasterise(torch.tensor([grasps], dtype=torch.float32), size, fraction)
+    return {k: v[0].numpy() for k, v in t.items()}
+
+
+def test_one_horizontal_rectangle_by_hand():
+    # centre (8, 8), theta 0, opening w = 6 along x, jaws h = 4 along y; a third of the opening:
+    # |x - 8| <= 1 (columns 7..9), |y - 8| <= 2 (rows 6..10)
+    t = _maps([[8.0, 8.0, 0.0, 6.0, 4.0], NAN], 16)
+    expect = np.zeros((16, 16))
+    expect[6:11, 7:10] = 1
+    np.testing.assert_array_equal(t["quality"], expect)
+    np.testing.assert_allclose(t["cos2"], expect)              # cos 2*0 = 1 on the grasp pixels
+    np.testing.assert_allclose(t["sin2"], 0 * expect, atol=1e-7)
+    np.testing.assert_allclose(t["width"], expect * 6 / 16)
+
+
+def test_a_vertical_rectangle_and_the_whole_opening():
+    # theta 90 degrees: the opening runs along y; cos 2t = -1, sin 2t = 0
+    t = _maps([[5.0, 6.0, math.pi / 2, 9.0, 2.0]], 12, fraction=1.0)
+    expect = np.zeros((12, 12))
+    expect[2:11, 4:7] = 1                                      # |y - 6| <= 4.5 (rows 2..10), |x - 5| <= 1
+    np.testing.assert_array_equal(t["quality"], expect)
+    np.testing.assert_allclose(t["cos2"], -expect, atol=1e-6)
+    np.testing.assert_allclose(t["sin2"], 0 * expect, atol=1e-6)
+    np.testing.assert_allclose(t["width"], expect * 9 / 12)
+
+
+def test_overlap_takes_the_later_rectangle_and_padding_draws_nothing():
+    a = [8.0, 8.0, 0.0, 6.0, 4.0]
+    b = [8.0, 8.0, math.pi / 4, 12.0, 2.0]                     # crosses a at the centre; cos 90 = 0, sin 90 = 1
+    t = _maps([a, b, NAN], 16)
+    assert t["quality"][8, 8] == 1
+    assert t["cos2"][8, 8] == pytest.approx(0, abs=1e-6) and t["sin2"][8, 8] == pytest.approx(1)
+    assert t["width"][8, 8] == pytest.approx(12 / 16)
+    assert t["cos2"][6, 7] == pytest.approx(1) and t["width"][6, 7] == pytest.approx(6 / 16)   # a alone
+    empty = _maps([NAN, NAN], 16)
+    assert not empty["quality"].any() and not empty["width"].any()
+
+
+def test_gaussian_kernel_and_smoothing():
+    k = gaussian_kernel(1.0)[0, 0]
+    assert k.shape == (5, 5) and float(k.sum()) == pytest.approx(1.0)
+    assert float(k[2, 2]) == pytest.approx(float(k.max()))
+    assert float(k[2, 3] / k[2, 2]) == pytest.approx(math.exp(-0.5), rel=1e-5)
+    q = torch.zeros(1, 9, 9)
+    q[0, 4, 4] = 1
+    s = smooth(q, 1.0)
+    assert float(s.sum()) == pytest.approx(1.0) and float(s[0, 4, 4]) == pytest.approx(float(k[2, 2]))
+    assert torch.equal(smooth(q, 0.0), q)
+
+
+def _as_prediction(grasps, size):
+    t = rasterise(torch.tensor([grasps], dtype=torch.float32), size)
+    return torch.stack([t["quality"], t["cos2"], t["sin2"], t["width"]], 1)
+
+
+@pytest.mark.parametrize("deg", [30.0, -60.0, 89.0, 0.0])
+def test_peak_decoding_recovers_a_known_rectangle(deg):
+    g = [20.0, 25.0, math.radians(deg), 15.0, 6.0]
+    grasps, scores = decode_maps(_as_prediction([g], 48), k=3, sigma=1.5, min_distance=4, jaw_value=0.4)
+    x, y, theta, w, h = grasps[0, 0].tolist()
+    assert math.hypot(x - 20, y - 25) <= 1.0
+    assert abs(math.degrees(((theta - g[2] + math.pi / 2) % math.pi) - math.pi / 2)) < 1.0
+    assert abs(w - 15) < 1.0 and h == pytest.approx(0.4 * w)
+    assert scores[0, 0] > 0.1
+    # only one peak: the other two are empty (NaN, score 0)
+    assert torch.isnan(grasps[0, 1:]).all() and torch.all(scores[0, 1:] == 0)
+
+
+def test_two_objects_two_peaks_most_quality_first():
+    big = [12.0, 12.0, 0.0, 18.0, 8.0]                          # more grasp pixels: the higher smoothed peak
+    small = [36.0, 36.0, math.pi / 2, 9.0, 4.0]
+    grasps, scores = decode_maps(_as_prediction([small, big], 48), k=4, sigma=2.0, min_distance=4, threshold=0.05,
+                                 jaw_rule="fixed", jaw_value=7.0)
+    assert scores[0, 0] > scores[0, 1] > 0
+    np.testing.assert_allclose(grasps[0, 0, :2].numpy(), [12, 12], atol=1.0)
+    np.testing.assert_allclose(grasps[0, 1, :2].numpy(), [36, 36], atol=1.0)
+    assert grasps[0, 0, 4] == 7.0 and grasps[0, 1, 4] == 7.0
+    # the threshold drops weak peaks, but the best pixel always stays
+    grasps, scores = decode_maps(_as_prediction([small, big], 48) * 0.01, k=2, threshold=0.5)
+    assert torch.isfinite(grasps[0, 0]).all() and torch.isnan(grasps[0, 1]).all()
+    with pytest.raises(ValueError, match="jaw"):
+        decode_maps(_as_prediction([big], 48), jaw_rule="median")
