@@ -17,12 +17,14 @@ _GRID: dict[str, np.ndarray] = {}
 
 
 def pixel_grid() -> dict[str, np.ndarray]:
-    """Full-frame ``u`` (column) and ``v`` (row) coordinates, and ``ray``: the Euclidean depth of a
-    point per unit of z, ``sqrt(1 + ((u - cx) / f)^2 + ((v - cy) / f)^2)``. Computed once, read-only."""
+    """Pixel coordinates, computed once, read-only: ``u`` (column) and ``v`` (row) as full H x W frames
+    and as a 1 x W row ``u_row`` and an H x 1 column ``v_col`` (a term that depends on one axis is
+    computed on it and broadcast: the same numbers for a fraction of the work), and ``ray``: the
+    Euclidean depth of a point per unit of z, ``sqrt(1 + ((u - cx) / f)^2 + ((v - cy) / f)^2)``."""
     if not _GRID:
         v, u = np.mgrid[0:H, 0:W].astype(np.float64)
         ray = np.sqrt(1 + ((u - CENTRE[0]) / FOCAL) ** 2 + ((v - CENTRE[1]) / FOCAL) ** 2)
-        for a in (u, v, ray):
+        _GRID.update(u=u, v=v, ray=ray, u_row=u[:1].copy(), v_col=v[:, :1].copy())
+        for a in _GRID.values():
             a.flags.writeable = False
-        _GRID.update(u=u, v=v, ray=ray)
     return _GRID

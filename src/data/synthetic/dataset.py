@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import os
 import shutil
 import time
@@ -14,7 +15,7 @@ import cv2
 from ...errors import RectgraspError
 from ...utils import atomic_write_bytes, atomic_write_json, file_lock, process_alive
 from .objects import MAX_IMAGES, image_ids
-from .plan import plan_image
+from .plan import Plan
 from .scene import render
 from .stats import (GENERATOR, GENERATOR_VERSION, METADATA, cornell_metadata, cornell_stats, jacquard_metadata,
                     jacquard_stats, params)
@@ -81,13 +82,15 @@ def _clean_stale(out: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _work(job: tuple[str, int, int, str]) -> int:
+def _work(job: tuple[str, int, int, str]) -> Plan:
+    """Render and write one image; its plan goes back for the statistics (no second planning)."""
     root, seed, image_id, format = job
+    scene = render(image_id, seed)
     if format == "jacquard":
-        write_jacquard_scene(root, render(image_id, seed), seed)
+        write_jacquard_scene(root, scene, seed)
     else:
-        write_scene(root, render(image_id, seed))
-    return image_id
+        write_scene(root, scene)
+    return scene.plan
 
 
 def _init_worker() -> None:
@@ -123,17 +126,19 @@ def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = D
         ids = list(image_ids(images))
         jobs = [(str(tmp), seed, i, format) for i in ids]
         bar = _progress(len(ids), progress)
+        done: dict[int, Plan] = {}
         if workers > 1:
-            import multiprocessing as mp
             with mp.get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
-                for _ in pool.imap_unordered(_work, jobs, chunksize=2):
+                for plan in pool.imap_unordered(_work, jobs, chunksize=2):
+                    done[plan.image_id] = plan
                     bar.update(1)
         else:
             for job in jobs:
-                _work(job)
+                plan = _work(job)
+                done[plan.image_id] = plan
                 bar.update(1)
         bar.close()
-        plans = [plan_image(i, seed) for i in ids]
+        plans = [done[i] for i in ids]
         if format == "jacquard":
             stats = jacquard_stats(plans, seed)
             meta = jacquard_metadata(plans, seed, stats)

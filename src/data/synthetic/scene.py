@@ -143,9 +143,13 @@ def _rgb(plan: Plan, fp: _Footprint, rng: np.random.Generator) -> np.ndarray:
         img[roi] *= (1 - strength * shadow)[..., None]
     a3 = alpha[..., None]
     img[roi] = img[roi] * (1 - a3) + obj * light[roi][..., None] * a3
-    img = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 0.7)
-    img += rng.standard_normal(img.shape).astype(np.float32) * 2.0
-    return np.clip(np.round(img), 0, 255).astype(np.uint8)
+    img = cv2.GaussianBlur(img, (0, 0), 0.7)
+    noise = rng.standard_normal(img.shape).astype(np.float32)
+    noise *= 2.0
+    img += noise
+    np.round(img, out=img)
+    np.clip(img, 0, 255, out=img)
+    return img.astype(np.uint8)
 
 
 def render(image_id: int, seed: int = 0) -> Scene:
@@ -154,25 +158,32 @@ def render(image_id: int, seed: int = 0) -> Scene:
     rng = stream(seed, STREAM_RENDER, image_id)
     g = pixel_grid()
     d0, (tx, ty) = plan.table_depth, plan.tilt
-    z_table = d0 + tx * (g["u"] - CENTRE[0]) / CENTRE[0] + ty * (g["v"] - CENTRE[1]) / CENTRE[1]
+    z_table = d0 + tx * (g["u_row"] - CENTRE[0]) / CENTRE[0] + ty * (g["v_col"] - CENTRE[1]) / CENTRE[1]
     fp = _footprint(plan)
-    height_full = np.zeros((H, W))
-    height_full[fp.roi] = fp.height
+    roi, ray = fp.roi, g["ray"]
     mask = np.zeros((H, W), bool)
-    mask[fp.roi] = fp.inside & (fp.height > 0.004)
+    mask[roi] = fp.inside & (fp.height > 0.004)
 
-    # depth: z along the optical axis, noise, disparity quantisation, Euclidean distance
-    z = z_table - height_full
-    ray = g["ray"]
+    # depth: z along the optical axis, noise, disparity quantisation, Euclidean distance; the object
+    # only changes the region of interest (in place on full frames: the same numbers, less memory traffic)
+    z = z_table.copy()
+    z[roi] -= fp.height
     depth_clean = (z * ray).astype(np.float32)
-    sigma = 0.0015 * (z / REF_DEPTH) ** 2
-    zn = z + rng.standard_normal((H, W)) * sigma
-    zq = DISPARITY_K / np.round(DISPARITY_K / zn)
+    table_depth = depth_clean.copy()
+    table_depth[roi] = (z_table[roi] * ray[roi]).astype(np.float32)
+    sigma = z / REF_DEPTH
+    np.square(sigma, out=sigma)
+    sigma *= 0.0015
+    z_meas = rng.standard_normal((H, W))
+    z_meas *= sigma
+    z_meas += z
+    np.divide(DISPARITY_K, z_meas, out=z_meas)
+    np.round(z_meas, out=z_meas)
+    np.divide(DISPARITY_K, z_meas, out=z_meas)     # quantised by disparity steps
     holes = _holes(plan, fp, rng)
-    z_meas = np.where(holes, 0.0, zq)
+    z_meas[holes] = 0.0
     depth_raw = (z_meas * ray).astype(np.float32)
     depth = inpaint_depth(depth_raw, holes)
 
     rgb = _rgb(plan, fp, rng)
-    return Scene(plan, rgb, depth, depth_raw, holes, depth_clean, (z_table * ray).astype(np.float32),
-                 mask, z_meas.astype(np.float64))
+    return Scene(plan, rgb, depth, depth_raw, holes, depth_clean, table_depth, mask, z_meas)
