@@ -27,7 +27,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from .errors import USER_ERRORS, ConfigError
 from .record import essentials, write_record
-from .utils import git_commit
+from .utils import git_commit, quiet_console
 
 log = logging.getLogger("src.train")
 
@@ -316,6 +316,7 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
 def main(cfg: DictConfig) -> float:
+    quiet_console()
     try:
         record = train(cfg)
     except Exception as exc:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import logging
 import json
 import os
 import tempfile
@@ -163,3 +164,29 @@ def instantiate(node, **kwargs):
         if isinstance(cause, Exception):
             raise cause from None
         raise
+
+
+class _DropAdverts(logging.Filter):
+    """Drops Lightning's advertisement of its cloud logger ("Tip: ... litlogger ...")."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "litlogger" not in record.getMessage()
+
+
+def quiet_console() -> None:
+    """One line per log message, and no adverts.
+
+    Lightning gives its loggers console handlers of their own when it is imported; under Hydra, whose
+    handlers sit on the root logger, every Lightning INFO line was then printed twice (once bare, once
+    through Hydra's format). Lightning's handlers are removed so that its messages reach the console
+    once, through the root logger's handlers, where a filter also drops the litlogger tip. Call it
+    after Hydra has configured logging (inside the task function).
+    """
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
+        lg = logging.getLogger(name)
+        lg.handlers.clear()
+        lg.propagate = True
+    root = logging.getLogger()
+    for handler in root.handlers or [logging.lastResort]:
+        if handler is not None and not any(isinstance(f, _DropAdverts) for f in handler.filters):
+            handler.addFilter(_DropAdverts())

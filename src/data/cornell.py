@@ -22,6 +22,7 @@ from __future__ import annotations
 import logging
 import os
 import re
+import warnings
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
@@ -202,6 +203,14 @@ def write_depth_tiff(path: str | os.PathLike, depth: np.ndarray) -> None:
     atomic_write_bytes(path, buf.tobytes())
 
 
+def _numbers(line: str) -> bool:
+    try:
+        [float(t) for t in line.split()]
+    except ValueError:
+        return False
+    return True
+
+
 def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
     """Depth image (metres, float32) from a Cornell PCD v0.7 ASCII point cloud.
 
@@ -214,39 +223,50 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
     if not path.is_file():
         raise FileNotFoundError(f"point cloud {path} is missing (and no pcdNNNNd.tiff beside it)")
     fields: list[str] = []
-    data_start = None
     try:
         with open(path, "r") as fh:
-            lines = fh.read().splitlines()
+            text = fh.read()
     except UnicodeDecodeError:
         raise CornellFormatError(f"{path}: not a text file; expected a PCD v0.7 ASCII point cloud") from None
-    for i, line in enumerate(lines):
-        tokens = line.split()
+    # the header, line by line, up to DATA; the point rows are then parsed in one go
+    pos, line_no, data_line = 0, 0, None
+    while pos < len(text):
+        end = text.find("\n", pos)
+        end = len(text) if end < 0 else end
+        tokens = text[pos:end].split()
+        line_no += 1
+        pos = end + 1
         if not tokens or tokens[0].startswith("#"):
             continue
         if tokens[0] == "FIELDS":
             fields = tokens[1:]
         if tokens[0] == "DATA":
             if len(tokens) < 2 or tokens[1] != "ascii":
-                raise CornellFormatError(f"{path}:{i + 1}: only 'DATA ascii' point clouds are supported")
-            data_start = i + 1
+                raise CornellFormatError(f"{path}:{line_no}: only 'DATA ascii' point clouds are supported")
+            data_line = line_no
             break
-    if data_start is None:
+    if data_line is None:
         raise CornellFormatError(f"{path}: no 'DATA ascii' line; not a PCD v0.7 ASCII point cloud")
     if fields and fields[:3] != ["x", "y", "z"]:
         raise CornellFormatError(f"{path}: expected FIELDS to start with 'x y z', found {' '.join(fields)}")
-    body = [ln for ln in lines[data_start:] if ln.strip()]
+    ncols = len(fields) if fields else 5
+    body = text[pos:]
+    n_rows = sum(1 for ln in body.splitlines() if ln.strip())
     depth = np.zeros(shape, dtype=np.float32)
-    if body:
+    if n_rows:
         try:
-            pts = np.array([ln.split() for ln in body], dtype=np.float64)
-        except ValueError:
-            raise CornellFormatError(f"{path}: point rows must be 5 numbers 'x y z rgb index'") from None
-        ncols = len(fields) if fields else 5
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")     # older NumPy only warns where a malformed row stops the parse
+                values = np.fromstring(body, sep=" ")
+        except ValueError:                          # NumPy 2 raises there
+            values = np.zeros(0)
+        if values.size != n_rows * ncols:
+            rows = [ln for ln in body.splitlines() if ln.strip()]
+            bad = next((i for i, ln in enumerate(rows) if len(ln.split()) != ncols or not _numbers(ln)), 0)
+            raise CornellFormatError(f"{path}: point rows must be {ncols} numbers "
+                                     f"({' '.join(fields) or 'x y z rgb index'}); row {bad + 1} is {rows[bad]!r}")
+        pts = values.reshape(n_rows, ncols)
         col = fields.index("index") if "index" in fields else ncols - 1
-        if pts.ndim != 2 or pts.shape[1] != ncols:
-            raise CornellFormatError(
-                f"{path}: point rows must be {ncols} numbers ({' '.join(fields) or 'x y z rgb index'})")
         index = pts[:, col].astype(np.int64)
         inside = (index >= 0) & (index < shape[0] * shape[1])
         if not inside.all():
