@@ -28,6 +28,7 @@ ckpt_path: null    # resume from this checkpoint
 resume: false      # resume from <run dir>/checkpoints/last.ckpt
 test: true         # evaluate best.ckpt on the test split after training, when there is one
 score_other_protocol: true  # also score best.ckpt on val with the other crop protocol (GT-centred <-> label-free)
+record_latency: true        # time the trained model's batch-1 forward + decode (latency_ms in metrics.json)
 
 eval:
   augment: false   # true: the paper's augmented validation (random variants, batches x batch_size views)

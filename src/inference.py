@@ -229,3 +229,19 @@ def detect_dataset(detector: Detector, dataset, batch_size: int = 64) -> SplitDe
         raise DataError("the evaluation split has no image")
     return SplitDetections(np.concatenate(grasps), np.concatenate(scores), np.concatenate(gts),
                            np.concatenate(losses), np.concatenate(images))
+
+
+@torch.no_grad()
+def forward_latency_ms(detector: Detector, runs: int = 10) -> dict[str, float]:
+    """Batch-1 forward + decode time of ``detector`` on a blank view, in ms (median and minimum over
+    ``runs`` after one warm-up), for run records; ``src.bench latency`` gives the full breakdown."""
+    s = detector.view.input_size
+    x = torch.zeros(1, detector.view.in_channels, s, s)
+    detector.detect_views(x)
+    times = []
+    for _ in range(max(1, runs)):
+        t = time.perf_counter()
+        detector.detect_views(x)
+        times.append((time.perf_counter() - t) * 1000)
+    return {"batch1_forward_median": round(float(np.median(times)), 3), "batch1_forward_min": round(min(times), 3),
+            "runs": len(times), "threads": torch.get_num_threads()}

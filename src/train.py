@@ -236,6 +236,7 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     from lightning.pytorch.loggers import TensorBoardLogger
 
     from .callbacks import MetricsHistory
+    from .inference import Detector, forward_latency_ms
     from .metrics import fixed_grasp_floor
 
     cfg = _with_run_dir(cfg, run_dir)
@@ -285,6 +286,7 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
                                      bool(cfg.output_norm), str(cfg.angle))
         final["val/acc_constant"] = baseline["acc"]
     other = other_protocol(cfg, dm, best_path)
+    latency = forward_latency_ms(Detector(model)) if cfg.get("record_latency", True) else None
     final.update(other.pop("metrics", {}))
     best_epoch = None
     if history.history:
@@ -311,6 +313,7 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             "epochs": int(trainer.current_epoch),
             "checkpoints": {"best": best_path, "last": str(ckpt_dir / "last.ckpt")},
             "model": {"family": model.family, **model.parameter_counts()}, "other_protocol": other or None,
+            "latency_ms": latency,
             "data": dm.describe(), "history": history.history}
 
 

@@ -84,6 +84,7 @@ def test_dense_training_records_and_checkpoints(dense_run):
         assert math.isfinite(m[key]), key
     assert m["val/acc_top5"] >= m["val/acc"]
     assert record["config"]["family"] == "dense" and record["config"]["backbone"] == "ggcnn"
+    assert record["latency_ms"]["batch1_forward_median"] > 0 and record["model"]["parameters"] > 5e4
     ck = torch.load(run / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
     assert ck["hyper_parameters"]["family"] == "dense" and any(k.startswith("net.") for k in ck["state_dict"])
 
