@@ -312,8 +312,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--full", action="store_true", help="run (d) for real instead of projecting it")
     p.set_defaults(func=cmd_speed)
 
+    from .bench_families import add_families_parser
     from .latency import add_latency_parser
     add_latency_parser(sub)
+    add_families_parser(sub)
 
     args = parser.parse_args(argv)
     args.func(args)

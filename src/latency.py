@@ -48,7 +48,9 @@ def add_latency_parser(subparsers) -> argparse.ArgumentParser:
     """Register ``latency`` on an ``argparse`` subparsers object; sets ``func``."""
     p = subparsers.add_parser("latency", help="batch-1 latency per backbone: preprocessing, forward, decode, FPS",
                               description=__doc__.split("\n\n")[0])
-    p.add_argument("--backbones", nargs="+", default=list(DEFAULT_BACKBONES))
+    p.add_argument("--backbones", nargs="+", default=list(DEFAULT_BACKBONES),
+                   help="models: a backbone name (the regressor family), or FAMILY:NAME[:DEPTH], e.g. "
+                        "dense:grconvnet:rgbd4 dense:ggcnn:only1 dense:efficientnet_lite0")
     p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=VARIANTS)
     p.add_argument("--runs", type=_positive, default=30, help="timed runs per variant (default 30)")
     p.add_argument("--warmup", type=_positive, default=5, help="untimed warm-up runs (default 5)")
@@ -68,13 +70,28 @@ def frame(image_id: int = 100, seed: int = 0):
     return sc.rgb, sc.depth
 
 
-def build_model(backbone: str, input_size: int, crop_size: int, depth: str):
-    from .models.module import GraspModule
+def parse_spec(spec: str, depth: str) -> tuple[str, str, str]:
+    """``NAME`` (a regressor backbone) or ``FAMILY:NAME[:DEPTH]`` -> ``(family, name, depth)``."""
+    parts = spec.split(":")
+    if len(parts) == 1:
+        return "regressor", parts[0], depth
+    if len(parts) in (2, 3):
+        return parts[0], parts[1], parts[2] if len(parts) == 3 else depth
+    raise argparse.ArgumentTypeError(f"model spec must be NAME or FAMILY:NAME[:DEPTH], got {spec!r}")
 
-    model = GraspModule(backbone=backbone, pretrained=backbone == "efficientnet_lite0", backbone_autocast="off",
-                        preprocessing={"input_size": input_size, "crop_size": crop_size,
-                                       "crop_center": "image", "depth": depth})
-    return model.eval()
+
+def build_model(spec: str, input_size: int, crop_size: int, depth: str):
+    """A model of either family with random weights (EfficientNet-Lite0's ImageNet weights ship offline;
+    weights do not change the speed), in eval mode, autocast off (the variants set the precision)."""
+    from .models import family_class
+
+    family, name, depth = parse_spec(spec, depth)
+    view = {"input_size": input_size, "crop_size": crop_size, "crop_center": "image", "depth": depth}
+    kwargs = {"backbone": name, "pretrained": name == "efficientnet_lite0", "backbone_autocast": "off",
+              "preprocessing": view}
+    if family == "dense":
+        kwargs["freeze"] = True
+    return family_class(family)(**kwargs).eval()
 
 
 def _stats(ms: list[float]) -> tuple[float, float]:

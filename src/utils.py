@@ -182,6 +182,8 @@ def quiet_console() -> None:
     once, through the root logger's handlers, where a filter also drops the litlogger tip. Call it
     after Hydra has configured logging (inside the task function).
     """
+    import lightning.pytorch  # noqa: F401  (it installs its handlers when first imported: import it first)
+
     for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
         lg = logging.getLogger(name)
         lg.handlers.clear()
