@@ -387,3 +387,15 @@ def test_bad_parameters_are_refused(tmp_path):
         S.generate(tmp_path / "x", images=0)
     with pytest.raises(ValueError):
         S.generate(tmp_path / "x", images=1, seed=-1)
+
+
+def test_label_ceiling_bounds_and_split_ids():
+    """The test bed's ceiling (src.data.synthetic.ceiling): deterministic, top-5 covers at least what top-1
+    does, and the validation ids are the sequential split's last tenth (885 images: 0896..0984)."""
+    from src.data.synthetic.ceiling import ceiling, validation_ids
+
+    r = ceiling(range(100, 106), candidates=30, label_sets=10)
+    assert r == ceiling(range(100, 106), candidates=30, label_sets=10)
+    assert 0 <= r["oracle_top1_expected"] <= r["oracle_top5_expected"] <= 1
+    assert r["oracle_top1"] <= r["oracle_top5"] and r["images"] == 6
+    assert validation_ids(885) == list(range(896, 985)) and validation_ids(32, 0.1) == list(range(128, 132))
