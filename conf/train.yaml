@@ -12,6 +12,7 @@ defaults:
   - logger: tensorboard
   - callbacks: default
   - hydra: default
+  - detector: null             # a whole detector recipe (conf/detector/): paper_regressor | best_regressor | unet | ...
   - experiment: null
   - hparams_search: null       # optuna: Hydra's Optuna sweeper over lr, dropout, head width
 

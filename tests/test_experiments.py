@@ -27,6 +27,7 @@ EXPECTED_JOBS = {
     "improved": SEEDS,
     "splits": 3 * SEEDS,
     "splits_cv": 3 * 5,
+    "grasp_assignment": 2 * 2 * 2 * 3,
 }
 #: experiment -> its axes, in sweep order
 EXPECTED_AXES = {
@@ -41,6 +42,7 @@ EXPECTED_AXES = {
     "improved": ["seed"],
     "splits": ["data.split", "seed"],
     "splits_cv": ["data.split", "data.fold", "seed"],
+    "grasp_assignment": ["model.assign", "model.head.hypotheses", "angle", "seed"],
 }
 #: the paper's pipeline and protocol (src/paper.py), which every experiment starts from (dotted key -> value)
 PAPER = {
@@ -54,7 +56,8 @@ LABEL_FREE = {"data.crop_center": "image"}
 #: what an experiment changes on purpose, besides its sweep
 CHANGES = {"fair_ablation": {"model.head.out_activation": "identity", **LABEL_FREE},
            "improved": {"angle": "sincos2"}, "splits_cv": {"data.folds": 5, **LABEL_FREE},
-           **{name: LABEL_FREE for name in ("depth_placement", "angle_encoding", "resnet_gap", "splits")}}
+           **{name: LABEL_FREE for name in ("depth_placement", "angle_encoding", "resnet_gap", "splits")},
+           "grasp_assignment": {**LABEL_FREE, "backbone.name": "efficientnet_lite0", "backbone.pool": "spatial"}}
 
 
 def _compose(overrides):
@@ -98,7 +101,7 @@ def test_experiment_composes_and_expands(name):
     axes = sweep_axes(cfg)
     assert list(axes) == EXPECTED_AXES[name]
     assert n_jobs(axes) == EXPECTED_JOBS[name]
-    if "seed" in axes and name != "splits_cv":
+    if "seed" in axes and name not in ("splits_cv", "grasp_assignment"):
         assert axes["seed"] == [str(s) for s in range(SEEDS)]
     # the paper's settings underneath, except the axes and the deliberate changes
     swept = {k if "." in k else {"backbone": "backbone.name", "depth": "depth.placement",
@@ -210,3 +213,21 @@ def test_paper_augmentation_is_its_rotations_by_its_zooms():
     aug = _compose(["experiment=paper"]).augmentation
     assert aug.name == paper.PIPELINE["augmentation"]
     assert (len(aug.angles), len(aug.zooms)) == (paper.ROTATIONS, paper.ZOOMS)
+
+
+def test_grasp_families_compares_the_families_label_free():
+    """experiment=grasp_families: one job per detector recipe and seed; each recipe composes into its family."""
+    cfg = _compose(["experiment=grasp_families"])
+    axes = sweep_axes(cfg)
+    assert list(axes) == ["detector", "seed"] and n_jobs(axes) == 5 * 3
+    assert cfg.data.crop_center == "image"
+    expect = {"paper_regressor": ("regressor", "efficientnet_lite0", 1), "best_regressor": ("regressor", "efficientnet_lite0", 5),
+              "lite0_unet": ("dense", "efficientnet_lite0", None), "grconvnet": ("dense", "grconvnet", None),
+              "unet": ("dense", "unet", None)}
+    assert axes["detector"] == list(expect)
+    for name, (family, backbone, k) in expect.items():
+        job = _compose(["experiment=grasp_families", f"detector={name}", "seed=0"])
+        assert job.model.family == family and job.backbone.name == backbone and job.detector_name == name
+        assert job.data.crop_center == "image", name
+        if k is not None:
+            assert job.model.head.hypotheses == k

@@ -1,0 +1,19 @@
+# @package _global_
+# GR-ConvNet (Kumra et al., IROS 2020), RGB-D, trained from scratch with continuous rotations and zooms.
+defaults:
+  - override /model: dense
+  - override /backbone: grconvnet
+  - override /depth: rgbd4
+  - override /augmentation: random
+detector_name: grconvnet
+data:
+  input_size: 128
+  batch_size: 32
+  batches_per_epoch: 20
+trainer:
+  max_epochs: 20
+optimizer:
+  lr: 2.0e-3
+model:
+  decode:
+    jaw_value: 0.35   # the training labels' median jaw / opening ratio (0.354 on the synthetic set)
