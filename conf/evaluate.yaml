@@ -1,4 +1,5 @@
 # python -m src.evaluate ckpt=PATH [data=cornell data.root=...] [split=val|test|train|all] [crop_center=gt|image|depth]
+#                        [jacquard_output=DIR]
 # The model and its preprocessing come from the checkpoint; the images and the split from `data`
 # (give the training run's data settings to reproduce its val/acc).
 defaults:
@@ -13,6 +14,8 @@ out: null                        # null: <run>/eval/<ckpt name>-<split>-<crop ce
 seed: 0                          # the training seed (random splits depend on it)
 batch_size: null                 # null: data.val_batch_size, as in training's validation
 threads: null                    # torch threads; null: torch's default
+jacquard_output: null            # a folder: one <view>_<hash>_grasps.txt per image, Jacquard's x;y;theta;w;h
+jacquard_grasps: 1               # rectangles per file, most confident first (GR-ConvNet writes the top one)
 gallery:
   correct: 6                     # tiles of correct predictions (left)
   failures: 6                    # tiles of failures, lowest IoU first (right)

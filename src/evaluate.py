@@ -24,6 +24,17 @@ Writes, atomically, into ``out`` (default ``<run>/eval/<ckpt>-<split>-<centre>/`
   view pixels, its best IoU, angle error and success;
 * ``gallery.png``: correct predictions on the left, failures on the right
   (ground truth green, prediction red), like the paper's Fig. 5.
+
+``jacquard_output=DIR`` also writes Jacquard's result format, the input of
+its simulated grasp trial (what GR-ConvNet's ``--jacquard-output`` writes):
+one ``<view>_<hash>_grasps.txt`` per image (``<name>_grasps.txt`` for a
+sample that is not named ``<hash>/<view>``), lines ``x;y;theta;w;h``, theta
+in degrees with Jacquard's sign (:func:`src.data.jacquard.format_grasps`),
+the ``jacquard_grasps`` most confident rectangles first (default 1, the top
+one, as GR-ConvNet). Coordinates are in Jacquard's 1024 x 1024 frame:
+Jacquard's images are already that size; any other image is scaled to fit
+it, ``x, y, w, h`` times ``1024 / max(width, height)`` about the top-left
+corner, theta unchanged (:func:`src.data.jacquard.frame_matrix`).
 """
 
 from __future__ import annotations
@@ -157,6 +168,8 @@ def evaluate(cfg) -> dict[str, Any]:
     split = str(cfg.split)
     if split not in PARTS:
         raise EvaluateError(f"split must be one of {', '.join(PARTS)}, got {split!r}")
+    if cfg.get("jacquard_output") and int(cfg.get("jacquard_grasps", 1)) < 1:
+        raise EvaluateError(f"jacquard_grasps must be at least 1, got {cfg.jacquard_grasps}")
     ckpt = Path(_abs(cfg.ckpt))
     detector = Detector.from_checkpoint(ckpt)
     trained_view = detector.view
@@ -234,6 +247,9 @@ def evaluate(cfg) -> dict[str, Any]:
     png = gallery_png(rgbs, positives, orig, centers, success, best_iou, best_angle, names, view,
                       int(g.get("correct", 6)), int(g.get("failures", 6)), int(g.get("columns", 3)),
                       int(g.get("tile", 200)))
+    if cfg.get("jacquard_output"):
+        metrics["jacquard_output"] = write_jacquard_output(
+            Path(_abs(cfg.jacquard_output)), names, grasps, centers, rgbs, view, int(cfg.get("jacquard_grasps", 1)))
     metrics["wall_time_s"] = round(time.time() - started, 3)
     metrics["files"] = {"metrics": str(out / "metrics.json"), "predictions": str(out / "predictions.csv"),
                         "gallery": str(out / "gallery.png")}
@@ -241,6 +257,26 @@ def evaluate(cfg) -> dict[str, Any]:
     atomic_write_bytes(out / "gallery.png", png)
     atomic_write_json(out / "metrics.json", metrics)
     return metrics
+
+
+def write_jacquard_output(out: Path, names, view_grasps: np.ndarray, centers, rgbs, view, k: int) -> dict:
+    """One Jacquard grasps file per image with its ``k`` most confident rectangles (module docstring)."""
+    from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
+    from .grasp import transform_grasps
+    from .inference import to_image
+
+    scales = set()
+    for i, (name, g, c) in enumerate(zip(names, view_grasps, centers)):
+        m = frame_matrix(rgbs[i].shape)
+        scales.add(round(float(m[0, 0]), 6))
+        frame = transform_grasps(to_image(g[:k], view.matrix(c)), m)
+        # a tanh head can give a negative size: |w|, |h| is the same rectangle, and what the reader accepts
+        frame[:, 3:] = np.abs(frame[:, 3:])
+        write_grasps(out / grasps_file_name(name), frame)
+    return {"dir": str(out), "files": len(names), "grasps_per_file": min(k, view_grasps.shape[1]),
+            "frame_scale": sorted(scales),
+            "format": "x;y;theta;w;h per line, most confident first; theta in degrees, Jacquard's sign; "
+                      "1024 x 1024 frame: image pixels times 1024 / max(width, height)"}
 
 
 class _Images:

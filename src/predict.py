@@ -4,11 +4,12 @@ The model and its view come from the checkpoint alone; each image goes
 through :class:`src.inference.Detector` (crop centre -> view -> forward ->
 decode -> image pixels) around a label-free crop centre: ``image``
 (default), ``point`` (``point=[x,y]``) or ``depth`` (the object standing out
-of the table, :mod:`src.data.centers`). Reading the files is
-:mod:`src.data.rgbd`'s; this module pairs them, runs the detector and writes
-the outputs.
+of the table, :mod:`src.data.centers`). Where the frames come from (files,
+a folder as it fills, a video device) and how RGB pairs with depth is
+:mod:`src.stream`'s; the grasp in metres is :mod:`src.camera`'s; this module
+runs the detector on each frame and writes the outputs.
 
-Pairing (``rgb``/``depth`` may be files, folders or globs):
+Inputs (``rgb``/``depth`` may be files, folders or globs):
 
 * ``rgb=FILE depth=FILE``: one pair; ``depth`` may be left out for a
   Cornell-style ``<stem>r.png`` with a ``<stem>d.tiff`` (``.tif``, ``.png``,
@@ -16,7 +17,10 @@ Pairing (``rgb``/``depth`` may be files, folders or globs):
 * ``rgb=DIR|GLOB`` alone: every ``*r.<ext>`` image pairs with the
   ``<stem>d.<ext>`` beside it (Cornell's naming);
 * ``rgb=DIR|GLOB depth=DIR|GLOB``: matched by file stem (``a.png`` with
-  ``a.tiff``), or by the Cornell stem (``pcd0100r`` with ``pcd0100d``).
+  ``a.tiff``), or by the Cornell stem (``pcd0100r`` with ``pcd0100d``);
+* ``rgb=watch:DIR|GLOB [depth=DIR|GLOB]``: the same pairing on a folder as it
+  fills, until Ctrl-C, ``max_frames`` or ``idle_timeout``;
+* ``rgb=video:N|PATH``: RGB frames from OpenCV (checkpoints that use no depth).
 
 In a folder run an image without its depth is reported and skipped, an image
 that fails (unreadable, sizes that differ, no valid depth) is reported and
@@ -30,31 +34,36 @@ checkpoint.
 Outputs, per image, in ``out`` (default ``outputs/predict``):
 ``<stem>_grasp.json`` (the ``K`` rectangles, most confident first, with
 ``x, y, theta, w, h``, their corners in the original image's pixels and
-their scores; the first is also ``grasp``; the crop centre and how it was
-found; the view-space grasps and matrix; the latency) and ``<stem>_grasp.png``
-(the image with the best rectangle bold in red, the others thin, and the crop
-window). Both are written atomically and only once the whole image has
-succeeded.
+their scores; the first is also ``grasp``; with ``camera`` intrinsics, each
+rectangle in metres in the camera frame, ``camera_frame``; the crop centre
+and how it was found; the view-space grasps and matrix; the latency) and
+``<stem>_grasp.png`` (the image with the best rectangle bold in red, the
+others thin, and the crop window; ``overlay=false`` skips it). Both are
+written atomically and only once the whole image has succeeded.
 """
 
 from __future__ import annotations
 
-import glob as globlib
 import json
 import logging
 import math
 import sys
 import time
+from contextlib import closing
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 
-from .data.rgbd import DEPTH_EXTS, RGB_EXTS, read_depth, read_rgb
+from .camera import DEPTH_REGION, Camera, DepthError, camera_from_setting, camera_grasp, camera_record, \
+    check_depth_kind
 from .errors import DataError, run_or_exit
 from .grasp import draw_detections, draw_rectangles, invert, transform_points
 from .inference import Detection, Detector
+from .stream import FolderWatch, Frame, PredictError, open_frames, pair_inputs
 from .utils import atomic_write_bytes, atomic_write_text, encode_png
+
+__all__ = ["PredictError", "pair_inputs", "predict_frame", "record", "run", "main"]
 
 log = logging.getLogger("src.predict")
 
@@ -65,128 +74,70 @@ CONVENTIONS = ("pixels of the original image; x = column (right), y = row (down)
 LABEL_FREE = ("image", "point", "depth")
 
 
-class PredictError(DataError):
-    """A bad input the user can fix; the message names the file."""
-
-
 # --------------------------------------------------------------------------
-# Pairing RGB with depth
+# One frame
 # --------------------------------------------------------------------------
 
-def _is_pattern(spec: str) -> bool:
-    return any(c in spec for c in "*?[")
+@dataclass(frozen=True)
+class Settings:
+    """What every frame is predicted with."""
 
+    crop_center: str
+    point: list | None
+    camera: Camera | None
+    depth_kind: str
+    depth_region: float
+    overlay: bool
 
-def _listing(spec: str, exts: Sequence[str], what: str) -> list[Path]:
-    if _is_pattern(spec):
-        files = [Path(p) for p in sorted(globlib.glob(spec)) if Path(p).is_file()]
-    elif Path(spec).is_dir():
-        files = sorted(p for p in Path(spec).iterdir() if p.is_file() and p.suffix.lower() in exts)
-    else:
-        raise PredictError(f"{what} {spec} does not exist")
-    if not files:
-        raise PredictError(f"no {what} files match {spec}")
-    return files
-
-
-def _cornell_depth(rgb: Path) -> Path | None:
-    """``<stem>d.<ext>`` beside a Cornell-style ``<stem>r.<ext>``."""
-    if not rgb.stem.endswith("r"):
-        return None
-    for ext in (".tiff", ".tif", ".png", ".npy"):
-        cand = rgb.with_name(rgb.stem[:-1] + "d" + ext)
-        if cand.is_file():
-            return cand
-    return None
-
-
-def pair_inputs(rgb: str, depth: str | None) -> tuple[list[tuple[Path, Path]], list[str]]:
-    """``(rgb, depth)`` file pairs from files, folders or globs (rules in the module docstring),
-    and a message for each RGB image of a folder or pattern that has no single depth to pair with.
-
-    A single file that cannot be paired, or a folder or pattern with no RGB image at all, raises
-    :class:`PredictError`: there is nothing to go on with."""
-    rgb, depth = str(rgb), (None if depth in (None, "") else str(depth))
-    single = not _is_pattern(rgb) and not Path(rgb).is_dir()
-    if single:
-        r = Path(rgb)
-        if not r.is_file():
-            raise PredictError(f"RGB image {r} does not exist")
-        if depth is None:
-            d = _cornell_depth(r)
-            if d is None:
-                raise PredictError(f"no depth given for {r}: pass depth=FILE (or name them <stem>r.png / "
-                                   f"<stem>d.tiff side by side)")
-            return [(r, d)], []
-        if _is_pattern(depth) or Path(depth).is_dir():
-            raise PredictError(f"rgb={rgb} is one file but depth={depth} is a folder or pattern")
-        return [(r, Path(depth))], []
-    if depth is None:
-        rgbs = [p for p in _listing(rgb, RGB_EXTS, "RGB") if p.stem.endswith("r") and p.suffix.lower() != ".npy"]
-        if not rgbs:
-            raise PredictError(f"no Cornell-style <stem>r.png images in {rgb}; pass depth=DIR|GLOB to pair by stem")
-        pairs, unmatched = [], []
-        for p in rgbs:
-            d = _cornell_depth(p)
-            if d is None:
-                unmatched.append(f"RGB image {p} has no depth beside it ({p.stem[:-1]}d.tiff/.tif/.png/.npy)")
-            else:
-                pairs.append((p, d))
-        return pairs, unmatched
-    if not (_is_pattern(depth) or Path(depth).is_dir()):
-        raise PredictError(f"rgb={rgb} is a folder or pattern but depth={depth} is not")
-    rgbs = _listing(rgb, RGB_EXTS, "RGB")
-    depths = _listing(depth, DEPTH_EXTS, "depth")
-    by_stem: dict[str, list[Path]] = {}
-    by_cornell: dict[str, list[Path]] = {}
-    for d in depths:
-        by_stem.setdefault(d.stem, []).append(d)
-        if d.stem.endswith("d"):
-            by_cornell.setdefault(d.stem[:-1], []).append(d)
-    pairs, unmatched = [], []
-    rgb_set = set(rgbs)
-    for p in rgbs:
-        cands = [d for d in by_stem.get(p.stem, []) if d not in rgb_set]
-        if not cands and p.stem.endswith("r"):
-            cands = by_cornell.get(p.stem[:-1], [])
-        if not cands:
-            unmatched.append(f"RGB image {p} has no depth of the same stem in {depth}")
-        elif len(cands) > 1:
-            unmatched.append(f"RGB image {p} matches several depth files: {', '.join(map(str, cands))}")
-        else:
-            pairs.append((p, cands[0]))
-    return pairs, unmatched
-
-
-# --------------------------------------------------------------------------
-# One image
-# --------------------------------------------------------------------------
 
 def grasp_dict(g: np.ndarray) -> dict:
     x, y, theta, w, h = (float(v) for v in g)
     return {"x": x, "y": y, "theta_rad": theta, "theta_deg": math.degrees(theta), "w": w, "h": h}
 
 
-def record(det: Detection, rgb_path, depth_path, ckpt, shape, depth_info: dict, view) -> dict:
-    h, w = shape[:2]
+def camera_grasps(det: Detection, frame: Frame, settings: Settings) -> list[dict]:
+    """Each rectangle in the camera frame (:func:`src.camera.camera_grasp`); a rectangle with no valid
+    depth under it gets ``None`` and the reason."""
+    out = []
+    for g in det.grasps:
+        try:
+            out.append({"camera_frame": camera_grasp(g, frame.depth, frame.valid, settings.camera,
+                                                     settings.depth_kind, settings.depth_region)})
+        except DepthError as exc:
+            out.append({"camera_frame": None, "camera_frame_error": str(exc)})
+    return out
+
+
+def record(det: Detection, frame: Frame, ckpt, view, settings: Settings) -> dict:
+    h, w = frame.rgb.shape[:2]
     rects = [{**grasp_dict(g), "score": float(s), "corners": [[float(a), float(b)] for a, b in c]}
              for g, s, c in zip(det.grasps, det.scores, det.corners)]
-    return {
-        "rgb": str(rgb_path), "depth": str(depth_path), "checkpoint": str(ckpt),
+    rec = {
+        "rgb": frame.rgb_source, "depth": frame.depth_source, "checkpoint": str(ckpt),
         "image_size": {"width": int(w), "height": int(h)},
         "grasp": grasp_dict(det.grasp),
         "corners": rects[0]["corners"],
         "score": rects[0]["score"],
         "grasps": rects,
         "conventions": CONVENTIONS,
+    }
+    if settings.camera is not None:
+        t = time.perf_counter()
+        for r, m in zip(rects, camera_grasps(det, frame, settings)):
+            r.update(m)
+        rec["camera_frame"] = rects[0]["camera_frame"]
+        rec["camera"] = camera_record(settings.camera, settings.depth_kind, settings.depth_region)
+        det.latency_ms["camera"] = round((time.perf_counter() - t) * 1000, 3)
+    rec.update({
         "crop_center": det.center.as_dict(),
         "view": {"grasp": grasp_dict(det.view_grasps[0]), "grasps": [grasp_dict(g) for g in det.view_grasps],
                  "matrix_image_to_view": det.matrix.tolist(), "input_size": view.input_size,
                  "crop_size": view.crop_size, "raw_outputs": [float(v) for v in np.ravel(det.raw)[:64]]},
         "preprocessing": view.to_dict(),
-        "depth_info": depth_info,
+        "depth_info": frame.depth_info,
         "latency_ms": det.latency_ms,
-    }
+    })
+    return rec
 
 
 def overlay(rgb: np.ndarray, det: Detection, input_size: int) -> np.ndarray:
@@ -202,40 +153,44 @@ def overlay(rgb: np.ndarray, det: Detection, input_size: int) -> np.ndarray:
     return draw_detections(out, det.grasps)
 
 
-def predict_pair(detector: Detector, ckpt, rgb_path: Path, depth_path: Path, out: Path, crop_center: str,
-                 point, depth_scale: float) -> dict:
-    """Read, detect, and only then write ``<stem>_grasp.json`` and ``<stem>_grasp.png``."""
+def predict_frame(detector: Detector, ckpt, frame: Frame, out: Path, settings: Settings) -> dict:
+    """Detect (and place in the camera frame), and only then write ``<stem>_grasp.json`` (and ``.png``)."""
     t0 = time.perf_counter()
-    rgb = read_rgb(rgb_path)
-    depth, info = read_depth(depth_path, depth_scale)
-    if rgb.shape[:2] != depth.shape[:2]:
-        raise PredictError(f"RGB image {rgb_path} is {rgb.shape[1]}x{rgb.shape[0]} but depth image {depth_path} "
-                           f"is {depth.shape[1]}x{depth.shape[0]}; they must have the same size")
-    read_ms = round((time.perf_counter() - t0) * 1000, 3)
+    if settings.camera is not None:
+        settings.camera.check_size(frame.rgb.shape[1], frame.rgb.shape[0], f"image {frame.rgb_source}")
     try:
-        det = detector.detect(rgb, depth, crop_center, point)
+        det = detector.detect(frame.rgb, frame.depth, settings.crop_center, settings.point)
     except DataError as exc:
-        raise PredictError(f"{rgb_path}: {exc}") from None
-    det.latency_ms = {"read": read_ms, **det.latency_ms}
-    rec = record(det, rgb_path, depth_path, ckpt, rgb.shape, info, detector.view)
-    png = encode_png(overlay(rgb, det, detector.view.input_size))
-    text = json.dumps(rec, indent=2) + "\n"
-    stem = rgb_path.stem
-    json_path, png_path = out / f"{stem}_grasp.json", out / f"{stem}_grasp.png"
-    for p in (json_path, png_path):
-        if p.resolve() in (rgb_path.resolve(), depth_path.resolve()):
+        raise PredictError(f"{frame.rgb_source}: {exc}") from None
+    det.latency_ms = {"read": frame.read_ms, **det.latency_ms}
+    rec = record(det, frame, ckpt, detector.view, settings)
+    json_path, png_path = out / f"{frame.name}_grasp.json", out / f"{frame.name}_grasp.png"
+    written = [json_path] + ([png_path] if settings.overlay else [])
+    inputs = {p.resolve() for p in frame.inputs}
+    for p in written:
+        if p.resolve() in inputs:
             raise PredictError(f"output {p} would overwrite an input; choose another out=")
-    atomic_write_bytes(png_path, png)
-    atomic_write_text(json_path, text)
-    rec["files"] = {"json": str(json_path), "png": str(png_path)}
+    png = encode_png(overlay(frame.rgb, det, detector.view.input_size)) if settings.overlay else None
+    lat = det.latency_ms
+    lat["end_to_end"] = round(frame.read_ms + (time.perf_counter() - t0) * 1000, 3)
+    if frame.arrived is not None:
+        lat["since_arrival"] = round((time.time() - frame.arrived) * 1000, 3)
+    if png is not None:
+        atomic_write_bytes(png_path, png)
+    atomic_write_text(json_path, json.dumps(rec, indent=2) + "\n")
+    rec["files"] = {"json": str(json_path), "png": str(png_path) if png is not None else None}
     return rec
 
 
-def summary_line(path, rec: dict) -> str:
+def summary_line(rec: dict) -> str:
     g, c, lat = rec["grasp"], rec["crop_center"], rec["latency_ms"]
     more = f" (+{len(rec['grasps']) - 1} more)" if len(rec["grasps"]) > 1 else ""
-    return (f"{path}: x={g['x']:.1f} y={g['y']:.1f} theta={g['theta_deg']:.1f} deg w={g['w']:.1f} "
-            f"h={g['h']:.1f}{more} | crop centre {c['method']} ({c['x']:.1f}, {c['y']:.1f}) | "
+    metric = ""
+    if rec.get("camera_frame"):
+        m = rec["camera_frame"]
+        metric = (" | camera (%.3f, %.3f, %.3f) m, w %.1f mm" % (*m["position_m"], m["width_m"] * 1000))
+    return (f"{rec['rgb']}: x={g['x']:.1f} y={g['y']:.1f} theta={g['theta_deg']:.1f} deg w={g['w']:.1f} "
+            f"h={g['h']:.1f}{more}{metric} | crop centre {c['method']} ({c['x']:.1f}, {c['y']:.1f}) | "
             f"{lat['total']:.1f} ms | {rec['files']['json']}")
 
 
@@ -243,7 +198,7 @@ def summary_line(path, rec: dict) -> str:
 # The command
 # --------------------------------------------------------------------------
 
-def check_settings(cfg) -> tuple[str, list | None]:
+def check_settings(cfg) -> Settings:
     crop_center = str(cfg.crop_center)
     if crop_center not in LABEL_FREE:
         raise PredictError(f"crop_center must be one of {', '.join(LABEL_FREE)}, got {crop_center!r}"
@@ -251,41 +206,65 @@ def check_settings(cfg) -> tuple[str, list | None]:
     point = list(cfg.point) if cfg.get("point") is not None else None
     if crop_center == "point" and point is None:
         raise PredictError("crop_center=point needs point=[x,y] (original image pixels)")
-    return crop_center, point
+    kind = str(cfg.get("depth_kind", "z"))
+    check_depth_kind(kind)
+    region = float(cfg.get("depth_region", DEPTH_REGION))
+    if not 0 < region <= 1:
+        raise PredictError(f"depth_region must be in (0, 1] (a fraction of the rectangle), got {region}")
+    return Settings(crop_center, point, camera_from_setting(cfg.get("camera")), kind, region,
+                    bool(cfg.get("overlay", True)))
+
+
+def _optional(cfg, key: str) -> float | None:
+    v = cfg.get(key)
+    return None if v is None else float(v)
 
 
 def run(cfg) -> int:
-    """Predict every pair of ``cfg``; returns the exit status (0, or 1 when an image failed)."""
+    """Predict every frame of ``cfg``; returns the exit status (0, or 1 when a frame failed)."""
     import torch
 
     if cfg.get("threads"):
         torch.set_num_threads(int(cfg.threads))
-    crop_center, point = check_settings(cfg)
+    settings = check_settings(cfg)
     if cfg.get("rgb") is None:
-        raise PredictError("pass rgb=FILE|DIR|GLOB (and depth=FILE|DIR|GLOB)")
-    pairs, unmatched = pair_inputs(str(cfg.rgb), cfg.get("depth"))
-    stems = [p.stem for p, _ in pairs]
-    dup = sorted({s for s in stems if stems.count(s) > 1})
-    if dup:
-        raise PredictError(f"several RGB images share the stem(s) {', '.join(dup)}; their outputs would collide")
-    detector = Detector.from_checkpoint(cfg.ckpt)
-    detector.warm_up()
+        raise PredictError("pass rgb=FILE|DIR|GLOB (and depth=FILE|DIR|GLOB), rgb=watch:DIR or rgb=video:N")
+    frames = open_frames(str(cfg.rgb), cfg.get("depth"), float(cfg.depth_scale), float(cfg.get("poll", 0.05)),
+                         _optional(cfg, "idle_timeout"))
     out = Path(cfg.out)
-    failed = len(unmatched)
-    for message in unmatched:
-        print(f"error: {message}", file=sys.stderr, flush=True)
-    for rgb_path, depth_path in pairs:
-        try:
-            rec = predict_pair(detector, cfg.ckpt, rgb_path, depth_path, out, crop_center, point,
-                               float(cfg.depth_scale))
-        except DataError as exc:
-            failed += 1
-            print(f"error: {exc}", file=sys.stderr, flush=True)
-            continue
-        print(summary_line(rgb_path, rec), flush=True)
-    total = len(pairs) + len(unmatched)
+    if isinstance(frames, FolderWatch) and out.resolve() in {f.resolve() for f in frames.folders()}:
+        raise PredictError(f"out={out} is the watched folder: its outputs would be read as inputs; choose "
+                           f"another out=")
+    max_frames = int(cfg.max_frames) if cfg.get("max_frames") is not None else None
+    detector = Detector.from_checkpoint(cfg.ckpt)
+    needs_depth = ("d" in detector.view.channels or settings.crop_center == "depth"
+                   or settings.camera is not None)
+    frames.check(needs_depth)
+    detector.warm_up()
+    failed = total = 0
+    stopped = ""
+    try:
+        with closing(iter(frames)) as it:
+            for item in it:                    # a Frame, or the DataError of one that could not be read
+                total += 1
+                try:
+                    if isinstance(item, DataError):
+                        raise item
+                    print(summary_line(predict_frame(detector, cfg.ckpt, item, out, settings)), flush=True)
+                except DataError as exc:           # reported; the next frame goes on
+                    failed += 1
+                    print(f"error: {exc}", file=sys.stderr, flush=True)
+                if max_frames is not None and total >= max_frames:
+                    stopped = f"max_frames={max_frames} reached"
+                    break
+            stopped = stopped or frames.stopped_because
+    except KeyboardInterrupt:
+        stopped = "interrupted (Ctrl-C)"
+    if frames.unit == "frames" or stopped:
+        print(f"stopped: {stopped or 'end of the stream'} after {total} {frames.unit} ({failed} failed) | {out}",
+              file=sys.stderr, flush=True)
     if failed:
-        print(f"error: {failed} of {total} images failed", file=sys.stderr, flush=True)
+        print(f"error: {failed} of {total} {frames.unit} failed", file=sys.stderr, flush=True)
         return 1
     return 0
 

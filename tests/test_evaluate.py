@@ -170,3 +170,46 @@ def test_the_run_records_its_label_free_score(trained, synth_root, tmp_path):
     val_grasps = [corners_to_grasps(transform_points(p, dm.view.matrix(centre))) for p in val.positives]
     floor = fixed_grasp_floor(dm.plain_view_grasps("train"), val_grasps, 64, True, "sincos")
     assert record["metrics"]["val_labelfree/acc_constant"] == pytest.approx(floor["acc"])
+
+
+def test_jacquard_output_reads_back_to_the_rectangles(synth_root, tmp_path):
+    """``jacquard_output=DIR``: one Jacquard grasps file per image that the project's reader reads back to
+    the detected rectangles, worked out by hand for a checkpoint whose K = 3 outputs are fixed: on the
+    640 x 480 synthetic images, scaled by 1024 / 640 into Jacquard's frame; on 1024 x 1024 Jacquard views,
+    as they are, in Jacquard's <view>_<hash>_grasps.txt files."""
+    from test_jacquard import write_view
+    from test_predict import CROP, K_GRASPS, K_LOGITS, SIZE, make_checkpoint
+
+    from src.data.jacquard import read_grasps
+    from src.evaluate import evaluate
+
+    ckpt = make_checkpoint(tmp_path / "k.ckpt", K_GRASPS, logits=K_LOGITS)
+    k = CROP / SIZE
+
+    def by_hand(cx, cy, scale):                       # most confident first: logits 2.0, 0.5, -1.0
+        return np.array([((cx - CROP / 2 + x * k) * scale, (cy - CROP / 2 + y * k) * scale, t, w * k * scale,
+                          h * k * scale) for x, y, t, w, h in (K_GRASPS[j] for j in (1, 0, 2))])
+
+    out = tmp_path / "jo"
+    m = evaluate(eval_cfg([f"ckpt={ckpt}", *data_overrides(synth_root), "crop_center=image", f"out={tmp_path / 'e'}",
+                           f"jacquard_output={out}", "jacquard_grasps=3"]))
+    files = sorted(out.iterdir())
+    rows = list(csv.DictReader((tmp_path / "e" / "predictions.csv").open()))
+    assert [f.name for f in files] == sorted(f"{r['image']}_grasps.txt" for r in rows) and len(files) == 16
+    assert m["jacquard_output"]["frame_scale"] == [1.6] and m["jacquard_output"]["grasps_per_file"] == 3
+    expect = by_hand(320, 240, 1024 / 640)
+    for f in files:
+        np.testing.assert_allclose(read_grasps(f).grasps, expect, atol=0.006)   # two decimals in the file
+    line = files[0].read_text().splitlines()[0]
+    assert line == "%.2f;%.2f;%.2f;%.2f;%.2f" % (*expect[0, :2], math.degrees(expect[0, 2]), *expect[0, 3:])
+
+    root = tmp_path / "jacquard"
+    for obj in ("aaa111", "bbb222"):
+        write_view(root / obj, obj, 0, size=1024)
+    out = tmp_path / "jo1024"
+    m = evaluate(eval_cfg([f"ckpt={ckpt}", "data=jacquard", f"data.root={root}", "data.val_fraction=0.5",
+                           "split=all", "crop_center=image", f"out={tmp_path / 'e1024'}", f"jacquard_output={out}"]))
+    assert sorted(f.name for f in out.iterdir()) == ["0_aaa111_grasps.txt", "0_bbb222_grasps.txt"]
+    assert m["jacquard_output"]["frame_scale"] == [1.0]
+    for f in out.iterdir():                           # the top one only, by default
+        np.testing.assert_allclose(read_grasps(f).grasps, by_hand(512, 512, 1.0)[:1], atol=0.006)

@@ -290,3 +290,132 @@ def test_k_hypotheses_in_the_export(files, tmp_path):
     expect = [(200 - CROP / 2 + x * k, 150 - CROP / 2 + y * k, t, w * k, h * k)
               for x, y, t, w, h in (K_GRASPS[j] for j in (1, 0, 2))]
     np.testing.assert_allclose(grasps.numpy(), expect, atol=1e-3)
+
+
+# --------------------------------------------------------------------------
+# Folders with bad frames, streaming
+# --------------------------------------------------------------------------
+
+def write_pair(folder: Path, stem: str, scene, rgb: bytes | None = None, depth: bool = True) -> None:
+    """``<stem>r.png`` (or the bytes ``rgb``) and, with ``depth``, ``<stem>d.tiff``: Cornell naming."""
+    if depth:
+        cv2.imwrite(str(folder / f"{stem}d.tiff"), scene.depth.astype(np.float32))
+    if rgb is None:
+        cv2.imwrite(str(folder / f"{stem}r.png"), cv2.cvtColor(scene.rgb, cv2.COLOR_RGB2BGR))
+    else:
+        (folder / f"{stem}r.png").write_bytes(rgb)
+
+
+CORRUPT_PNG = b"\x89PNG\r\n\x1a\n not really a png"
+
+
+def test_folder_goes_on_past_bad_images_through_the_cli(files, tmp_path):
+    """Issue #13: one corrupt image and one RGB without its depth; the other two are predicted, both
+    errors are named, the last line counts them, the exit status is 1."""
+    d, out = tmp_path / "in", tmp_path / "out"
+    d.mkdir()
+    sc = files["scene"]
+    write_pair(d, "pcd0001", sc)
+    write_pair(d, "pcd0002", sc, rgb=CORRUPT_PNG)
+    write_pair(d, "pcd0003", sc, depth=False)
+    write_pair(d, "pcd0004", sc)
+    p = subprocess.run([sys.executable, "-m", "src.predict", f"ckpt={files['ckpt']}", f"rgb={d}", f"out={out}"],
+                       cwd=tmp_path, env=cli_env(), capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1, p.stderr
+    assert sorted(f.name for f in out.glob("*.json")) == ["pcd0001r_grasp.json", "pcd0004r_grasp.json"]
+    assert len([line for line in p.stdout.splitlines() if "_grasp.json" in line]) == 2
+    errors = p.stderr.strip().splitlines()
+    assert any("pcd0002r.png" in e and "cannot be decoded" in e for e in errors), p.stderr
+    assert any("pcd0003r.png" in e and "no depth" in e for e in errors), p.stderr
+    assert errors[-1] == "error: 2 of 4 images failed" and "Traceback" not in p.stderr
+
+
+def test_watch_predicts_a_folder_as_it_fills(files, tmp_path, capsys):
+    """A thread writes pairs into the watched folder once the watcher has answered the first one: a good
+    pair, a corrupt RGB, another good pair and an RGB that never gets its depth. One JSON per good frame,
+    with its latency; the bad ones are reported and skipped; the watch ends after its idle timeout."""
+    import threading
+
+    d, out = tmp_path / "in", tmp_path / "out"
+    d.mkdir()
+    sc = files["scene"]
+    write_pair(d, "pcd0001", sc)
+
+    def fill():
+        first = out / "pcd0001r_grasp.json"
+        for _ in range(600):                          # the watcher is running once it has answered
+            if first.exists():
+                break
+            threading.Event().wait(0.05)
+        write_pair(d, "pcd0002", sc, rgb=CORRUPT_PNG)
+        threading.Event().wait(0.1)
+        write_pair(d, "pcd0003", sc)
+        write_pair(d, "pcd0004", sc, depth=False)
+
+    writer = threading.Thread(target=fill)
+    writer.start()
+    code, stdout, err = predict(capsys, ckpt=files["ckpt"], rgb=f"watch:{d}", out=out, idle_timeout=1.5,
+                                overlay="false")
+    writer.join()
+    assert code == 1, err
+    assert sorted(f.name for f in out.iterdir()) == ["pcd0001r_grasp.json", "pcd0003r_grasp.json"]
+    for name in ("pcd0001r_grasp.json", "pcd0003r_grasp.json"):
+        lat = json.loads((out / name).read_text())["latency_ms"]
+        assert 0 < lat["forward"] <= lat["total"] <= lat["end_to_end"] and lat["since_arrival"] > 0
+    assert "pcd0002r.png" in err and "cannot be decoded" in err
+    assert "pcd0004r.png" in err and "still none when the watch ended" in err
+    assert "stopped: no new frame for 1.5 s after 4 frames (2 failed)" in err
+    assert err.strip().splitlines()[-1] == "error: 2 of 4 frames failed"
+    # max_frames stops it at once, on the files already there (in name order)
+    code, stdout, err = predict(capsys, ckpt=files["ckpt"], rgb=f"watch:{d}", out=tmp_path / "one", max_frames=1)
+    assert code == 0 and "max_frames=1 reached after 1 frames" in err
+    assert sorted(f.name for f in (tmp_path / "one").iterdir()) == ["pcd0001r_grasp.json", "pcd0001r_grasp.png"]
+    code, _, err = predict(capsys, ckpt=files["ckpt"], rgb=f"watch:{d}", out=d)
+    assert code == 2 and "is the watched folder" in err
+
+
+def test_watch_stops_cleanly_on_ctrl_c(files, tmp_path):
+    import signal
+    import time
+
+    d, out = tmp_path / "in", tmp_path / "out"
+    d.mkdir()
+    write_pair(d, "pcd0001", files["scene"])
+    p = subprocess.Popen([sys.executable, "-m", "src.predict", f"ckpt={files['ckpt']}", f"rgb=watch:{d}",
+                          f"out={out}"], cwd=tmp_path, env=cli_env(), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "pcd0001r_grasp.json").exists() and time.monotonic() < deadline and p.poll() is None:
+            time.sleep(0.05)
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=30)
+    finally:
+        p.kill()
+    assert p.returncode == 0, stderr
+    assert "stopped: interrupted (Ctrl-C) after 1 frames (0 failed)" in stderr and "Traceback" not in stderr
+    assert "pcd0001r_grasp.json" in stdout
+
+
+def test_video_frames_for_a_checkpoint_without_depth(files, tmp_path, capsys):
+    """``rgb=video:PATH`` (what ``video:0`` does with a device, on a file): one JSON per frame; a checkpoint
+    that needs depth is refused before the first frame."""
+    clip = tmp_path / "clip.avi"
+    w = cv2.VideoWriter(str(clip), cv2.VideoWriter_fourcc(*"MJPG"), 10, (640, 480))
+    assert w.isOpened()
+    for _ in range(3):
+        w.write(cv2.cvtColor(files["scene"].rgb, cv2.COLOR_RGB2BGR))
+    w.release()
+    rgb_only = make_checkpoint(tmp_path / "rgb.ckpt", depth="none")
+    code, stdout, err = predict(capsys, ckpt=rgb_only, rgb=f"video:{clip}", out=tmp_path / "out")
+    assert code == 0, err
+    names = sorted(f.name for f in (tmp_path / "out").glob("*.json"))
+    assert names == [f"frame_00000{i}_grasp.json" for i in (1, 2, 3)]
+    rec = json.loads((tmp_path / "out" / names[0]).read_text())
+    assert rec["rgb"] == f"video:{clip}#1" and rec["depth"] is None and "total" in rec["latency_ms"]
+    # by hand, as in the first test: the image-centred 300 px crop of a 640 x 480 frame
+    k = CROP / SIZE
+    assert rec["grasp"]["x"] == pytest.approx(320 - CROP / 2 + VIEW_GRASP[0] * k, abs=1e-3)
+    assert "stopped: end of the video file after 3 frames (0 failed)" in err
+    code, _, err = predict(capsys, ckpt=files["ckpt"], rgb=f"video:{clip}", out=tmp_path / "no")
+    assert code == 2 and "needs depth" in err and "watch:" in err and not (tmp_path / "no").exists()

@@ -50,7 +50,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..grasp import grasps_to_corners, wrap_angle
+from ..grasp import grasps_to_corners, scaling, wrap_angle
 from ..utils import atomic_write_bytes
 from .cornell import CornellFormatError, inpaint_depth, read_depth_tiff
 
@@ -222,6 +222,21 @@ def format_grasps(grasps: np.ndarray) -> str:
 def write_grasps(path: str | os.PathLike, grasps: np.ndarray) -> None:
     """Write a Jacquard grasps file atomically."""
     atomic_write_bytes(path, format_grasps(grasps).encode())
+
+
+def grasps_file_name(sample_name: str) -> str:
+    """The grasps file of a sample: ``<view>_<hash>_grasps.txt`` for a Jacquard name ``<hash>/<view>``
+    (:attr:`JacquardSample.name`), ``<name>_grasps.txt`` (``/`` as ``_``) for another data set's."""
+    obj, _, view = sample_name.rpartition("/")
+    if obj and "/" not in obj and view.isdigit():
+        return f"{int(view)}_{obj}_grasps.txt"
+    return f"{sample_name.replace('/', '_')}_grasps.txt"
+
+
+def frame_matrix(shape) -> np.ndarray:
+    """Image pixels -> Jacquard's 1024 x 1024 frame: the image scaled to fit, about its top-left corner,
+    so rectangles stay rectangles and theta is unchanged (the identity for Jacquard's own images)."""
+    return scaling(IMAGE_SHAPE[0] / max(shape[:2]))
 
 
 # --------------------------------------------------------------------------
