@@ -135,3 +135,27 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     assert math.hypot(*(g[:2] - r[:2])) <= 1.0 and math.degrees(angle_difference(g[2], r[2])) <= 1.0
     assert abs(g[3] - r[3]) <= 1.0
     assert grasps.shape == (5, 5) and got_scores.shape == (5,)
+
+
+def test_image_grid_shows_the_quality_map_beside_each_view():
+    """grasp_grid: ground truth green, the best rectangle bold red, the others light red, and a dense
+    model's quality map (viridis) beside its view."""
+    from src.callbacks import grasp_grid
+    from src.grasp import GT_COLOUR, OTHER_COLOUR, PRED_COLOUR, draw_heatmap
+
+    rgb = np.zeros((2, 32, 32, 3), np.uint8)
+    gts = torch.tensor([[[16.0, 16.0, 0.0, 20.0, 8.0]], [[10.0, 10.0, 0.0, 8.0, 4.0]]])
+    preds = torch.tensor([[[16.0, 16.0, math.pi / 2, 12.0, 6.0], [8.0, 8.0, 0.0, 6.0, 4.0]]] * 2)
+    maps = torch.zeros(2, 32, 32)
+    maps[0, 16, 16] = 1.0
+    grid = grasp_grid(rgb, gts, preds, columns=2, maps=maps)
+    assert grid.shape == (32, 2 * 64, 3)                       # each tile: view | quality map
+    view, heat = grid[:, :32], grid[:, 32:64]
+    px = view.reshape(-1, 3).astype(int)
+    assert ((px[:, 1] > 150) & (px[:, 0] < 60)).any()                         # ground truth: green
+    assert ((px[:, 0] > 200) & (px[:, 1] < 60)).any()                         # the best: red
+    assert ((px[:, 0] > 200) & (px[:, 1] > 100) & (px[:, 2] > 100)).any()     # the others: light red
+    assert GT_COLOUR[1] > 150 and PRED_COLOUR[0] > 200 and OTHER_COLOUR[1] > 100
+    np.testing.assert_array_equal(heat, draw_heatmap(maps[0].numpy(), 32))
+    assert tuple(heat[16, 16]) != tuple(heat[0, 0])            # the peak stands out
+    assert grasp_grid(rgb, gts, preds[:, 0], columns=2).shape == (32, 64, 3)   # no maps: views only
