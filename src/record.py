@@ -7,12 +7,16 @@ labels by, with its path in the composed config. :func:`essentials` (what
 line here.
 
 :func:`write_record` is the one writer of ``metrics.json``: atomically (a
-reader sees the old record or the new one, never half of either).
+reader sees the old record or the new one, never half of either). A run that
+fails or is interrupted before it trains, in a folder that already holds an
+earlier run's record (a resume), is recorded beside it, in
+:func:`attempt_record_name`, so the earlier record stays as it was.
 """
 
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -86,3 +90,9 @@ def write_record(run_dir: str | os.PathLike, record: dict[str, Any], name: str =
     path = Path(run_dir) / name
     atomic_write_json(path, record)
     return path
+
+
+def attempt_record_name(started: float) -> str:
+    """``metrics.attempt-<local time>.json``: the record of an attempt (started at ``started``, seconds since
+    the epoch) that must not replace the folder's ``metrics.json``."""
+    return f"{Path(RECORD_NAME).stem}.attempt-{time.strftime('%Y%m%d-%H%M%S', time.localtime(started))}.json"

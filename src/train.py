@@ -7,16 +7,28 @@ TensorBoard events, ``checkpoints/best.ckpt`` and ``last.ckpt``, and
 ``metrics.json`` (final and best metrics, config essentials, wall time,
 status). A failing job inside a multirun records ``status: failed`` and its
 error, and the sweep goes on.
+
+The record tells the truth about how a run ended: ``completed``; ``failed``
+with the error; ``interrupted`` on Ctrl-C (SIGINT) or SIGTERM, at any point
+of :func:`train`, the process then exiting with status 128 + the signal's
+number. A record written by an earlier invocation (a resume, or a rerun into
+the same folder) is replaced only once this invocation has started training;
+a failure or interrupt before that goes to ``metrics.attempt-<time>.json``
+beside it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
+import signal
 import sys
+import threading
 import time
 import traceback
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -26,7 +38,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from .errors import USER_ERRORS, ConfigError
-from .record import essentials, write_record
+from .record import RECORD_NAME, attempt_record_name, essentials, write_record
 from .utils import git_commit, quiet_console
 
 log = logging.getLogger("src.train")
@@ -145,45 +157,205 @@ def threads_per_job(cfg: DictConfig) -> int:
     return max(1, min(torch.get_num_threads(), cores) // max(1, parallel)) if parallel > 1 else torch.get_num_threads()
 
 
-def _resume_path(cfg: DictConfig, run_dir: Path) -> str | None:
+def check_trainer(cfg: DictConfig) -> None:
+    """Trainer settings Lightning would accept but read as something else."""
+    value = cfg.trainer.get("max_epochs")
+    if value is None:
+        return
+    try:
+        epochs = int(value)
+    except (TypeError, ValueError):
+        epochs = None
+    if epochs is None or epochs < 1 or epochs != value:
+        # Lightning reads max_epochs=-1 as "no limit": a run that never ends and never says why
+        raise ConfigError(f"trainer.max_epochs={value}: must be a whole number of epochs, at least 1 "
+                          f"(Lightning would read {value} as 'train forever')")
+
+
+@dataclass
+class ResumePoint:
+    """The checkpoint a run resumes from: its path, the config key that named it, its contents."""
+
+    path: str
+    key: str
+    ckpt: dict = field(repr=False)
+
+    def check_model(self, model) -> None:
+        """The configured model has every weight of the checkpoint, in the same shapes; else a user error
+        saying so, rather than Lightning's state-dict traceback halfway through the restore."""
+        from .errors import CheckpointError
+
+        mine = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+        theirs = {k: tuple(getattr(v, "shape", ())) for k, v in self.ckpt["state_dict"].items()}
+        diffs = ([f"{k} is {theirs[k]} there, {mine[k]} here" for k in mine if k in theirs and mine[k] != theirs[k]]
+                 + [f"{k} only here" for k in mine if k not in theirs]
+                 + [f"{k} only there" for k in theirs if k not in mine])
+        if diffs:
+            more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""
+            raise CheckpointError(f"{self.key}: checkpoint {self.path} does not fit the configured model "
+                                  f"({'; '.join(diffs[:3])}{more}); resume with the settings it was trained with")
+
+
+def resume_point(cfg: DictConfig, run_dir: Path) -> ResumePoint | None:
+    """The checkpoint of ``ckpt_path=`` or ``resume=true``, checked as predict checks one
+    (:func:`src.inference.inspect_checkpoint`) and against the configured family and backbone;
+    before any data work, so that a wrong file costs no data set decoding."""
+    from .errors import CheckpointError
+    from .inference import inspect_checkpoint
+    from .models import family_class
+
     if cfg.get("ckpt_path"):
-        p = Path(_abs(cfg.ckpt_path))
+        key, p = f"ckpt_path={cfg.ckpt_path}", Path(_abs(cfg.ckpt_path))
         if not p.is_file():
-            raise ConfigError(f"ckpt_path={cfg.ckpt_path}: no such checkpoint file")
-        return str(p)
-    if cfg.get("resume"):
-        p = run_dir / "checkpoints" / "last.ckpt"
+            raise ConfigError(f"{key}: no such checkpoint file")
+    elif cfg.get("resume"):
+        key, p = "resume=true", run_dir / "checkpoints" / "last.ckpt"
         if not p.is_file():
             raise ConfigError(
                 f"resume=true but {p} does not exist; pass hydra.run.dir=<the run folder to resume> "
                 f"or ckpt_path=<checkpoint>")
-        return str(p)
-    return None
+    else:
+        return None
+    try:
+        ckpt = inspect_checkpoint(p)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{key}: {exc}") from None
+    hp = ckpt["hyper_parameters"]
+    theirs = (family_class(hp.get("family")).family, str(hp.get("backbone")))
+    ours = (str(OmegaConf.select(cfg, "model.family")), str(OmegaConf.select(cfg, "backbone.name")))
+    if theirs != ours:
+        raise CheckpointError(
+            f"{key}: checkpoint {p} is a {theirs[0]} model with backbone {theirs[1]}, but this run is configured "
+            f"as a {ours[0]} model with backbone {ours[1]}; resume with the settings it was trained with "
+            f"(model={theirs[0]} backbone={theirs[1]}) or start a new run without {key.split('=')[0]}")
+    loop = (ckpt.get("loops") or {}).get("fit_loop") or {}
+    done = int(ckpt.get("epoch", 0)) + bool((loop.get("epoch_loop.batch_progress") or {}).get("is_last_batch"))
+    max_epochs = cfg.trainer.get("max_epochs")
+    if max_epochs is not None and done >= int(max_epochs):
+        # Lightning would restore it, train nothing and leave a record without metrics in place of the run's
+        raise ConfigError(f"{key}: checkpoint {p} has trained {done} epoch(s) and trainer.max_epochs={max_epochs}, "
+                          f"so nothing is left to train; set trainer.max_epochs above {done} to train on")
+    return ResumePoint(str(p), key, ckpt)
+
+
+#: the signals that interrupt a run, recorded as ``status: interrupted``
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """A run stopped by Ctrl-C or SIGTERM; its record says ``interrupted``."""
+
+    def __init__(self, reason: str, signum: int | None, record: Path):
+        super().__init__(reason)
+        self.reason, self.signum, self.record = reason, signum, record
+
+    @property
+    def exit_status(self) -> int:
+        # the shell's convention for a process ended by a signal (130 for Ctrl-C, 143 for SIGTERM)
+        return 128 + (self.signum or signal.SIGINT)
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """SIGINT and SIGTERM raise KeyboardInterrupt (the first one; later ones are logged) for the ``with``
+    block, and the previous handlers are restored after it. Lightning turns a KeyboardInterrupt into
+    ``sys.exit(1)``, stops on SIGTERM only at the end of an epoch, and before fitting a SIGTERM killed the
+    process unrecorded; this way both signals reach :func:`train` at once, wherever it is, and are recorded.
+    Yields a dict that gets ``signum`` when a signal came."""
+    caught: dict[str, int] = {}
+    if threading.current_thread() is not threading.main_thread():   # signal handlers: main thread only
+        yield caught
+        return
+
+    def handler(signum, frame):
+        if caught:
+            log.warning("%s received again; already stopping", signal.Signals(signum).name)
+            return
+        caught["signum"] = signum
+        raise KeyboardInterrupt
+
+    previous = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    for s in STOP_SIGNALS:
+        if previous[s] != signal.SIG_IGN:     # a signal the launcher ignores (a background job's SIGINT) stays so
+            signal.signal(s, handler)
+    try:
+        yield caught
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
+
+
+def _reason(exc: BaseException, signum: int | None) -> str:
+    if signum is not None:
+        name = signal.Signals(signum).name
+        return f"interrupted by {name}" + (" (Ctrl-C)" if signum == signal.SIGINT else "")
+    return type(exc).__name__ + (f": {exc}" if str(exc) else "")
+
+
+@dataclass
+class Progress:
+    """How far :func:`_fit` got: whether training has started (the checkpoint, if any, restored), and the
+    epochs recorded so far, for the record of a run that stops early."""
+
+    training: bool = False
+    history: list = field(default_factory=list)
+    last_ckpt: str | None = None
+
+
+def _started_callback(progress: Progress):
+    import lightning as L
+
+    class TrainingStarted(L.Callback):
+        def on_train_start(self, trainer, pl_module):
+            progress.training = True
+
+    return TrainingStarted()
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
-    """Fit one configuration; returns the metrics written to ``metrics.json``."""
+    """Fit one configuration; returns the metrics written to ``metrics.json``.
+
+    Raises :class:`RunInterrupted` (a KeyboardInterrupt) after recording an interrupted run.
+    """
     run_dir = run_dir_of(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     started = time.time()
+    earlier = (run_dir / RECORD_NAME).is_file()     # a resume, or a rerun into the same folder
+    progress = Progress()
+    interrupted: RunInterrupted | None = None
     record: dict[str, Any] = {"status": "running", "run_dir": str(run_dir), "git_commit": git_commit()}
-    try:
-        record.update(_fit(cfg, run_dir))
-        record["status"] = "completed"
-    except KeyboardInterrupt:
-        record.update(status="interrupted", error="KeyboardInterrupt")
-        raise
-    except Exception as exc:
-        record.update(status="failed", error=f"{type(exc).__name__}: {exc}",
-                      traceback=traceback.format_exc())
-        raise
-    finally:
-        record["wall_time_s"] = round(time.time() - started, 3)
+    with _stop_on_signals() as caught:
         try:
-            record["config"] = essentials(cfg)
-        except Exception:  # a config so broken that even its essentials fail
-            record["config"] = {}
-        write_record(run_dir, record)
+            record.update(_fit(cfg, run_dir, progress))
+            record["status"] = "completed"
+        except (KeyboardInterrupt, SystemExit) as exc:
+            # Ctrl-C, SIGTERM, or Lightning's sys.exit(1) after catching either
+            record.update(status="interrupted", error=_reason(exc, caught.get("signum")))
+            if progress.history:
+                record.update(epochs=len(progress.history), history=progress.history)
+            if progress.last_ckpt and Path(progress.last_ckpt).is_file():
+                record["checkpoints"] = {"last": progress.last_ckpt}
+            interrupted = RunInterrupted(record["error"], caught.get("signum"), run_dir / RECORD_NAME)
+            raise interrupted from None
+        except Exception as exc:
+            record.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                          traceback=traceback.format_exc())
+            raise
+        finally:
+            record["wall_time_s"] = round(time.time() - started, 3)
+            try:
+                record["config"] = essentials(cfg)
+            except Exception:  # a config so broken that even its essentials fail
+                record["config"] = {}
+            if earlier and not progress.training and record["status"] != "completed":
+                # this invocation never trained: the folder's record is an earlier run's, keep it
+                path = write_record(run_dir, record, attempt_record_name(started))
+                log.warning("the earlier record %s is kept as it was; this attempt (%s) is recorded in %s",
+                            run_dir / RECORD_NAME, record["status"], path)
+            else:
+                path = write_record(run_dir, record)
+            if interrupted is not None:
+                interrupted.record = path
     return record
 
 
@@ -229,7 +401,7 @@ def _with_run_dir(cfg: DictConfig, run_dir: Path) -> DictConfig:
     return cfg
 
 
-def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
+def _fit(cfg: DictConfig, run_dir: Path, progress: Progress | None = None) -> dict[str, Any]:
     import lightning as L
     import torch
     from lightning.pytorch.callbacks import ModelCheckpoint
@@ -239,7 +411,10 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     from .inference import Detector, forward_latency_ms
     from .metrics import fixed_grasp_floor
 
+    progress = progress if progress is not None else Progress()
     cfg = _with_run_dir(cfg, run_dir)
+    check_trainer(cfg)
+    resume = resume_point(cfg, run_dir)   # a wrong checkpoint fails here, before the model and the data
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     torch.set_num_threads(threads_per_job(cfg))
     try:
@@ -250,6 +425,8 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
         if isinstance(exc, USER_ERRORS):
             raise
         raise ConfigError(str(exc)) from exc
+    if resume is not None:
+        resume.check_model(model)
     dm.build_source()                   # a wrong data.root fails here, before any training
     _attach_cache(cfg, model, dm)
     callbacks = build_callbacks(cfg)
@@ -257,14 +434,16 @@ def _fit(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     if history is None:
         history = MetricsHistory()
         callbacks.append(history)
+    callbacks.append(_started_callback(progress))
+    progress.history = history.history
     best_ckpt = next((c for c in callbacks if isinstance(c, ModelCheckpoint) and c.monitor), None)
     loggers = build_loggers(cfg)
     tensorboard = next((lg for lg in loggers if isinstance(lg, TensorBoardLogger)), None)
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
     trainer = L.Trainer(default_root_dir=str(run_dir), callbacks=callbacks, logger=loggers or False,
                         **trainer_kwargs)
-    resume = _resume_path(cfg, run_dir)
-    trainer.fit(model, datamodule=dm, ckpt_path=resume)
+    progress.last_ckpt = str(Path(best_ckpt.dirpath or run_dir / "checkpoints") / "last.ckpt") if best_ckpt else None
+    trainer.fit(model, datamodule=dm, ckpt_path=resume.path if resume is not None else None)
     if trainer.interrupted:
         raise KeyboardInterrupt
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items() if v.numel() == 1}
@@ -321,6 +500,13 @@ def main(cfg: DictConfig) -> float:
     quiet_console()
     try:
         record = train(cfg)
+    except RunInterrupted as exc:
+        # recorded; a sweep stops here too (Ctrl-C means stop everything)
+        log.warning("%s; recorded in %s", exc.reason, exc.record)
+        if (exc.record.parent / "checkpoints" / "last.ckpt").is_file():
+            log.warning("resume with resume=true hydra.run.dir=%s and the same settings", exc.record.parent)
+        print(f"{exc.reason}; recorded in {exc.record}", file=sys.stderr, flush=True)
+        raise SystemExit(exc.exit_status) from None
     except Exception as exc:
         if isinstance(exc, USER_ERRORS) and not _is_multirun():
             # a mistake the user can fix: say what and where, without a traceback

@@ -15,10 +15,13 @@ job:
                      logger, trainer.enable_progress_bar, data.decode_workers,
                      callbacks.image_grid.every_n_epochs]
 # after a multirun, write report.md / report.csv / gains.csv / plots/ into the sweep folder
-# (src/report.py; it logs and never fails the sweep). hydra.callbacks.report.enabled=false skips it.
+# (src/report/; a report problem is logged and never fails the sweep). hydra.callbacks.report.enabled=false
+# skips it. Then a sweep in which any job failed exits with status 1, its last line "k of n jobs failed;
+# sweep folder: ..."; hydra.callbacks.report.exit_nonzero=false exits 0 whatever the jobs did.
 callbacks:
   report:
     _target_: src.report.ReportCallback
     enabled: true
     out: null      # default: the sweep folder
     plots: true
+    exit_nonzero: true

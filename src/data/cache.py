@@ -16,6 +16,13 @@ change gives a new key, never a stale hit. A build goes to a temporary
 folder that is renamed into place when complete, under a file lock, so
 concurrent jobs neither corrupt nor duplicate it; a truncated or corrupt
 cache fails its size or checksum test and is rebuilt.
+
+A build killed outright (``kill -9``, the machine lost) leaves its temporary
+``.<key>.<random>.building`` folder behind. Each one records its builder
+(``owner.json``: pid, host, the process's start time), and the next build of
+the same key, under the lock, removes those whose builder is gone and logs
+the space freed; a folder whose builder still runs, or runs on another
+host, is kept.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ import json
 import logging
 import os
 import shutil
+import socket
 import tempfile
 import time
 from dataclasses import dataclass
@@ -36,7 +44,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 
 from ..errors import ConfigError
-from ..utils import atomic_write_json, file_lock
+from ..utils import atomic_write_json, file_lock, process_alive
 from .sampling import pad_grasps, train_targets
 from .transforms import Augmentation
 from .view import NORMALISATION, View
@@ -177,6 +185,82 @@ def build_features(features_fn, store, variants, view: View, out: np.ndarray, ba
             bar.update(len(f))
 
 
+# --------------------------------------------------------------------------
+# Builds left behind by a killed builder
+# --------------------------------------------------------------------------
+
+OWNER_FILE = "owner.json"
+
+
+def _start_time(pid: int) -> int | None:
+    """When process ``pid`` started (clock ticks since boot, from ``/proc``), to tell a reused pid from its
+    first owner; None where ``/proc`` does not say."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return int(fields[19])          # field 22 of proc(5); the split starts at field 3
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def building_owner() -> dict[str, Any]:
+    """This process, as a ``.building`` folder's ``owner.json`` records it."""
+    return {"pid": os.getpid(), "host": socket.gethostname(), "started": _start_time(os.getpid())}
+
+
+def owner_alive(owner: dict[str, Any]) -> bool:
+    """Whether the builder ``owner`` describes may still be running: a live process of that pid on this host
+    that started when it did, or any builder on another host (which cannot be checked from here)."""
+    if owner.get("host") != socket.gethostname():
+        return True
+    try:
+        pid = int(owner.get("pid") or 0)
+    except (TypeError, ValueError):     # a garbled record: nobody can be running under it
+        return False
+    if not process_alive(pid):
+        return False
+    started = owner.get("started")
+    return started is None or _start_time(pid) in (None, started)
+
+
+def _disk_bytes(path: Path) -> int:
+    """The disk space the files under ``path`` take (allocated blocks: a half-written memmap is sparse)."""
+    total = 0
+    for f in path.rglob("*"):
+        try:
+            st = f.lstat()
+        except OSError:
+            continue
+        total += st.st_blocks * 512 if hasattr(st, "st_blocks") else st.st_size
+    return total
+
+
+def remove_stale_builds(cache_root: Path, key: str) -> int:
+    """Remove the ``.<key>.*.building`` folders whose builder is gone; the bytes freed.
+
+    Call it holding the key's lock. A folder without an ``owner.json`` was left by a builder that died
+    before writing it (or by an older version), since a builder holds the lock from creating its folder to
+    renaming it: it is stale too.
+    """
+    freed = 0
+    for d in sorted(cache_root.glob(f".{key}.*.building")):
+        try:
+            owner = json.loads((d / OWNER_FILE).read_text())
+        except (OSError, ValueError):
+            owner = None
+        if isinstance(owner, dict) and owner_alive(owner):
+            log.info("feature cache: keeping %s, its builder (pid %s on %s) is still running",
+                     d, owner.get("pid"), owner.get("host"))
+            continue
+        size = _disk_bytes(d)
+        shutil.rmtree(d, ignore_errors=True)
+        freed += size
+        who = (f"pid {owner.get('pid')} on {owner.get('host')}, no longer running" if isinstance(owner, dict)
+               else "no owner record")
+        log.warning("feature cache: removed the stale build %s (its builder: %s), freeing %s", d, who,
+                    f"{size / 1e9:.2f} GB" if size >= 1e9 else f"{size / 1e6:.1f} MB")
+    return freed
+
+
 def view_spec(view: View) -> dict[str, Any]:
     """The part of a cache key that a view contributes."""
     return {"crop_size": view.crop_size, "crop_center": view.crop_center, "input_size": view.input_size,
@@ -205,8 +289,10 @@ def get_or_build(cache_root: Path, spec: dict[str, Any], n_images: int, feature_
         if final.exists():
             log.warning("feature cache %s is incomplete or corrupt; rebuilding it", final)
             shutil.rmtree(final)
+        remove_stale_builds(cache_root, key)
         tmp = Path(tempfile.mkdtemp(prefix=f".{key}.", suffix=".building", dir=cache_root))
         try:
+            atomic_write_json(tmp / OWNER_FILE, building_owner())
             shape = (n_images, len(variants), feature_dim)
             feat_file = tmp / "features.npy"
             arr = np.lib.format.open_memmap(feat_file, mode="w+", dtype=STORE_DTYPES[dtype], shape=shape)
@@ -224,6 +310,7 @@ def get_or_build(cache_root: Path, spec: dict[str, Any], n_images: int, feature_
                      "images_per_second": round(shape[0] * shape[1] / max(seconds, 1e-9), 2),
                      "spec": spec}
             atomic_write_json(tmp / "index.json", index)
+            (tmp / OWNER_FILE).unlink()
             os.replace(tmp, final)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)

@@ -34,7 +34,8 @@ The modules, each importing only those above it:
 * :mod:`.plots`: the PNG plots (matplotlib, imported only to draw);
 * :mod:`.render`: ``report.md``, ``report.csv``, ``gains.csv``; writing them;
 * :mod:`.callback`: :class:`ReportCallback`, Hydra's ``on_multirun_end`` hook,
-  which logs and never raises, so a report problem cannot fail a sweep;
+  which logs and never raises, so a report problem cannot fail a sweep, and
+  then makes a sweep with a failed job exit with status 1 (``exit_nonzero``);
 * ``__main__``: the command line.
 
 Importing this package is cheap, because Hydra instantiates the callback for
