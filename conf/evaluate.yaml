@@ -16,6 +16,12 @@ batch_size: null                 # null: data.val_batch_size, as in training's v
 threads: null                    # torch threads; null: torch's default
 jacquard_output: null            # a folder: one <view>_<hash>_grasps.txt per image, Jacquard's x;y;theta;w;h
 jacquard_grasps: 1               # rectangles per file, most confident first (GR-ConvNet writes the top one)
+decode:                          # a dense model's decoding, changed for this evaluation (null: the checkpoint's)
+  sigma: null
+  min_distance: null
+  threshold: null
+  jaw_rule: null                 # data | ratio | fixed
+  jaw_value: null
 gallery:
   correct: 6                     # tiles of correct predictions (left)
   failures: 6                    # tiles of failures, lowest IoU first (right)

@@ -172,6 +172,9 @@ def evaluate(cfg) -> dict[str, Any]:
         raise EvaluateError(f"jacquard_grasps must be at least 1, got {cfg.jacquard_grasps}")
     ckpt = Path(_abs(cfg.ckpt))
     detector = Detector.from_checkpoint(ckpt)
+    changes = {k: v for k, v in (cfg.get("decode") or {}).items() if v is not None}
+    if changes:
+        detector.model.set_decode(**changes)
     trained_view = detector.view
     crop = str(cfg.crop_center or trained_view.crop_center)
     if crop not in EVAL_CENTERS:
@@ -227,6 +230,7 @@ def evaluate(cfg) -> dict[str, Any]:
         "checkpoint_crop_center": trained_view.crop_center,
         "preprocessing": view.to_dict(),
         "family": detector.model.family,
+        "decode": dict(detector.model.hparams["decode"]) if "decode" in detector.model.hparams else None,
         "data": {**dm.describe(), "crop_center": crop, "images": {p: len(dm.stores[p]) for p in parts}},
         "data_differences_from_training": diffs,
     }

@@ -88,7 +88,7 @@ def load_model(path: str | Path, device: str = "cpu") -> GraspModel:
         hp = cls.upgrade_hparams(dict(ckpt["hyper_parameters"]))
         hp["pretrained"] = False
         model = cls(**hp)
-        model.load_state_dict(ckpt["state_dict"])
+        model.load_state_dict(cls.upgrade_state_dict(dict(ckpt["state_dict"]), hp))
     except RectgraspError:
         raise
     except Exception as exc:

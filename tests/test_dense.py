@@ -87,6 +87,13 @@ def test_dense_training_records_and_checkpoints(dense_run):
     assert record["latency_ms"]["batch1_forward_median"] > 0 and record["model"]["parameters"] > 5e4
     ck = torch.load(run / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
     assert ck["hyper_parameters"]["family"] == "dense" and any(k.startswith("net.") for k in ck["state_dict"])
+    # jaw_rule=data: the median jaw / opening ratio of the training labels (a ratio: any view scale or turn
+    # keeps it), computed here from the label files of the 28 training images
+    from src.data.sources import build_source
+    from src.grasp import corners_to_grasps
+    src = build_source("cornell", record["data"]["root"])
+    g = np.concatenate([corners_to_grasps(src.positives(i)) for i in range(record["data"]["images"]["train"])])
+    assert float(ck["state_dict"]["jaw_ratio"]) == pytest.approx(float(np.median(g[:, 4] / g[:, 3])), rel=1e-3)
 
 
 def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_root, tmp_path, capsys):
@@ -109,6 +116,16 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     best = next(r for r in record["history"] if r["epoch"] == record["best_epoch"])
     assert m["accuracy"] == pytest.approx(best["val/acc"])
     assert m["accuracy_top_k"]["5"] >= m["accuracy"]
+    # the decoding, changed for one evaluation: a fixed jaw of 5 px in every rectangle
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="evaluate", overrides=[f"ckpt={ckpt}", "data=cornell", f"data.root={synth_root}",
+                                                          f"out={tmp_path / 'eval5'}", "decode.jaw_rule=fixed",
+                                                          "decode.jaw_value=5"])
+    m5 = evaluate(cfg)
+    assert m5["decode"]["jaw_rule"] == "fixed"
+    import csv
+    rows = list(csv.DictReader(open(tmp_path / "eval5" / "predictions.csv")))
+    assert rows and all(float(r["view_h"]) == pytest.approx(5.0, abs=1e-3) for r in rows)
 
     sc = render(107, 0)
     import cv2

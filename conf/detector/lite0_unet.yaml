@@ -15,6 +15,3 @@ trainer:
   max_epochs: 20
 optimizer:
   lr: 2.0e-3
-model:
-  decode:
-    jaw_value: 0.35   # the training labels' median jaw / opening ratio (0.354 on the synthetic set)

@@ -18,8 +18,8 @@ decode:
   sigma: 2.0             # Gaussian smoothing of the quality map, pixels
   min_distance: 4        # non-maximum suppression window half-width, pixels
   threshold: 0.1         # peaks below this quality are dropped (the best pixel is always kept)
-  jaw_rule: ratio        # ratio: h = jaw_value * w (GG-CNN: 0.5) | fixed: h = jaw_value pixels
-  jaw_value: 0.5
+  jaw_rule: data         # data: h = (the training labels' median h / w) * w | ratio: h = jaw_value * w (GG-CNN: 0.5) | fixed: h = jaw_value px
+  jaw_value: 0.5         # for ratio and fixed (and data's value before fitting)
 topk: [5]
 iou_threshold: 0.25
 angle_threshold: 30.0

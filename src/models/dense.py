@@ -15,14 +15,18 @@ regressor's; only the head, the loss and the decoding differ:
   grasp pixels only with ``masked=true`` (elsewhere they mean nothing) or on
   every pixel;
 * **decoding**: :func:`src.maps.decode_maps` (smoothing, peaks by non-maximum
-  suppression, ``peaks`` rectangles, the jaw size by ``jaw_rule``), mapped
+  suppression, ``peaks`` rectangles, the jaw size by ``jaw_rule``: ``data``,
+  the default, measures the median jaw / opening ratio of the training labels
+  when fitting starts and keeps it with the weights), mapped
   back to image pixels through the inverse view like the regressor's.
 """
 
 from __future__ import annotations
 
 import copy
+import logging
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -33,10 +37,14 @@ from ..maps import JAW_RULES, decode_maps, rasterise
 from .dense_nets import EncoderUNet, build_dense_net
 from .family import GraspModel, constructor_args, register_family
 
+log = logging.getLogger(__name__)
+
 QUALITY_LOSSES = ("bce", "mse", "smooth_l1")
 MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
-DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "ratio",
+DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "data",
                    "jaw_value": 0.5}
+#: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
+DENSE_JAW_RULES = (*JAW_RULES, "data")
 
 
 @register_family("dense")
@@ -58,14 +66,7 @@ class DenseGraspModule(GraspModel):
             raise ConfigError(f"unknown model.loss {loss!r}; choose one of {', '.join(MAP_LOSSES)}")
         if not 0 < quality_fraction <= 1:
             raise ConfigError(f"model.quality_fraction must be in (0, 1], got {quality_fraction}")
-        decode = {**DECODE_DEFAULTS, **(decode or {})}
-        unknown = sorted(set(decode) - set(DECODE_DEFAULTS))
-        if unknown:
-            raise ConfigError(f"unknown model.decode key(s) {', '.join(unknown)}; known: {', '.join(DECODE_DEFAULTS)}")
-        if decode["jaw_rule"] not in JAW_RULES:
-            raise ConfigError(f"unknown model.decode.jaw_rule {decode['jaw_rule']!r}; choose one of {', '.join(JAW_RULES)}")
-        if int(decode["peaks"]) < 1:
-            raise ConfigError(f"model.decode.peaks must be >= 1, got {decode['peaks']}")
+        decode = checked_decode({**DECODE_DEFAULTS, **(decode or {})})
         optimizer = self.default_optimizer(optimizer)
         view = View.from_dict(preprocessing) if preprocessing is not None else View()
         self.save_hyperparameters({**args, "decode": decode, "optimizer": optimizer, "preprocessing": view.to_dict(),
@@ -76,6 +77,9 @@ class DenseGraspModule(GraspModel):
         if self.channels_last:
             self.net.to(memory_format=torch.channels_last)
         self.map_loss = MAP_LOSSES[loss]
+        # the jaw / opening ratio of jaw_rule=data, measured on the training labels when fitting starts
+        # (saved with the weights); jaw_value until then
+        self.register_buffer("jaw_ratio", torch.tensor(float(decode["jaw_value"])))
         self.setup_shared(int(decode["peaks"]), iou_threshold, angle_threshold, topk, backbone_autocast, optimizer)
 
     # ------------------------------------------------------------- forward
@@ -92,7 +96,31 @@ class DenseGraspModule(GraspModel):
         return maps_of(raw, self.hparams.quality_loss)
 
     def decode(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return decode_maps(self.maps(raw), **_decode_args(self.hparams.decode))
+        return decode_maps(self.maps(raw), **_decode_args(self.hparams.decode, float(self.jaw_ratio)))
+
+    def on_fit_start(self):
+        dm = getattr(self.trainer, "datamodule", None)
+        if self.hparams.decode["jaw_rule"] != "data" or dm is None or "train" not in getattr(dm, "stores", {}):
+            return
+        g = np.concatenate([np.asarray(p).reshape(-1, 5) for p in dm.plain_view_grasps("train")])
+        g = g[np.isfinite(g).all(1) & (g[:, 3] > 0)]
+        if len(g):
+            self.jaw_ratio.fill_(float(np.median(g[:, 4] / g[:, 3])))
+            log.info("jaw_rule=data: jaw = %.3f x opening (the median of %d training labels)",
+                     float(self.jaw_ratio), len(g))
+
+    @classmethod
+    def upgrade_state_dict(cls, state: dict, hp: dict) -> dict:
+        # checkpoints written before jaw_rule=data had no measured ratio: their decoding used jaw_value
+        if "jaw_ratio" not in state:
+            state = {**state, "jaw_ratio": torch.tensor(float((hp.get("decode") or {}).get("jaw_value", 0.5)))}
+        return state
+
+    def set_decode(self, **settings) -> None:
+        decode = checked_decode({**self.hparams.decode, **settings})
+        if int(decode["peaks"]) != self.hypotheses:
+            raise ConfigError("decode.peaks is fixed by the checkpoint's metrics; change the other decode settings")
+        self.hparams.decode = decode
 
     def display_maps(self, raw: torch.Tensor) -> torch.Tensor:
         return self.maps(raw)[:, 0]
@@ -136,7 +164,20 @@ class DenseGraspModule(GraspModel):
     # -------------------------------------------------------------- export
     def export_parts(self) -> tuple[nn.Module, nn.Module]:
         net = copy.deepcopy(self.net).eval().float().to(memory_format=torch.contiguous_format)
-        return net, _Decode(self.hparams.quality_loss, self.hparams.decode)
+        return net, _Decode(self.hparams.quality_loss, _decode_args(self.hparams.decode, float(self.jaw_ratio)))
+
+
+def checked_decode(decode: dict) -> dict:
+    """``model.decode`` settings, checked (unknown keys, jaw rule, peaks)."""
+    unknown = sorted(set(decode) - set(DECODE_DEFAULTS))
+    if unknown:
+        raise ConfigError(f"unknown model.decode key(s) {', '.join(unknown)}; known: {', '.join(DECODE_DEFAULTS)}")
+    if decode["jaw_rule"] not in DENSE_JAW_RULES:
+        raise ConfigError(f"unknown model.decode.jaw_rule {decode['jaw_rule']!r}; choose one of "
+                          f"{', '.join(DENSE_JAW_RULES)}")
+    if int(decode["peaks"]) < 1:
+        raise ConfigError(f"model.decode.peaks must be >= 1, got {decode['peaks']}")
+    return decode
 
 
 def maps_of(raw: torch.Tensor, quality_loss: str) -> torch.Tensor:
@@ -144,18 +185,20 @@ def maps_of(raw: torch.Tensor, quality_loss: str) -> torch.Tensor:
     return torch.cat([q, raw[:, 1:]], 1)
 
 
-def _decode_args(decode: dict) -> dict:
+def _decode_args(decode: dict, jaw_ratio: float) -> dict:
+    """:func:`decode_maps`'s arguments; ``jaw_rule=data`` decodes as ``ratio`` with the measured ratio."""
+    data = decode["jaw_rule"] == "data"
     return {"k": int(decode["peaks"]), "sigma": float(decode["sigma"]), "min_distance": int(decode["min_distance"]),
-            "threshold": float(decode["threshold"]), "jaw_rule": str(decode["jaw_rule"]),
-            "jaw_value": float(decode["jaw_value"])}
+            "threshold": float(decode["threshold"]), "jaw_rule": "ratio" if data else str(decode["jaw_rule"]),
+            "jaw_value": jaw_ratio if data else float(decode["jaw_value"])}
 
 
 class _Decode(nn.Module):
     """One view's raw maps ``(1, 4, S, S)`` -> ``(grasps (K, 5), scores (K,))``, through :func:`decode_maps`."""
 
-    def __init__(self, quality_loss: str, decode: dict):
+    def __init__(self, quality_loss: str, args: dict):
         super().__init__()
-        self.quality_loss, self.args = str(quality_loss), _decode_args(decode)
+        self.quality_loss, self.args = str(quality_loss), dict(args)
 
     def forward(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         grasps, scores = decode_maps(maps_of(raw.float(), self.quality_loss), **self.args)

@@ -134,10 +134,19 @@ class GraspModel(L.LightningModule):
         """A checkpoint's hyper-parameters in this version's form (older layouts are converted)."""
         return dict(hp)
 
+    def set_decode(self, **settings) -> None:
+        """Change how raw outputs are decoded (a dense model's ``decode`` settings), e.g. for an evaluation."""
+        raise ConfigError(f"the {self.family} family has no decode settings to change")
+
     def display_maps(self, raw: torch.Tensor) -> torch.Tensor | None:
         """``(B, S, S)`` maps in [0, 1] to show beside the views in the image grid (a dense model's
         grasp quality), or None."""
         return None
+
+    @classmethod
+    def upgrade_state_dict(cls, state: dict, hp: dict) -> dict:
+        """A checkpoint's weights in this version's form (buffers added since are given their defaults)."""
+        return state
 
     def param_groups(self) -> list[dict[str, Any]]:
         """Parameter groups for the optimiser (default: every trainable parameter)."""
