@@ -20,6 +20,7 @@ beside it.
 from __future__ import annotations
 
 import contextlib
+import gc
 import logging
 import math
 import os
@@ -356,6 +357,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 path = write_record(run_dir, record)
             if interrupted is not None:
                 interrupted.record = path
+            gc.collect()            # the next job of a sweep starts with this one's memory returned
     return record
 
 
@@ -487,12 +489,14 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress | None = None) -> di
         parts.append(f"test/acc {final['test/acc']:.3f}")
     summary = ", ".join(parts) + f" | logs: {run_dir} | checkpoints: {ckpt_dir}"
     log.info(summary)        # once: Hydra's console handler prints it, its file handler keeps it in train.log
-    return {"metrics": final, "constant_baseline": baseline, "best_epoch": best_epoch,
-            "epochs": int(trainer.current_epoch),
-            "checkpoints": {"best": best_path, "last": str(ckpt_dir / "last.ckpt")},
-            "model": {"family": model.family, **model.parameter_counts()}, "other_protocol": other or None,
-            "latency_ms": latency,
-            "data": dm.describe(), "history": history.history}
+    result = {"metrics": final, "constant_baseline": baseline, "best_epoch": best_epoch,
+              "epochs": int(trainer.current_epoch),
+              "checkpoints": {"best": best_path, "last": str(ckpt_dir / "last.ckpt")},
+              "model": {"family": model.family, **model.parameter_counts()}, "other_protocol": other or None,
+              "latency_ms": latency, "data": dm.describe(), "history": history.history}
+    # a sweep runs its jobs in one process: let go of this job's decoded images and caches now
+    dm.release()
+    return result
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")

@@ -274,6 +274,12 @@ class GraspDataModule(L.LightningDataModule):
         centers = [view.center(s.rgb[i].shape, s.positives[i], s.depth[i]).xy for i in range(len(s))]
         return ImageStore(s.names, s.rgb, s.depth, s.positives, centers)
 
+    def release(self) -> None:
+        """Drop the decoded images and feature caches (a sweep runs its jobs in one process)."""
+        self.stores.clear()
+        self.caches.clear()
+        self.cache_grasps = {}
+
     def describe(self) -> dict[str, Any]:
         """The data set facts a report needs: name, root, image counts."""
         return {"source": self.source_name, "root": str(Path(self.root)),
