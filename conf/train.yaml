@@ -7,6 +7,7 @@ defaults:
   - augmentation: rotate_zoom  # none | rotate | zoom | rotate_zoom (paper) | random
   - depth: blue                # blue (paper) | red | green | none | only | only1 | rgbd4
   - cache: auto                # auto | on | off: the frozen-backbone feature cache (conf/cache/)
+  - scheduler: null            # the learning-rate schedule: null (constant, the paper) | cosine (conf/scheduler/)
   - model: regressor           # regressor (the paper's) | dense (grasp maps)
   - trainer: default
   - logger: tensorboard
@@ -42,3 +43,4 @@ optimizer:
   lr: 5.0e-4
   weight_decay: 0.0
   fused: true     # one fused kernel per step: 3x faster than the default on CPU
+

@@ -14,7 +14,8 @@ import torch
 from conftest import (CONF_DIR, REPO, cli_env, compose_cfg, event_tags, run_cli, tiny_overrides, train_cli,
                       variant_set)
 
-GROUPS = ("backbone", "data", "augmentation", "depth", "model", "trainer", "logger", "callbacks", "cache")
+GROUPS = ("backbone", "data", "augmentation", "depth", "model", "trainer", "logger", "callbacks", "cache",
+          "scheduler", "detector")
 # options whose name starts with "_" (conf/backbone/_base.yaml) are bases the others extend
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONF_DIR / g).glob("*.yaml")) if not p.stem.startswith("_")]
 # backbones built fully elsewhere (test_module builds each; VGG19-BN also trains below)
@@ -52,7 +53,7 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
     if group != "backbone":
         overrides.append("backbone=alexnet")
     cfg = compose_cfg(overrides)
-    assert cfg[group] is not None
+    assert cfg.get("detector_name") == option if group == "detector" else cfg[group] is not None
     dm = build_datamodule(cfg)                        # constructs without touching the disk
     aug = build_augmentation(cfg)
     if group == "backbone" and option in list_dense_nets():
@@ -120,6 +121,12 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
         assert g.every_n_epochs == 5 and g.n == 8
     elif group == "cache":
         assert cfg.cache.mode == option and cfg.cache.dir == "outputs/cache"
+    elif group == "scheduler":
+        opt = build_module(cfg).configure_optimizers()
+        assert opt["lr_scheduler"]["scheduler"].T_max == cfg.trainer.max_epochs
+    elif group == "detector":
+        # a recipe sets the family, backbone and view; a recipe with a torchvision backbone needs its weights
+        assert cfg.model.family in ("regressor", "dense") and cfg.data.input_size >= 64
 
 
 def test_paper_defaults():
@@ -429,3 +436,16 @@ def test_short_training_learns(synth_root, tmp_path):
     assert trained["val/acc_best"] >= 0.12
     assert trained["val/loss"] < 0.5 * untrained["val/loss"]
     assert trained["val/acc_best"] == pytest.approx(max(r["val/acc"] for r in rec["history"]))
+
+
+def test_cosine_schedule_steps_the_learning_rate_per_epoch(synth_root, tmp_path):
+    """scheduler=cosine over 3 epochs from 5e-4: epoch e starts at 5e-4 (1 + cos(pi e / 3)) / 2,
+    i.e. 5e-4, 3.75e-4, 1.25e-4."""
+    from src.train import train
+
+    cfg = compose_cfg(tiny_overrides(synth_root) + ["scheduler=cosine", "trainer.max_epochs=3",
+                                                    "score_other_protocol=false", "record_latency=false"],
+                      run_dir=tmp_path / "run")
+    record = train(cfg)
+    lrs = [r["lr"] for r in record["history"]]
+    assert lrs == pytest.approx([5e-4 * (1 + math.cos(math.pi * e / 3)) / 2 for e in range(3)], rel=1e-6)

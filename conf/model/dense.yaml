@@ -26,6 +26,7 @@ angle_threshold: 30.0
 backbone_autocast: auto  # bf16 autocast on CPUs with AVX-512 BF16 / AMX: auto | on | off
 channels_last: true
 optimizer: ${optimizer}
+scheduler: ${oc.select:scheduler,null}   # conf/scheduler/, stepped once per epoch
 preprocessing:
   input_size: ${data.input_size}
   crop_size: ${data.crop_size}

@@ -30,6 +30,7 @@ angle_threshold: 30.0
 backbone_autocast: auto  # bf16 autocast for the backbone on CPUs with AVX-512 BF16 / AMX: auto | on | off
 channels_last: true
 optimizer: ${optimizer}
+scheduler: ${oc.select:scheduler,null}   # conf/scheduler/, stepped once per epoch
 # the view: how inputs are made; saved in the checkpoint, read back by every tool
 preprocessing:
   input_size: ${data.input_size}

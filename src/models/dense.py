@@ -55,6 +55,7 @@ class DenseGraspModule(GraspModel):
                  channels: int = 32, dropout: float = 0.0, preprocessing: dict | None = None,
                  quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
                  quality_fraction: float = 1 / 3, decode: dict | None = None, optimizer: dict | None = None,
+                 scheduler: dict | None = None,
                  backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
                  backbone_autocast: str = "auto", channels_last: bool = True, topk: tuple | list = (5,),
                  family: str = "dense"):

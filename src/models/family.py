@@ -216,7 +216,13 @@ class GraspModel(L.LightningModule):
 
     # ----------------------------------------------------------- optimiser
     def configure_optimizers(self):
-        return instantiate(self.hparams.optimizer)(self.param_groups())
+        """The optimiser of ``optimizer`` (a ``_partial_`` ``_target_`` dict), and the learning-rate
+        schedule of ``scheduler`` when one is set (stepped once per epoch)."""
+        opt = instantiate(self.hparams.optimizer)(self.param_groups())
+        sched = self.hparams.get("scheduler")
+        if not sched:
+            return opt
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": instantiate(sched)(opt), "interval": "epoch"}}
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         # the best-so-far tracker restarts from the checkpoint's own record

@@ -64,6 +64,7 @@ class GraspModule(GraspModel):
                  bn: str = "eval", pool: str = "native", pool_size: int = 4, in_channels: int | None = None,
                  head: dict | None = None, output_norm: bool = True, angle: str = "sincos",
                  input_size: int | None = None, loss: str = "mse", optimizer: dict | None = None,
+                 scheduler: dict | None = None,
                  backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
                  backbone_autocast: str = "auto", channels_last: bool = True,
                  preprocessing: dict | None = None, assign: str = "random", others_weight: float = 0.05,
