@@ -176,3 +176,28 @@ def test_image_grid_shows_the_quality_map_beside_each_view():
     np.testing.assert_array_equal(heat, draw_heatmap(maps[0].numpy(), 32))
     assert tuple(heat[16, 16]) != tuple(heat[0, 0])            # the peak stands out
     assert grasp_grid(rgb, gts, preds[:, 0], columns=2).shape == (32, 64, 3)   # no maps: views only
+
+
+@pytest.mark.parametrize("encoder", ["resnet18", "efficientnet_lite0", "alexnet"])
+def test_decoder_over_an_image_backbones_multiscale_features(encoder):
+    """A U-Net decoder over an image backbone's encoder: the maps come back at the input size; frozen, the
+    encoder has no trainable parameter and stays in eval mode; fine-tuned, it gets lr x backbone_lr_mult."""
+    pytest.importorskip("efficientnet_lite_pytorch") if encoder == "efficientnet_lite0" else None
+    from src.models.dense import DenseGraspModule
+    from src.models.dense_nets import EncoderUNet, stage_outputs
+
+    view = {"input_size": 64, "crop_size": 300, "crop_center": "image", "depth": "rgbd4"}
+    frozen = DenseGraspModule(backbone=encoder, pretrained=False, freeze=True, preprocessing=view).train()
+    assert isinstance(frozen.net, EncoderUNet) and not frozen.net.encoder.training
+    assert not any(p.requires_grad for p in frozen.net.encoder.parameters())
+    x = torch.randn(2, 4, 64, 64)
+    assert frozen(x).shape == (2, 4, 64, 64)
+    strides = [64 // f.shape[-1] for f in stage_outputs(frozen.net.encoder, x)]
+    assert strides[:3] == [2, 4, 8] or encoder == "alexnet"      # AlexNet's first conv has stride 4
+    assert len(frozen.param_groups()) == 1
+    tuned = DenseGraspModule(backbone=encoder, pretrained=False, freeze=False, preprocessing=view,
+                             backbone_lr_mult=0.1, optimizer={"_target_": "torch.optim.Adam", "_partial_": True,
+                                                              "lr": 1e-3})
+    groups = tuned.configure_optimizers().param_groups
+    assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(1e-4)
+    assert sum(p.numel() for p in groups[1]["params"]) == sum(p.numel() for p in tuned.net.encoder.parameters())

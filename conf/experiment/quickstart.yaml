@@ -1,20 +1,17 @@
 # @package _global_
-# The README's first command: the whole main job on the embedded default, in minutes on a laptop CPU.
-# The paper's pipeline (frozen backbone, depth in blue, Eq. 6 normalisation, 512-512-6 Tanh head, Adam,
-# batches of 128 x 100) on the synthetic set with EfficientNet-Lite0 and its offline ImageNet weights,
-# with two changes that keep it short: the 8 rotations instead of all 48 rotation x zoom variants (8
-# cached views per image to compute, not 48) and 10 epochs instead of 25; and two that the ablations
-# recommend: a 4 x 4 spatial pooling of the features (Lite0 pools globally, which throws away where
-# things are) and the (sin 2t, cos 2t) angle encoding.
+# The README's first command: a label-free grasp detector trained on the embedded default (the synthetic
+# set in Cornell's format, generated on first use), in about 10 minutes on a laptop CPU, generation
+# included. The dense family (detector=unet: a small U-Net predicting grasp quality, angle and width
+# maps, trained from scratch on RGB-D) with the crop placed by no label (the image centre); the README's
+# "The dense family" section gives the figures of both families.
 defaults:
   - override /data: synthetic
-  - override /backbone: efficientnet_lite0
-  - override /augmentation: rotate
+  - override /detector: unet
+  - override /scheduler: cosine
 
 experiment_name: quickstart
-angle: sincos2
-backbone:
-  pool: spatial
-  pool_size: 4
+data:
+  crop_center: image
+  input_size: 96
 trainer:
-  max_epochs: 10
+  max_epochs: 40
