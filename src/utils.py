@@ -192,3 +192,32 @@ def quiet_console() -> None:
     for handler in root.handlers or [logging.lastResort]:
         if handler is not None and not any(isinstance(f, _DropAdverts) for f in handler.filters):
             handler.addFilter(_DropAdverts())
+
+
+class Registry(dict):
+    """Named things (backbones, dense networks, model families, data sources) by name.
+
+    :meth:`register` is a decorator that refuses a name registered twice for another object;
+    :meth:`get_or_raise` names the registered ones on a miss (torchvision's ``register_model`` /
+    ``get_model`` pattern).
+    """
+
+    def __init__(self, kind: str, plural: str | None = None):
+        super().__init__()
+        self.kind, self.plural = kind, plural or kind + "s"
+
+    def register(self, name: str):
+        def deco(obj):
+            if name in self and self[name] is not obj:
+                raise ValueError(f"{self.kind} {name!r} is registered twice")
+            self[name] = obj
+            return obj
+        return deco
+
+    def names(self) -> list[str]:
+        return sorted(self)
+
+    def get_or_raise(self, name: str, error: type[Exception], hint: str = ""):
+        if name not in self:
+            raise error(f"unknown {self.kind} {name!r}; registered {self.plural}: {', '.join(self.names())}{hint}")
+        return self[name]

@@ -20,16 +20,17 @@ from __future__ import annotations
 import importlib
 import inspect
 import logging
-from typing import Callable, Hashable
+from typing import Hashable
 
 import numpy as np
 
 from . import cornell, jacquard
 from ..errors import ConfigError
+from ..utils import Registry
 
 log = logging.getLogger(__name__)
 
-_SOURCES: dict[str, Callable[..., "GraspSource"]] = {}
+_SOURCES: Registry = Registry("data source")
 
 # built-in source modules that register themselves; they import this module, so they are loaded on the
 # registry's first use rather than at import time
@@ -42,13 +43,8 @@ class SourceError(ConfigError):
 
 
 def register_source(name: str):
-    def deco(cls):
-        if name in _SOURCES and _SOURCES[name] is not cls:
-            raise ValueError(f"data source {name!r} is registered twice ({_SOURCES[name].__qualname__} "
-                             f"and {cls.__qualname__})")
-        _SOURCES[name] = cls
-        return cls
-    return deco
+    """Decorator: make a :class:`GraspSource` subclass available as ``data.source=<name>``."""
+    return _SOURCES.register(name)
 
 
 def _load_plugins() -> None:
@@ -62,7 +58,7 @@ def _load_plugins() -> None:
 
 def list_sources() -> list[str]:
     _load_plugins()
-    return sorted(_SOURCES)
+    return _SOURCES.names()
 
 
 def resolve_source(name: str) -> type["GraspSource"]:

@@ -24,16 +24,17 @@ Add a backbone with::
 from __future__ import annotations
 
 import os
-from typing import Callable
 
 import torch
 from torch import nn
 
 from ..errors import ConfigError
+from ..utils import Registry
 
 POOLS = ("native", "spatial", "global")
 
-_REGISTRY: dict[str, Callable[..., tuple[nn.Module, int]]] = {}
+#: backbone name -> builder ``fn(pretrained, pool, pool_size) -> (module, feature size)``
+_REGISTRY: Registry = Registry("backbone")
 
 
 class BackboneError(ConfigError):
@@ -42,30 +43,24 @@ class BackboneError(ConfigError):
 
 def register_backbone(name: str):
     """Decorator: make a builder available as ``backbone=<name>``."""
-    def deco(fn):
-        if name in _REGISTRY:
-            raise ValueError(f"backbone {name!r} is registered twice")
-        _REGISTRY[name] = fn
-        return fn
-    return deco
+    return _REGISTRY.register(name)
 
 
 def list_backbones() -> list[str]:
     _load_plugins()
-    return sorted(_REGISTRY)
+    return _REGISTRY.names()
 
 
 def build_backbone(name: str, pretrained: bool = False, pool: str = "native",
                    pool_size: int = 4, in_channels: int = 3) -> tuple[nn.Module, int]:
     """Build a registered backbone. ``in_channels=4`` widens its first convolution (RGB-D)."""
     _load_plugins()
-    if name not in _REGISTRY:
-        raise BackboneError(f"unknown backbone {name!r}; registered backbones: {', '.join(sorted(_REGISTRY))}")
+    builder = _REGISTRY.get_or_raise(name, BackboneError)
     if pool not in POOLS:
         raise BackboneError(f"unknown backbone.pool {pool!r}; choose one of {', '.join(POOLS)}")
     if pool == "spatial" and int(pool_size) < 1:
         raise BackboneError(f"backbone.pool_size must be >= 1 for pool=spatial, got {pool_size}")
-    module, dim = _REGISTRY[name](pretrained=pretrained, pool=pool, pool_size=int(pool_size))
+    module, dim = builder(pretrained=pretrained, pool=pool, pool_size=int(pool_size))
     if in_channels != 3:
         widen_first_conv(module, in_channels)
     return module, dim

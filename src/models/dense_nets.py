@@ -22,31 +22,26 @@ Every network is trained from scratch except the encoder of ``EncoderUNet``.
 
 from __future__ import annotations
 
-from typing import Callable
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from ..errors import ConfigError
+from ..utils import Registry
 from .backbones import BackboneError, build_backbone, list_backbones
 
 OUT_MAPS = 4
-_NETS: dict[str, Callable[..., nn.Module]] = {}
+#: dense network name -> builder ``fn(in_channels, **options) -> nn.Module``
+_NETS: Registry = Registry("dense network")
 
 
 def register_dense_net(name: str):
     """Decorator: make a builder ``fn(in_channels, **options) -> nn.Module`` available as a dense network."""
-    def deco(fn):
-        if name in _NETS:
-            raise ValueError(f"dense network {name!r} is registered twice")
-        _NETS[name] = fn
-        return fn
-    return deco
+    return _NETS.register(name)
 
 
 def list_dense_nets() -> list[str]:
-    return sorted(_NETS)
+    return _NETS.names()
 
 
 def build_dense_net(name: str, in_channels: int, pretrained: bool = False, freeze: bool = False,

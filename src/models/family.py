@@ -39,9 +39,10 @@ from torchmetrics import MaxMetric, MeanMetric
 from ..data.view import View
 from ..errors import ConfigError
 from ..metrics import RectangleAccuracy
+from ..utils import Registry
 from .speed import resolve_autocast
 
-_FAMILIES: dict[str, type["GraspModel"]] = {}
+_FAMILIES: Registry = Registry("model family", "model families")
 
 #: the model family of checkpoints written before families had names
 LEGACY_FAMILY = "regressor"
@@ -50,23 +51,17 @@ LEGACY_FAMILY = "regressor"
 def register_family(name: str) -> Callable[[type], type]:
     """Class decorator: make a :class:`GraspModel` subclass available as family ``name``."""
     def deco(cls):
-        if name in _FAMILIES:
-            raise ValueError(f"model family {name!r} is registered twice")
         cls.family = name
-        _FAMILIES[name] = cls
-        return cls
+        return _FAMILIES.register(name)(cls)
     return deco
 
 
 def list_families() -> list[str]:
-    return sorted(_FAMILIES)
+    return _FAMILIES.names()
 
 
 def family_class(name: str | None) -> type["GraspModel"]:
-    name = name or LEGACY_FAMILY
-    if name not in _FAMILIES:
-        raise ConfigError(f"unknown model family {name!r}; registered families: {', '.join(list_families())}")
-    return _FAMILIES[name]
+    return _FAMILIES.get_or_raise(name or LEGACY_FAMILY, ConfigError)
 
 
 def constructor_args(scope: dict) -> dict:
