@@ -355,6 +355,29 @@ def test_topk_and_label_free_columns(tmp_path):
     assert f["val_acc_top5_mean"] == f["val_labelfree_acc_mean"] == f["val_labelfree_acc_constant_mean"] == ""
 
 
+def test_gt_centred_columns_of_label_free_jobs_and_assignment_gains(tmp_path):
+    """A label-free job's checkpoint scored again with the GT-centred crop: its own columns and note; the
+    grasp_assignment experiment gets its nearest - random and 5 - 1 hypotheses gains, paired by seed."""
+    root = tmp_path / "sweep"
+    num = 0
+    for assign, base in (("random", 0.20), ("nearest", 0.30)):
+        for seed in (0, 1):
+            a = base + 0.02 * seed
+            fake_job(root, num, {"model.assign": assign, "seed": seed},
+                     {"experiment": "grasp_assignment", "assign": assign, "seed": seed, "crop_center": "image"}, a,
+                     metrics={"val/acc_constant": 0.07, "val_gt/acc": a + 0.05, "val_gt/acc_constant": 0.24})
+            num += 1
+    out = tmp_path / "out"
+    assert main([str(root), "--out", str(out), "--no-plots"]) == 0
+    md = (out / "report.md").read_text()
+    rows = {r["model.assign"]: r for r in _md_table(md, "grasp_assignment")}
+    assert rows["nearest"]["mean %"] == "31.0" and rows["nearest"]["GT-centred %"] == "36.0"
+    assert rows["random"]["GT-centred floor %"] == "24.0" and rows["random"]["fixed-grasp floor %"] == "7.0"
+    assert "*GT-centred*" in md and "*label-free*" not in md
+    gain = next(ln for ln in md.splitlines() if ln.startswith("| assign nearest − random"))
+    assert "| 31.0 | 21.0 | +10.0 ± 0.0 | 2 | by seed |" in gain
+
+
 def test_model_family_columns_and_old_records(tmp_path):
     """Parameter counts and batch-1 latency where the records carry them; no such columns where none does."""
     root = tmp_path / "families"

@@ -5,6 +5,7 @@ have them and left out where none does (older records, other models).
 * ``val/acc_constant``: the fixed-grasp floor (one grasp for every image) of the same images;
 * ``val_labelfree/...``: a GT-centred job's checkpoint evaluated again with the label-free image-centred
   crop (its accuracy, top-k, and the fixed-grasp floor under that protocol);
+* ``val_gt/...``: a label-free job's checkpoint evaluated again with the GT-centred crop (likewise);
 * ``model.parameters`` / ``model.trainable_parameters`` and ``latency_ms.batch1_forward_median``: the
   cost of a model family, beside the training wall time.
 
@@ -20,7 +21,7 @@ from typing import Callable, Sequence
 from .results import Job, Row
 from .text import count, ms, pct
 
-_TOPK = re.compile(r"^(val|val_labelfree)/acc_top(\d+)$")
+_TOPK = re.compile(r"^(val|val_labelfree|val_gt)/acc_top(\d+)$")
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,9 @@ def candidates(jobs: Sequence[Job]) -> list[Column]:
     cols += [_metric(f"label-free top-{k} %", f"val_labelfree/acc_top{k}", "floor")
              for k in _topk(jobs, "val_labelfree")]
     cols += [_metric("label-free floor %", "val_labelfree/acc_constant", "floor"),
+             _metric("GT-centred %", "val_gt/acc", "floor")]
+    cols += [_metric(f"GT-centred top-{k} %", f"val_gt/acc_top{k}", "floor") for k in _topk(jobs, "val_gt")]
+    cols += [_metric("GT-centred floor %", "val_gt/acc_constant", "floor"),
              Column("parameters", "parameters", "model.parameters", False, count, "cost"),
              Column("trainable parameters", "trainable_parameters", "model.trainable_parameters", False, count,
                     "cost"),

@@ -81,6 +81,11 @@ GAIN_SPECS: dict[str, list[GainSpec]] = {
     ],
 }
 GAIN_SPECS["splits_cv"] = GAIN_SPECS["splits"]
+GAIN_SPECS["grasp_assignment"] = [
+    GainSpec("assign nearest − random", {"assign": "nearest"}, {"assign": "random"}),
+    GainSpec("5 hypotheses − 1 (top-1)", {"hypotheses": 5}, {"hypotheses": 1}),
+    GainSpec("angle sincos2 − sincos", {"angle": "sincos2"}, {"angle": "sincos"}),
+]
 #: for sweeps of other experiments (or none): one gain per known two-valued factor that varies
 DEFAULT_GAINS = [
     GainSpec("output normalisation (true − false)", {"output_norm": True}, {"output_norm": False}),

@@ -310,6 +310,9 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
     if any(c.source.startswith("val_labelfree/") for c in C.present(jobs)):
         L += ["*label-free*: the same checkpoint of a GT-centred job evaluated again with the image-centred "
               "crop, which no label places, and its fixed-grasp floor under that protocol.", ""]
+    if any(c.source.startswith("val_gt/") for c in C.present(jobs)):
+        L += ["*GT-centred*: the same checkpoint of a label-free job evaluated again with the literature's "
+              "GT-centred crop (beside the literature's figures), and its fixed-grasp floor under that protocol.", ""]
     return L
 
 
