@@ -1,7 +1,9 @@
 # @package _global_
 # The best regressor of experiment=grasp_assignment on the synthetic set (README "Many grasps"): the
-# paper's regressor with a 4x4 spatial pool (Lite0 pools globally, which throws away where things are),
-# (sin 2t, cos 2t), and the assignment and hypotheses that won there.
+# paper's regressor with a 4x4 spatial pool (Lite0 pools globally, which throws away where things are)
+# and (sin 2t, cos 2t). Measured there (label-free, 2 seeds): sincos2 +10.1 pp over sincos; nearest
+# assignment -0.6 pp against random; 5 hypotheses -6.7 pp in top-1 (their top-5 reaches 41%), so one
+# hypothesis and the paper's random assignment stay.
 defaults:
   - paper_regressor
   - _self_
@@ -13,4 +15,4 @@ backbone:
 model:
   assign: random
   head:
-    hypotheses: 5
+    hypotheses: 1
