@@ -221,7 +221,7 @@ def test_grasp_families_compares_the_families_label_free():
     axes = sweep_axes(cfg)
     assert list(axes) == ["detector", "seed"] and n_jobs(axes) == 5 * 3
     assert cfg.data.crop_center == "image"
-    expect = {"paper_regressor": ("regressor", "efficientnet_lite0", 1), "best_regressor": ("regressor", "efficientnet_lite0", 5),
+    expect = {"paper_regressor": ("regressor", "efficientnet_lite0", 1), "best_regressor": ("regressor", "efficientnet_lite0", 1),
               "lite0_unet": ("dense", "efficientnet_lite0", None), "grconvnet": ("dense", "grconvnet", None),
               "unet": ("dense", "unet", None)}
     assert axes["detector"] == list(expect)
@@ -231,3 +231,6 @@ def test_grasp_families_compares_the_families_label_free():
         assert job.data.crop_center == "image", name
         if k is not None:
             assert job.model.head.hypotheses == k
+    best = _compose(["experiment=grasp_families", "detector=best_regressor", "seed=0"])
+    # what grasp_assignment measured: (sin 2t, cos 2t), a 4x4 spatial pool, the paper's random assignment
+    assert (best.angle, best.backbone.pool, best.backbone.pool_size, best.model.assign) == ("sincos2", "spatial", 4, "random")
