@@ -160,7 +160,8 @@ def evaluate(cfg) -> dict[str, Any]:
 
     from .inference import Detector, detect_dataset, to_image
     from .metrics import best_iou_and_angle, pair_scores, success_from_pairs, topk_success
-    from .utils import atomic_write_bytes, atomic_write_json, atomic_write_text
+    from .record import RECORD_NAME, write_record
+    from .utils import atomic_write_bytes, atomic_write_text
 
     started = time.time()
     if cfg.get("threads"):
@@ -255,11 +256,11 @@ def evaluate(cfg) -> dict[str, Any]:
         metrics["jacquard_output"] = write_jacquard_output(
             Path(_abs(cfg.jacquard_output)), names, grasps, centers, rgbs, view, int(cfg.get("jacquard_grasps", 1)))
     metrics["wall_time_s"] = round(time.time() - started, 3)
-    metrics["files"] = {"metrics": str(out / "metrics.json"), "predictions": str(out / "predictions.csv"),
+    metrics["files"] = {"metrics": str(out / RECORD_NAME), "predictions": str(out / "predictions.csv"),
                         "gallery": str(out / "gallery.png")}
     atomic_write_text(out / "predictions.csv", buf.getvalue())
     atomic_write_bytes(out / "gallery.png", png)
-    atomic_write_json(out / "metrics.json", metrics)
+    write_record(out, metrics)
     return metrics
 
 

@@ -141,8 +141,9 @@ class Detector:
                  amp: Callable[[], Any] | None = None):
         self.model = model.eval()
         self.view: View = model.view
-        self.forward = forward or model
-        self.amp = amp or contextlib.nullcontext
+        # `is None`, not `or`: a compiled module answers truth tests through its model's __len__
+        self.forward = model if forward is None else forward
+        self.amp = contextlib.nullcontext if amp is None else amp
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, device: str = "cpu") -> "Detector":

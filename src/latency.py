@@ -33,6 +33,8 @@ import time
 
 import numpy as np
 
+from .errors import ConfigError
+
 DEFAULT_BACKBONES = ("alexnet", "resnet50", "vgg19_bn", "efficientnet_lite0")
 VARIANTS = ("fp32-eager", "bf16-eager", "fp32-compile", "bf16-compile")
 
@@ -110,6 +112,8 @@ class Variant:
 
         from .inference import Detector
 
+        if name not in VARIANTS:
+            raise ConfigError(f"unknown latency variant {name!r}; variants: {', '.join(VARIANTS)}")
         self.name = name
         precision, mode = name.split("-")
         amp = ((lambda: torch.autocast("cpu", dtype=torch.bfloat16)) if precision == "bf16"

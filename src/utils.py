@@ -90,9 +90,10 @@ def git_commit(cwd: str | os.PathLike = REPO) -> str | None:
 def file_lock(path: str | os.PathLike):
     """An exclusive advisory lock (``flock``) on ``path``, held for the ``with`` block.
 
-    The lock file also records the holder's process id, so that a later
-    process can tell whether work left behind by a holder is stale
-    (:func:`lock_holder_alive`). The kernel releases the lock when the holder
+    The lock file also records the holder's process id, for a person
+    looking at a stuck build (:func:`process_alive` tells whether it still
+    runs; the cache's ``.building`` folders keep their own owner file for
+    the stale-build cleanup). The kernel releases the lock when the holder
     dies, even by ``kill -9``.
     """
     path = Path(path)

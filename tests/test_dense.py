@@ -201,3 +201,31 @@ def test_decoder_over_an_image_backbones_multiscale_features(encoder):
     groups = tuned.configure_optimizers().param_groups
     assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(1e-4)
     assert sum(p.numel() for p in groups[1]["params"]) == sum(p.numel() for p in tuned.net.encoder.parameters())
+
+
+def test_latency_variants_time_every_stage_and_take_a_compiled_forward():
+    """`src.bench latency`: a compiled forward is accepted as it is (a compiled module's truth test goes
+    through its model's ``__len__``, which broke every ``*-compile`` row), each stage is timed, and a
+    variant whose warm-up fails gets an error row instead of stopping the benchmark."""
+    from src.inference import Detector
+    from src.latency import Variant, measure
+    from src.models.dense import DenseGraspModule
+    from src.data.view import View
+
+    view = View(48, 300, "image", "only1")
+    model = DenseGraspModule(backbone="ggcnn", preprocessing=view.to_dict(), backbone_autocast="off").eval()
+    compiled = torch.compile(model)     # compiling happens at the first call, which this test never makes
+    det = Detector(model, forward=compiled)
+    assert det.forward is compiled and det.model is model
+    assert Variant(model, "bf16-compile").detector.forward is not model
+
+    rng = np.random.default_rng(0)
+    rgb = rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)
+    depth = rng.uniform(0.6, 0.8, (480, 640)).astype(np.float32)
+    rows = {r["variant"]: r for r in measure(model, rgb, depth, ["fp32-eager", "bf16-eager", "fp32-nonsense"],
+                                              runs=3, warmup=1)}
+    for name in ("fp32-eager", "bf16-eager"):
+        r = rows[name]
+        assert 0 < r["fwd_min"] <= r["fwd_med"] <= r["fwd_p95"] and r["pre_med"] > 0 and r["dec_med"] > 0
+        assert r["fps"] == pytest.approx(1000 / (r["pre_med"] + r["fwd_med"] + r["dec_med"]), rel=0.5)
+    assert "error" in rows["fp32-nonsense"] and "fwd_med" not in rows["fp32-nonsense"]

@@ -438,3 +438,21 @@ def test_hydra_config_interpolations_are_resolved(tmp_path):
     R.write_report(root, tmp_path / "out", plots=False)
     md = (tmp_path / "out" / "report.md").read_text()
     assert "${" not in md and "Failed jobs (1 of 2)" in md
+
+
+def test_weights_note_tells_random_image_backbones_from_nets_trained_from_scratch(tmp_path):
+    """A random-weight AlexNet is a departure from the paper; GR-ConvNet without weights is how it is trained."""
+    def note(jobs: dict) -> str:
+        root = tmp_path / "_".join(jobs)
+        for num, (backbone, pretrained) in enumerate(jobs.items()):
+            fake_job(root, num, {"backbone": backbone}, {"backbone": backbone, "pretrained": pretrained}, 0.5)
+        assert main([str(root), "--out", str(root / "out"), "--no-plots"]) == 0
+        return (root / "out" / "report.md").read_text()
+
+    md = note({"alexnet": False, "grconvnet": False, "unet": False})
+    assert "**Random backbone weights** (`backbone.pretrained=false`) for alexnet in some jobs" in md
+    assert "**Trained from scratch by design:** grconvnet, unet" in md
+    md = note({"grconvnet": False, "vgg19_bn": True})
+    assert "Random backbone weights" not in md and "**Trained from scratch by design:** grconvnet" in md
+    md = note({"resnet50": True})
+    assert "Random backbone weights" not in md and "from scratch" not in md

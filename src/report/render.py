@@ -296,9 +296,19 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
         L += ["", "> **Synthetic data.** These numbers come from generated scenes, not from the Cornell Grasp "
                   "Dataset; they test the pipeline and are not comparable with the paper's figures. Run with "
                   "`data=cornell` (and `CORNELL_ROOT`) for Cornell numbers."]
-    if any(j.settings.get("pretrained") is False for j in jobs):
-        L += ["", "> **Random backbone weights** (`backbone.pretrained=false`) in some jobs: the paper uses "
-                  "ImageNet weights."]
+    unweighted = [j for j in jobs if j.settings.get("pretrained") is False]
+    if unweighted:
+        from ..models.dense_nets import list_dense_nets   # networks built to train from scratch (GR-ConvNet, ...)
+        scratch = set(list_dense_nets())
+        random_image = sorted({str(j.settings.get("backbone")) for j in unweighted
+                               if j.settings.get("backbone") not in scratch})
+        from_scratch = sorted({str(j.settings.get("backbone")) for j in unweighted} - set(random_image))
+        if random_image:
+            L += ["", f"> **Random backbone weights** (`backbone.pretrained=false`) for {', '.join(random_image)} "
+                      "in some jobs: the paper uses ImageNet weights."]
+        if from_scratch:
+            L += ["", f"> **Trained from scratch by design:** {', '.join(from_scratch)} (dense networks with no "
+                      "pretrained weights, as their papers train them)."]
     L += ["", "Accuracy: the rectangle metric (Jaccard index > 0.25 with some ground truth and angle difference "
               "< 30°) on the validation split, in %. *n*: the row's jobs with a result (one per seed, and per "
               "cross-validation fold where `data.fold` is swept). *mean, std, min, max*: the final epoch's "
