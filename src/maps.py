@@ -82,22 +82,54 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3) 
             "width": pick(w / size)}
 
 
-def gaussian_kernel(sigma: float) -> torch.Tensor:
-    """A normalised ``(1, 1, k, k)`` Gaussian, ``k = 2 ceil(2 sigma) + 1``."""
+def gaussian_taps(sigma: float) -> torch.Tensor:
+    """The normalised 1-D Gaussian of ``sigma`` pixels, ``k = 2 ceil(2 sigma) + 1`` taps."""
     r = max(1, math.ceil(2 * sigma))
     t = torch.arange(-r, r + 1, dtype=torch.float32)
     g = torch.exp(-t ** 2 / (2 * sigma ** 2))
-    k = g[:, None] * g[None, :]
-    return (k / k.sum())[None, None]
+    return g / g.sum()
+
+
+def gaussian_kernel(sigma: float) -> torch.Tensor:
+    """The normalised ``(1, 1, k, k)`` Gaussian that :func:`smooth` applies (the outer product of the taps)."""
+    g = gaussian_taps(sigma)
+    return (g[:, None] * g[None, :])[None, None]
 
 
 def smooth(q: torch.Tensor, sigma: float) -> torch.Tensor:
-    """``(B, S, S)`` maps blurred by a Gaussian of ``sigma`` pixels (replicated borders); none for 0."""
+    """``(B, S, S)`` maps blurred by a Gaussian of ``sigma`` pixels (replicated borders); none for 0.
+    Separable: a row pass and a column pass, the same blur as the 2-D kernel in a fraction of the time."""
     if sigma <= 0:
         return q
-    k = gaussian_kernel(sigma).to(q)
-    r = k.shape[-1] // 2
-    return F.conv2d(F.pad(q[:, None], (r, r, r, r), mode="replicate"), k)[:, 0]
+    g = gaussian_taps(sigma).to(q)
+    r = g.shape[0] // 2
+    x = F.pad(q[:, None], (r, r, r, r), mode="replicate")
+    x = F.conv2d(x, g.view(1, 1, 1, -1))
+    return F.conv2d(x, g.view(1, 1, -1, 1))[:, 0]
+
+
+def _running_max(x: torch.Tensor, n: int, dim: int) -> torch.Tensor:
+    """``y[i] = max(x[i:i+n])`` along ``dim`` (length ``L - n + 1``), by doubling windows: max of two
+    shifted slices per step, so it traces to plain slices for TorchScript and ONNX."""
+    w = 1
+    while 2 * w <= n:                   # y[i] = max over x[i : i + 2w]
+        length = x.shape[dim] - w
+        x = torch.maximum(x.narrow(dim, 0, length), x.narrow(dim, w, length))
+        w *= 2
+    if w < n:                           # [i, i + w) and [i + n - w, i + n) cover [i, i + n), as n - w < w
+        length = x.shape[dim] - (n - w)
+        x = torch.maximum(x.narrow(dim, 0, length), x.narrow(dim, n - w, length))
+    return x
+
+
+def window_max(q: torch.Tensor, radius: int) -> torch.Tensor:
+    """``(B, S, S)`` -> the maximum over each pixel's ``(2r+1)²`` window (what ``max_pool2d`` with stride 1
+    gives), as running maxima along rows then columns: several times faster than ``max_pool2d`` on a CPU."""
+    if radius <= 0:
+        return q
+    n = 2 * radius + 1
+    x = F.pad(q, (radius, radius, radius, radius), value=float("-inf"))
+    return _running_max(_running_max(x, n, 2), n, 1)
 
 
 def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance: int = 4,
@@ -110,7 +142,7 @@ def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance
     b, _, size, _ = maps.shape
     q = smooth(maps[:, 0].float(), sigma)
     d = max(0, int(min_distance))
-    local_max = F.max_pool2d(q[:, None], 2 * d + 1, stride=1, padding=d)[:, 0] if d else q
+    local_max = window_max(q, d)
     flat = q.reshape(b, -1)
     best = flat.argmax(1, keepdim=True)
     peak = ((q >= local_max) & (q >= threshold)).reshape(b, -1)

@@ -129,3 +129,41 @@ def test_onnx_export_matches_at_any_image_size(tmp_path):
         r, d = np.ascontiguousarray(rgb[:h, :w]), np.ascontiguousarray(dep[:h, :w])
         got = sess.run(None, {"rgb": r, "depth": d, "center": np.array(center, np.float32)})[0]
         close(got.astype(np.float64)[0], python_reference(model, r, d, center)[1][0])
+
+
+def test_dense_onnx_export_matches_the_python_decoding(tmp_path):
+    """The dense decoding (separable smoothing, the running-max peak filter, top-k) exports to ONNX and
+    gives the Python path's rectangles, at two image sizes. The network is replaced by one that answers
+    the maps of two known rectangles, so the peaks are distinct (a random network's are near-ties)."""
+    pytest.importorskip("onnx")
+    ort = pytest.importorskip("onnxruntime")
+    from src.data.view import View
+    from src.export import export_onnx, python_reference
+    from src.maps import rasterise
+    from src.models.dense import DenseGraspModule
+
+    class KnownMaps(torch.nn.Module):
+        def __init__(self):
+            super().__init__()
+            t = rasterise(torch.tensor([[[20.0, 22.0, 0.5, 24.0, 10.0], [46.0, 40.0, -1.0, 14.0, 6.0]]]), 64)
+            q = t["quality"].clamp(0.02, 0.98)
+            self.register_buffer("raw", torch.stack([torch.log(q / (1 - q)), t["cos2"], t["sin2"], t["width"]], 1))
+
+        def forward(self, x):
+            return self.raw.expand(x.shape[0], -1, -1, -1) + 0.0 * x.mean()
+
+    model = DenseGraspModule(backbone="ggcnn", backbone_autocast="off",
+                             preprocessing=View(64, 300, "image", "rgbd4").to_dict()).eval()
+    model.net = KnownMaps()
+    sess = ort.InferenceSession(str(export_onnx(model, tmp_path / "d.onnx")), providers=["CPUExecutionProvider"])
+    rgb, dep = next(frames((104,)))
+    for h, w in ((480, 640), (300, 400)):
+        r, d = np.ascontiguousarray(rgb[:h, :w]), np.ascontiguousarray(dep[:h, :w])
+        center = (w / 2, h / 2)
+        grasps, scores = sess.run(None, {"rgb": r, "depth": d, "center": np.array(center, np.float32)})
+        ref = python_reference(model, r, d, center)[1]
+        found = np.isfinite(ref).all(1)
+        assert grasps.shape == ref.shape == (5, 5) and 1 <= found.sum() < 5     # 5 peaks asked, fewer exist
+        assert np.array_equal(np.isnan(grasps).any(1), ~found) and scores[0] > scores[1]
+        for g, want in zip(grasps[found].astype(np.float64), ref[found]):
+            close(g, want)

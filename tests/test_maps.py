@@ -97,3 +97,33 @@ def test_two_objects_two_peaks_most_quality_first():
     assert torch.isfinite(grasps[0, 0]).all() and torch.isnan(grasps[0, 1]).all()
     with pytest.raises(ValueError, match="jaw"):
         decode_maps(_as_prediction([big], 48), jaw_rule="median")
+
+
+def test_window_max_is_the_maximum_over_each_window():
+    """The peak filter's maximum over (2r+1)^2 windows, against a plain loop and one case by hand."""
+    from src.maps import window_max
+
+    q = torch.zeros(1, 5, 5)
+    q[0, 0, 0], q[0, 4, 2] = 3.0, 2.0
+    want = torch.zeros(1, 5, 5)
+    want[0, :2, :2] = 3.0               # r = 1: the 3 reaches its 3x3 neighbourhood
+    want[0, 3:, 1:4] = 2.0
+    assert torch.equal(window_max(q, 1), want)
+    g = torch.Generator().manual_seed(0)
+    q = torch.rand(2, 9, 11, generator=g)
+    for r in (0, 2, 6):
+        loop = torch.stack([torch.tensor([[float(q[b, max(0, i - r):i + r + 1, max(0, j - r):j + r + 1].max())
+                                           for j in range(11)] for i in range(9)]) for b in range(2)])
+        assert torch.equal(window_max(q, r), loop), r
+
+
+def test_separable_smoothing_is_the_two_dimensional_blur():
+    """The row-then-column blur equals a 2-D convolution with the full kernel, borders replicated."""
+    import torch.nn.functional as F
+
+    q = torch.rand(2, 13, 17, generator=torch.Generator().manual_seed(1))
+    for sigma in (0.5, 1.0, 2.0):
+        k = gaussian_kernel(sigma)
+        r = k.shape[-1] // 2
+        full = F.conv2d(F.pad(q[:, None], (r, r, r, r), mode="replicate"), k)[:, 0]
+        assert torch.allclose(smooth(q, sigma), full, atol=1e-6), sigma
