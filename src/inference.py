@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import pickle
+import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,9 +52,11 @@ def inspect_checkpoint(path: str | Path) -> dict:
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
     except pickle.UnpicklingError as exc:
+        found = re.search(r"Unsupported global: GLOBAL (\S+)", str(exc))
+        what = f" (one of them: {found.group(1)})" if found else ""
         raise CheckpointError(
             f"checkpoint {path} cannot be loaded safely (weights_only=True): it holds pickled Python "
-            f"objects, which a rectgrasp checkpoint never does ({str(exc).splitlines()[0]})") from None
+            f"objects{what}, which a rectgrasp checkpoint never does; do not load it unless you made it") from None
     except Exception as exc:
         first = str(exc).splitlines()[0] if str(exc) else ""
         raise CheckpointError(f"checkpoint {path} is not a readable PyTorch checkpoint (corrupt, truncated or "

@@ -183,7 +183,7 @@ def _refused(overrides, tmp_path, error):
 
 
 @pytest.mark.parametrize("kind, words", [("text", ["not a readable PyTorch checkpoint"]),
-                                         ("pickle", ["cannot be loaded safely", "pickled Python objects"])])
+                                         ("pickle", ["cannot be loaded safely", "pickled Python objects (one of them: argparse.Namespace)"])])
 def test_an_unreadable_checkpoint_is_one_clear_line_before_any_data_work(kind, words, tmp_path):
     from src.errors import CheckpointError
 
@@ -197,6 +197,7 @@ def test_an_unreadable_checkpoint_is_one_clear_line_before_any_data_work(kind, w
     assert message.startswith(f"ckpt_path={path}: checkpoint {path}")
     for w in words:
         assert w in message
+    assert "\x1b" not in message                  # torch's own message carries terminal escape codes
     assert rec["status"] == "failed"               # a run this invocation started: metrics.json says so
 
 
