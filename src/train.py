@@ -301,6 +301,7 @@ class Progress:
     training: bool = False
     history: list = field(default_factory=list)
     last_ckpt: str | None = None
+    rank: int = 0           # the process's global rank under DDP: only rank 0 keeps the record
 
 
 def _started_callback(progress: Progress):
@@ -348,14 +349,16 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 record["config"] = essentials(cfg)
             except Exception:  # a config so broken that even its essentials fail
                 record["config"] = {}
-            if earlier and not progress.training and record["status"] != "completed":
+            if progress.rank != 0:
+                pass                # another DDP process of this run: rank 0 writes the one record
+            elif earlier and not progress.training and record["status"] != "completed":
                 # this invocation never trained: the folder's record is an earlier run's, keep it
                 path = write_record(run_dir, record, attempt_record_name(started))
                 log.warning("the earlier record %s is kept as it was; this attempt (%s) is recorded in %s",
                             run_dir / RECORD_NAME, record["status"], path)
             else:
                 path = write_record(run_dir, record)
-            if interrupted is not None:
+            if interrupted is not None and progress.rank == 0:
                 interrupted.record = path
             gc.collect()            # the next job of a sweep starts with this one's memory returned
     return record
@@ -445,6 +448,7 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress | None = None) -> di
     trainer = L.Trainer(default_root_dir=str(run_dir), callbacks=callbacks, logger=loggers or False,
                         **trainer_kwargs)
     progress.last_ckpt = str(Path(best_ckpt.dirpath or run_dir / "checkpoints") / "last.ckpt") if best_ckpt else None
+    progress.rank = int(trainer.global_rank)
     trainer.fit(model, datamodule=dm, ckpt_path=resume.path if resume is not None else None)
     if trainer.interrupted:
         raise KeyboardInterrupt
@@ -453,6 +457,10 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress | None = None) -> di
     if cfg.get("test", True) and "test" in dm.stores:
         out = trainer.test(model, datamodule=dm, ckpt_path=best_path or None, verbose=False)
         metrics.update({k: float(v) for k, v in (out[0] if out else {}).items()})
+    if not trainer.is_global_zero:
+        # under DDP the other processes stop here; rank 0 scores, times and records the run
+        dm.release()
+        return {}
     final = {
         "val/acc": metrics.get("val/acc", math.nan),
         "val/acc_best": metrics.get("val/acc_best", math.nan),
@@ -522,7 +530,7 @@ def main(cfg: DictConfig) -> float:
             log.error("job failed: %s: %s", type(exc).__name__, exc)
             return float("nan")
         raise
-    return float(record["metrics"].get(OPTIMISED_METRIC, math.nan))
+    return float((record.get("metrics") or {}).get(OPTIMISED_METRIC, math.nan))   # none on DDP ranks > 0
 
 
 if __name__ == "__main__":

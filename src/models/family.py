@@ -167,7 +167,7 @@ class GraspModel(L.LightningModule):
     def training_step(self, batch, batch_idx):
         loss = self.loss(self.raw_outputs(batch), batch)
         self.log("train/loss", loss, on_step=False, on_epoch=True, prog_bar=True,
-                 batch_size=len(batch["grasp"]))
+                 batch_size=len(batch["grasp"]), sync_dist=True)     # under DDP: the mean over processes
         return loss
 
     def _eval_step(self, batch, acc: RectangleAccuracy, acc_topk: nn.ModuleDict) -> torch.Tensor:
@@ -183,14 +183,16 @@ class GraspModel(L.LightningModule):
         self.val_loss.update(self.eval_loss(raw, batch))
 
     def on_validation_epoch_end(self):
+        # the metrics' compute() already sums their counts over DDP processes (torchmetrics), so every
+        # process logs the same value; sync_dist=True only says so to Lightning (a no-op in one process)
         acc = self.val_acc.compute()
         self.val_acc_best.update(acc)
-        self.log("val/acc", acc, prog_bar=True)
+        self.log("val/acc", acc, prog_bar=True, sync_dist=True)
         for k, metric in self.val_acc_topk.items():
-            self.log(f"val/acc_top{k}", metric.compute())
+            self.log(f"val/acc_top{k}", metric.compute(), sync_dist=True)
             metric.reset()
-        self.log("val/loss", self.val_loss.compute())
-        self.log("val/acc_best", self.val_acc_best.compute(), prog_bar=True)
+        self.log("val/loss", self.val_loss.compute(), sync_dist=True)
+        self.log("val/acc_best", self.val_acc_best.compute(), prog_bar=True, sync_dist=True)
         self.val_acc.reset()
         self.val_loss.reset()
 
@@ -198,16 +200,16 @@ class GraspModel(L.LightningModule):
         self._eval_step(batch, self.test_acc, self.test_acc_topk)
 
     def on_test_epoch_end(self):
-        self.log("test/acc", self.test_acc.compute())
+        self.log("test/acc", self.test_acc.compute(), sync_dist=True)
         self.test_acc.reset()
         for k, metric in self.test_acc_topk.items():
-            self.log(f"test/acc_top{k}", metric.compute())
+            self.log(f"test/acc_top{k}", metric.compute(), sync_dist=True)
             metric.reset()
 
     def on_train_epoch_start(self):
         opt = self.optimizers()
         if not isinstance(opt, list):
-            self.log("lr", opt.param_groups[0]["lr"], on_step=False, on_epoch=True)
+            self.log("lr", opt.param_groups[0]["lr"], on_step=False, on_epoch=True, sync_dist=True)
 
     # ----------------------------------------------------------- optimiser
     def configure_optimizers(self):
