@@ -53,7 +53,8 @@ def inspect_checkpoint(path: str | Path) -> dict:
         ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)
     except pickle.UnpicklingError as exc:
         found = re.search(r"Unsupported global: GLOBAL (\S+)", str(exc))
-        what = f" (one of them: {found.group(1)})" if found else ""
+        plain = re.sub(r"\x1b\[[0-9;]*m", "", str(exc)).strip().splitlines()     # no terminal escape codes
+        what = f" (one of them: {found.group(1)})" if found else (f" ({plain[0]})" if plain else "")
         raise CheckpointError(
             f"checkpoint {path} cannot be loaded safely (weights_only=True): it holds pickled Python "
             f"objects{what}, which a rectgrasp checkpoint never does; do not load it unless you made it") from None

@@ -314,16 +314,32 @@ def _started_callback(progress: Progress):
     return TrainingStarted()
 
 
+#: where a DDP launcher (Lightning's, torchrun, Slurm) tells a process its rank, before any Trainer exists
+RANK_VARIABLES = ("RANK", "LOCAL_RANK", "NODE_RANK", "SLURM_PROCID")
+
+
+def launcher_rank() -> int:
+    """0 for the process that owns the run's record; non-zero for the other processes of a DDP run
+    (Lightning re-runs this script in each, with ``LOCAL_RANK`` / ``NODE_RANK`` set)."""
+    for name in RANK_VARIABLES:
+        value = os.environ.get(name, "0").strip() or "0"
+        if value.isdigit() and int(value) != 0:
+            return int(value)
+    return 0
+
+
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit one configuration; returns the metrics written to ``metrics.json``.
 
+    Under DDP only rank 0 writes ``metrics.json``; another process records a run that it saw fail or
+    be interrupted in ``metrics.rank<N>.json`` beside it.
     Raises :class:`RunInterrupted` (a KeyboardInterrupt) after recording an interrupted run.
     """
     run_dir = run_dir_of(cfg)
     run_dir.mkdir(parents=True, exist_ok=True)
     started = time.time()
     earlier = (run_dir / RECORD_NAME).is_file()     # a resume, or a rerun into the same folder
-    progress = Progress()
+    progress = Progress(rank=launcher_rank())
     interrupted: RunInterrupted | None = None
     record: dict[str, Any] = {"status": "running", "run_dir": str(run_dir), "git_commit": git_commit()}
     with _stop_on_signals() as caught:
@@ -349,8 +365,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 record["config"] = essentials(cfg)
             except Exception:  # a config so broken that even its essentials fail
                 record["config"] = {}
+            path = None
             if progress.rank != 0:
-                pass                # another DDP process of this run: rank 0 writes the one record
+                # another DDP process of this run: rank 0 writes the one record; this one keeps only
+                # what went wrong here (Lightning then stops rank 0, which may have no time to write)
+                if record["status"] != "completed":
+                    path = write_record(run_dir, record, f"{Path(RECORD_NAME).stem}.rank{progress.rank}.json")
             elif earlier and not progress.training and record["status"] != "completed":
                 # this invocation never trained: the folder's record is an earlier run's, keep it
                 path = write_record(run_dir, record, attempt_record_name(started))
@@ -358,7 +378,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                             run_dir / RECORD_NAME, record["status"], path)
             else:
                 path = write_record(run_dir, record)
-            if interrupted is not None and progress.rank == 0:
+            if interrupted is not None:
                 interrupted.record = path
             gc.collect()            # the next job of a sweep starts with this one's memory returned
     return record

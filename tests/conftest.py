@@ -59,6 +59,17 @@ def cli_env() -> dict[str, str]:
     return env
 
 
+def default_signals() -> None:
+    """``preexec_fn`` for a child that is sent SIGINT or SIGTERM: their default dispositions. A shell
+    starts background jobs with SIGINT ignored, an ignored signal stays ignored across ``exec``, and
+    Python then installs no KeyboardInterrupt handler, so a suite run as ``pytest &`` would see the
+    child ignore the test's Ctrl-C."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 def train_cli(args: Iterable[str], multirun: bool = False) -> list[str]:
     return [sys.executable, "-m", "src.train", *(["-m"] if multirun else []), *args]
 

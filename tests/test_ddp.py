@@ -13,7 +13,7 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from conftest import run_cli, tiny_overrides
+from conftest import compose_cfg, run_cli, tiny_overrides
 
 pytestmark = pytest.mark.skipif(not dist.is_available() or sys.platform == "win32",
                                 reason="needs torch.distributed with gloo")
@@ -75,3 +75,47 @@ def test_a_ddp_run_on_two_cpu_processes_writes_one_record(synth_root, tmp_path):
     assert not list(run_dir.glob("metrics.attempt-*.json"))
     last = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
     assert last["global_step"] == 2          # 4 batches in the epoch, 2 per process (one process: 4)
+
+
+@pytest.mark.parametrize("outcome", ["completed", "failed", "interrupted"])
+def test_only_rank_zero_writes_the_record(outcome, tmp_path, monkeypatch):
+    """A DDP process other than rank 0 never writes ``metrics.json``, whether its rank is known from the
+    launcher's environment (before any Trainer) or from the Trainer; what went wrong in it goes to
+    ``metrics.rank<N>.json``. Rank 0 writes ``metrics.json`` as a single process does."""
+    import src.train as T
+
+    def fake_fit(cfg, run_dir, progress):
+        progress.training = True
+        if outcome == "failed":
+            raise RuntimeError("a collective timed out")
+        if outcome == "interrupted":
+            raise KeyboardInterrupt
+        return {"metrics": {"val/acc": 0.5}}
+
+    monkeypatch.setattr(T, "_fit", fake_fit)
+    for rank_env in ({"LOCAL_RANK": "1"}, {"NODE_RANK": "2"}, {}):
+        for name in T.RANK_VARIABLES:
+            monkeypatch.delenv(name, raising=False)
+        for name, value in rank_env.items():
+            monkeypatch.setenv(name, value)
+        rank = int(next(iter(rank_env.values()), 0))
+        run = tmp_path / f"rank{rank}"
+        cfg = compose_cfg(["trainer.max_epochs=1"], run_dir=run)
+        if outcome == "interrupted":
+            with pytest.raises(T.RunInterrupted) as info:
+                T.train(cfg)
+            assert info.value.record == run / ("metrics.json" if rank == 0 else f"metrics.rank{rank}.json")
+        elif outcome == "failed":
+            with pytest.raises(RuntimeError):
+                T.train(cfg)
+        else:
+            assert T.train(cfg)["status"] == "completed"
+        written = sorted(p.name for p in run.glob("metrics*.json"))
+        if rank == 0:
+            assert written == ["metrics.json"], written
+            assert json.loads((run / "metrics.json").read_text())["status"] == outcome
+        elif outcome == "completed":
+            assert written == [], written
+        else:
+            assert written == [f"metrics.rank{rank}.json"], written
+            assert json.loads((run / written[0]).read_text())["status"] == outcome

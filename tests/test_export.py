@@ -145,8 +145,14 @@ def test_dense_onnx_export_matches_the_python_decoding(tmp_path):
     class KnownMaps(torch.nn.Module):
         def __init__(self):
             super().__init__()
-            t = rasterise(torch.tensor([[[20.0, 22.0, 0.5, 24.0, 10.0], [46.0, 40.0, -1.0, 14.0, 6.0]]]), 64)
-            q = t["quality"].clamp(0.02, 0.98)
+            rects = torch.tensor([[[20.0, 22.0, 0.5, 24.0, 10.0], [46.0, 40.0, -1.0, 14.0, 6.0]]])
+            t = rasterise(rects, 64)
+            # a bump at each centre: one clear maximum per rectangle, no plateau for two runtimes to
+            # break a tie differently (one map pixel is ~4.7 image pixels here)
+            yy, xx = torch.meshgrid(torch.arange(64.0), torch.arange(64.0), indexing="ij")
+            bump = torch.stack([torch.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / 32.0)
+                                for cx, cy in rects[0, :, :2].tolist()]).amax(0)
+            q = (t["quality"] * (0.6 + 0.4 * bump)).clamp(0.02, 0.98)
             self.register_buffer("raw", torch.stack([torch.log(q / (1 - q)), t["cos2"], t["sin2"], t["width"]], 1))
 
         def forward(self, x):

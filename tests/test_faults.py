@@ -23,7 +23,7 @@ import torch
 
 from src.data import cache as C
 
-from conftest import REPO, cli_env, compose_cfg, tiny_overrides, train_cli, variant_set
+from conftest import REPO, cli_env, compose_cfg, default_signals, tiny_overrides, train_cli, variant_set
 
 #: the ``trainer.max_epochs`` of a run that must still be training when the signal comes
 FOREVER = "trainer.max_epochs=1000"
@@ -35,7 +35,7 @@ def _record(run_dir: Path) -> dict:
 
 def _popen(args, multirun: bool = False) -> subprocess.Popen:
     return subprocess.Popen(train_cli(args, multirun), cwd=REPO, env=cli_env(), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_signals)
 
 
 def _wait_for(path: Path, proc: subprocess.Popen, timeout: float = 180) -> None:

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import CONF_DIR, cli_env
+from conftest import CONF_DIR, cli_env, default_signals
 
 SIZE, CROP = 64, 300
 # the hand-placed grasp, in view pixels: (x, y, theta, w, h)
@@ -383,7 +383,7 @@ def test_watch_stops_cleanly_on_ctrl_c(files, tmp_path):
     write_pair(d, "pcd0001", files["scene"])
     p = subprocess.Popen([sys.executable, "-m", "src.predict", f"ckpt={files['ckpt']}", f"rgb=watch:{d}",
                           f"out={out}"], cwd=tmp_path, env=cli_env(), stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True, preexec_fn=default_signals)
     try:
         deadline = time.monotonic() + 120
         while not (out / "pcd0001r_grasp.json").exists() and time.monotonic() < deadline and p.poll() is None:

@@ -296,7 +296,7 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
         L += ["", "> **Synthetic data.** These numbers come from generated scenes, not from the Cornell Grasp "
                   "Dataset; they test the pipeline and are not comparable with the paper's figures. Run with "
                   "`data=cornell` (and `CORNELL_ROOT`) for Cornell numbers."]
-    unweighted = [j for j in jobs if j.settings.get("pretrained") is False]
+    unweighted = [j for j in jobs if j.settings.get("pretrained") is False and j.settings.get("backbone")]
     if unweighted:
         from ..models.dense_nets import list_dense_nets   # networks built to train from scratch (GR-ConvNet, ...)
         scratch = set(list_dense_nets())
