@@ -49,6 +49,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .errors import ConfigError, DataError
+from .grasp import grasp_frame
 
 log = logging.getLogger(__name__)
 
@@ -240,9 +241,8 @@ def rectangle_pixels(grasp, shape, fraction: float = 1.0) -> tuple[np.ndarray, n
     if u0 > u1 or v0 > v1:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
     v, u = np.mgrid[v0:v1 + 1, u0:u1 + 1]
-    du, dv = u - x, v - y
-    c, s = math.cos(theta), math.sin(theta)
-    inside = (np.abs(du * c + dv * s) <= a) & (np.abs(-du * s + dv * c) <= b)
+    along, across = grasp_frame(u, v, x, y, theta)
+    inside = (np.abs(along) <= a) & (np.abs(across) <= b)
     return u[inside], v[inside]
 
 

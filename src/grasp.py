@@ -95,6 +95,16 @@ def grasps_to_corners(grasps):
     return xp.stack([xs, ys], -1)
 
 
+def grasp_frame(px, py, x, y, theta):
+    """Points ``(px, py)`` in a grasp's own axes: ``(along, across)``, the pixel offsets from its centre
+    ``(x, y)`` along the opening (angle ``theta``) and along the jaws. A point is in the rectangle when
+    ``|along| <= w/2`` and ``|across| <= h/2``; the dense targets and the metric grasp's depth use it."""
+    xp = _xp(theta)
+    c, s = xp.cos(theta), xp.sin(theta)
+    dx, dy = px - x, py - y
+    return dx * c + dy * s, -dx * s + dy * c
+
+
 # --------------------------------------------------------------------------
 # Affine transforms (2x3, source -> destination)
 # --------------------------------------------------------------------------

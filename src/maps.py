@@ -37,7 +37,7 @@ import math
 import torch
 import torch.nn.functional as F
 
-from .grasp import wrap_angle
+from .grasp import grasp_frame, wrap_angle
 
 #: the maps, in channel order
 MAPS = ("quality", "cos2", "sin2", "width")
@@ -63,10 +63,7 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3) 
     g = torch.nan_to_num(g, nan=0.0)
     x, y, theta, w, h = (g[..., i, None, None] for i in range(5))             # B, M, 1, 1
     px, py = pixel_grid(size, g.device)
-    dx, dy = px - x, py - y                                                   # B, M, S, S
-    c, s = torch.cos(theta), torch.sin(theta)
-    along = dx * c + dy * s                                                   # along the opening
-    across = -dx * s + dy * c                                                 # along the jaws
+    along, across = grasp_frame(px, py, x, y, theta)                          # B, M, S, S
     # a pixel centre on the boundary is inside (EDGE_TOL absorbs float rounding of cos/sin at right angles)
     inside = ((along.abs() <= quality_fraction * w / 2 + EDGE_TOL) & (across.abs() <= h / 2 + EDGE_TOL)
               & valid[..., None, None])

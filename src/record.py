@@ -92,6 +92,12 @@ def write_record(run_dir: str | os.PathLike, record: dict[str, Any], name: str =
     return path
 
 
+def rank_record_name(rank: int) -> str:
+    """``metrics.rank<N>.json``: what went wrong in DDP process ``rank`` (> 0) of a run, whose
+    ``metrics.json`` only rank 0 writes."""
+    return f"{Path(RECORD_NAME).stem}.rank{int(rank)}.json"
+
+
 def attempt_record_name(started: float) -> str:
     """``metrics.attempt-<local time>.json``: the record of an attempt (started at ``started``, seconds since
     the epoch) that must not replace the folder's ``metrics.json``."""

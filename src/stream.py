@@ -165,16 +165,6 @@ class Frame:
     inputs: tuple[Path, ...] = field(default_factory=tuple)
 
 
-def _raw_valid(path: Path, shape) -> np.ndarray:
-    """Where the depth file itself holds a measurement (finite, > 0): :func:`read_depth` inpaints holes."""
-    import cv2
-
-    arr = np.load(path, allow_pickle=False) if path.suffix.lower() == ".npy" else cv2.imread(
-        str(path), cv2.IMREAD_UNCHANGED)
-    arr = np.asarray(arr, dtype=np.float64).reshape(shape)
-    return np.isfinite(arr) & (arr > 0)
-
-
 def read_pair(rgb_path: Path, depth_path: Path, depth_scale: float, arrived: float | None = None) -> Frame:
     """Read one RGB-D pair (a bad file raises :class:`~src.errors.DataError` naming it)."""
     t0 = time.perf_counter()
@@ -182,11 +172,10 @@ def read_pair(rgb_path: Path, depth_path: Path, depth_scale: float, arrived: flo
         rgb = read_rgb(rgb_path)
     except FileNotFoundError as exc:
         raise PredictError(str(exc)) from None
-    depth, info = read_depth(depth_path, depth_scale)
+    depth, info, valid = read_depth(depth_path, depth_scale)
     if rgb.shape[:2] != depth.shape[:2]:
         raise PredictError(f"RGB image {rgb_path} is {rgb.shape[1]}x{rgb.shape[0]} but depth image {depth_path} "
                            f"is {depth.shape[1]}x{depth.shape[0]}; they must have the same size")
-    valid = _raw_valid(depth_path, depth.shape)
     read_ms = round((time.perf_counter() - t0) * 1000, 3)
     return Frame(rgb_path.stem, rgb, depth, valid, info, str(rgb_path), str(depth_path), read_ms, arrived,
                  (rgb_path, depth_path))

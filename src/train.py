@@ -39,7 +39,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from .errors import USER_ERRORS, ConfigError
-from .record import RECORD_NAME, attempt_record_name, essentials, write_record
+from .record import RECORD_NAME, attempt_record_name, essentials, rank_record_name, write_record
 from .utils import git_commit, quiet_console
 
 log = logging.getLogger("src.train")
@@ -370,7 +370,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
                 # another DDP process of this run: rank 0 writes the one record; this one keeps only
                 # what went wrong here (Lightning then stops rank 0, which may have no time to write)
                 if record["status"] != "completed":
-                    path = write_record(run_dir, record, f"{Path(RECORD_NAME).stem}.rank{progress.rank}.json")
+                    path = write_record(run_dir, record, rank_record_name(progress.rank))
             elif earlier and not progress.training and record["status"] != "completed":
                 # this invocation never trained: the folder's record is an earlier run's, keep it
                 path = write_record(run_dir, record, attempt_record_name(started))

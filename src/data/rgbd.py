@@ -30,8 +30,9 @@ def read_rgb(path: str | Path) -> np.ndarray:
     return load_rgb(path)
 
 
-def read_depth(path: str | Path, depth_scale: float = 0.001) -> tuple[np.ndarray, dict]:
-    """Depth in metres (``H x W`` float32, holes inpainted) and facts about it.
+def read_depth(path: str | Path, depth_scale: float = 0.001) -> tuple[np.ndarray, dict, np.ndarray]:
+    """Depth in metres (``H x W`` float32, holes inpainted), facts about it, and where the file itself
+    held a measurement (``H x W`` bool: finite and > 0; the metric grasp's depth skips the rest).
 
     Float TIFF / float ``.npy``: metres. 16-bit PNG / integer ``.npy``: times
     ``depth_scale`` (0.001: millimetres). 0, NaN and inf are holes.
@@ -77,4 +78,5 @@ def read_depth(path: str | Path, depth_scale: float = 0.001) -> tuple[np.ndarray
                       f"like millimetres (only crop_center=depth depends on the units)", stacklevel=2)
     if holes.any():
         depth = inpaint_depth(depth, holes)
-    return depth, {"units": units, "holes": round(float(holes.mean()), 5), "median_m": round(median, 4)}
+    info = {"units": units, "holes": round(float(holes.mean()), 5), "median_m": round(median, 4)}
+    return depth, info, ~holes
