@@ -352,3 +352,48 @@ def test_constant_baseline_is_the_mean_target_scored_on_the_val_loader(tiny_dm, 
     got = fixed_grasp_floor(tiny_dm.plain_view_grasps("train"), tiny_dm.plain_view_grasps("val"), 64, True, angle)
     assert got["acc"] == pytest.approx(expected)
     assert got["grasp"] == pytest.approx([round(float(g), 4) for g in grasp], abs=1e-3)
+
+
+# --------------------------------------------------------------------------
+# RGB-only roots (crops that carry depth in a colour channel, and no depth file)
+# --------------------------------------------------------------------------
+
+def _rgb_only_root(synth_root, dst):
+    """The tiny set without any depth file (no d.tiff, no point cloud)."""
+    skip = [p.relative_to(synth_root).as_posix() for p in synth_root.rglob("*")
+            if p.name.endswith("d.tiff") or (p.suffix == ".txt" and p.stem.startswith("pcd")
+                                              and p.stem[3:].isdigit())]
+    assert skip, "the tiny set has depth files to leave out"
+    return variant_set(synth_root, dst, skip=skip)
+
+
+def test_rgb_only_root_loads_with_a_placement_that_uses_no_depth(synth_root, tmp_path):
+    root = _rgb_only_root(synth_root, tmp_path / "rgb")
+    dm = GraspDataModule(root=str(root), input_size=INPUT, crop_size=CROP, crop_center="image", depth="none",
+                         val_fraction=0.1)
+    dm.setup()
+    assert len(dm.stores["train"]) + len(dm.stores["val"]) == 32
+    assert all(d is None for d in dm.stores["train"].depth)
+    # the view is the RGB alone: the same as a full root's depth=none view, bit for bit
+    full = GraspDataModule(root=str(synth_root), input_size=INPUT, crop_size=CROP, crop_center="image",
+                           depth="none", val_fraction=0.1)
+    full.setup()
+    a, b = dm.eval_dataset("val")[0], full.eval_dataset("val")[0]
+    assert a["x"].shape == (3, INPUT, INPUT)
+    assert torch.equal(a["x"], b["x"]) and torch.equal(a["gts"].nan_to_num(-1), b["gts"].nan_to_num(-1))
+
+
+@pytest.mark.parametrize("depth, center", [("blue", "image"), ("none", "depth")])
+def test_rgb_only_root_names_the_missing_depth_file_when_the_view_needs_depth(synth_root, tmp_path, depth, center):
+    root = _rgb_only_root(synth_root, tmp_path / "rgb")
+    dm = GraspDataModule(root=str(root), input_size=INPUT, crop_size=CROP, crop_center=center, depth=depth)
+    with pytest.raises(FileNotFoundError, match=r"point cloud .*pcd0\d{3}\.txt is missing"):
+        dm.setup()
+
+
+def test_a_placement_with_depth_refuses_a_view_made_without_it():
+    rgb = np.zeros((8, 8, 3), np.uint8)
+    with pytest.raises(ConfigError, match="needs a depth image"):
+        View(input_size=8, crop_size=8, depth="blue").make(rgb, None, None, (4, 4))
+    assert View(depth="none").needs_depth is False and View(depth="rgbd4").needs_depth is True
+    assert View(depth="none", crop_center="depth").needs_depth is True

@@ -35,7 +35,7 @@ class ImageStore:
 
     names: list[str]
     rgb: Sequence[np.ndarray]            # uint8 H x W x 3
-    depth: Sequence[np.ndarray]          # float16 H x W, metres
+    depth: Sequence[np.ndarray | None]   # float16 H x W, metres; None where the view needs no depth
     positives: list[np.ndarray]          # (M_i, 4, 2) corners
     centers: Sequence[tuple[float, float]] = field(default_factory=list)
 
@@ -113,6 +113,8 @@ def load_store(source: GraspSource, indices: Sequence[int], view: View, workers:
     """
     def one(i):
         rgb = source.load_rgb(i)
+        if not view.needs_depth:     # RGB-only roots load; depth files are neither read nor required
+            return rgb, None
         depth = source.load_depth(i)
         if rgb.shape[:2] != depth.shape[:2]:
             raise DataError(
@@ -128,7 +130,7 @@ def load_store(source: GraspSource, indices: Sequence[int], view: View, workers:
         raise ConfigError(f"data.in_memory must be one of {', '.join(IN_MEMORY)}, got {in_memory!r}")
     if mode == "auto" and indices:
         rgb0, depth0 = one(indices[0])
-        need = (rgb0.nbytes + depth0.nbytes) * len(indices)
+        need = (rgb0.nbytes + (0 if depth0 is None else depth0.nbytes)) * len(indices)
         mode = "true" if need <= _available_memory() // 2 else "false"
         if mode == "false":
             log.warning("%d images need %.1f GiB decoded, more than half the free memory: decoding on "

@@ -100,6 +100,15 @@ class View:
         return [_plane_index(c) for c in self.channels]
 
     @property
+    def needs_depth(self) -> bool:
+        """Whether making this view reads depth: a depth channel, or a crop centred by depth.
+
+        A view that needs none is made from RGB alone, so a root without depth files
+        (RGB-only crops such as the "RGD" preprocessings, which carry depth in a colour
+        channel) loads with ``depth=none``."""
+        return "d" in self.channels or self.crop_center == "depth"
+
+    @property
     def label_free(self) -> bool:
         return self.crop_center in LABEL_FREE_CENTERS
 
@@ -153,19 +162,20 @@ class View:
         """Original image pixels -> view pixels (``size`` defaults to the input size)."""
         return view_matrix(center, self.crop_size, size or self.input_size, angle, zoom)
 
-    def make(self, rgb: np.ndarray, depth: np.ndarray, corners: np.ndarray | None, center: Sequence[float],
+    def make(self, rgb: np.ndarray, depth: np.ndarray | None, corners: np.ndarray | None, center: Sequence[float],
              angle: float = 0.0, zoom: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One network input and its rectangles.
 
         Returns ``(x, corners_in_view, matrix)``: ``x`` is ``C x S x S``
         float32 in ``[-1, 1]``, the corners are in view pixels, and
         ``matrix`` maps original image pixels to view pixels (invert it to go
-        back).
+        back). ``depth`` may be ``None`` when the view :attr:`needs_depth` not.
         """
         corners = np.zeros((0, 4, 2)) if corners is None else corners
         m = self.matrix(center, angle, zoom)
-        (rgb_v, depth_v), corners_v = warp_sample([rgb, depth], corners, m, self.input_size)
-        x = minmax_channels(place_depth(rgb_v, depth_v, self.depth))
+        planes = [rgb] if depth is None else [rgb, depth]
+        warped, corners_v = warp_sample(planes, corners, m, self.input_size)
+        x = minmax_channels(place_depth(warped[0], warped[1] if depth is not None else None, self.depth))
         return x, corners_v, m
 
     def rgb(self, rgb: np.ndarray, center: Sequence[float], angle: float = 0.0, zoom: float = 1.0,
@@ -176,13 +186,16 @@ class View:
         return warp_sample([rgb], np.zeros((0, 4, 2)), m, size)[0][0]
 
 
-def place_depth(rgb: np.ndarray, depth: np.ndarray, mode: str) -> np.ndarray:
-    """Stack colour and depth as the network's channels, ``C x H x W`` float32."""
+def place_depth(rgb: np.ndarray, depth: np.ndarray | None, mode: str) -> np.ndarray:
+    """Stack colour and depth as the network's channels, ``C x H x W`` float32
+    (``depth`` may be ``None`` for a placement without a depth channel)."""
     if mode not in DEPTH_PLACEMENTS:
         raise ConfigError(f"unknown depth placement {mode!r}; choose one of {', '.join(DEPTH_PLACEMENTS)}")
-    planes = (rgb[..., 0], rgb[..., 1], rgb[..., 2], depth)
     order = DEPTH_PLACEMENTS[mode]
-    out = np.empty((len(order),) + depth.shape[:2], dtype=np.float32)
+    if depth is None and "d" in order:
+        raise ConfigError(f"depth placement {mode!r} needs a depth image, and none was read")
+    planes = (rgb[..., 0], rgb[..., 1], rgb[..., 2], depth)
+    out = np.empty((len(order),) + rgb.shape[:2], dtype=np.float32)
     for i, ch in enumerate(order):
         out[i] = planes[_plane_index(ch)]
     return out
