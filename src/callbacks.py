@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import logging
 import math
+import time
 
 import lightning as L
 import numpy as np
 import torch
 
 from .grasp import GT_COLOUR, draw_detections, draw_heatmap, draw_rectangles, grasps_to_corners
+
+log = logging.getLogger(__name__)
 
 
 class MetricsHistory(L.Callback):
@@ -54,6 +58,45 @@ class MetricsHistory(L.Callback):
         known = {r["epoch"] for r in self.history}
         rows = [dict(r) for r in state_dict.get("history", []) if r["epoch"] not in known]
         self.history = sorted(self.history + rows, key=lambda r: r["epoch"])
+
+
+class EpochLine(L.Callback):
+    """One log line per epoch: its scalars and wall time, e.g.
+    ``epoch 3/25 | train/loss 0.412 | val/acc 0.828 (best 0.844) | 41.2 s``.
+
+    It goes through logging, so Hydra's console handler prints it and its file handler keeps it in
+    ``train.log``: a run in a log file (nohup, SLURM, CI) shows its progress without a progress bar's
+    carriage returns, whichever extras are installed."""
+
+    KEYS = ("train/loss", "val/loss", "val/acc", "val/acc_top5")
+
+    def __init__(self):
+        self._start = None
+
+    def on_train_epoch_start(self, trainer, pl_module):
+        self._start = time.perf_counter()
+
+    def on_train_epoch_end(self, trainer, pl_module):
+        if not trainer.is_global_zero or trainer.sanity_checking:
+            return
+        log.info(epoch_line(trainer.current_epoch, trainer.max_epochs, trainer.callback_metrics,
+                            time.perf_counter() - self._start if self._start is not None else None))
+
+
+def epoch_line(epoch: int, max_epochs: int | None, metrics: dict, seconds: float | None) -> str:
+    """The text of :class:`EpochLine` (epochs counted from 1)."""
+    parts = [f"epoch {epoch + 1}/{max_epochs}" if max_epochs and max_epochs > 0 else f"epoch {epoch + 1}"]
+    for k in EpochLine.KEYS:
+        v = metrics.get(k)
+        if v is None:
+            continue
+        text = f"{k} {float(v):.3f}"
+        if k == "val/acc" and metrics.get("val/acc_best") is not None:
+            text += f" (best {float(metrics['val/acc_best']):.3f})"
+        parts.append(text)
+    if seconds is not None:
+        parts.append(f"{seconds:.1f} s")
+    return " | ".join(parts)
 
 
 def grasp_grid(rgb: np.ndarray, gts: torch.Tensor, preds: torch.Tensor, columns: int = 4,

@@ -58,22 +58,28 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3) 
     ``(B, size, size)`` float; angle and width are 0 where quality is 0.
     """
     g = grasps.float()
-    b, m = g.shape[:2]
+    b = g.shape[0]
     valid = torch.isfinite(g).all(-1)                                        # B, M
-    g = torch.nan_to_num(g, nan=0.0)
+    # padding rows (all NaN) come last: only the batch's largest real count is rasterised
+    m = int(valid.sum(1).max()) if valid.numel() and valid.any() else 0
+    if m == 0:
+        zero = g.new_zeros(b, size, size)
+        return {"quality": zero, "cos2": zero.clone(), "sin2": zero.clone(), "width": zero.clone()}
+    g, valid = torch.nan_to_num(g[:, :m], nan=0.0), valid[:, :m]
     x, y, theta, w, h = (g[..., i, None, None] for i in range(5))             # B, M, 1, 1
-    px, py = pixel_grid(size, g.device)
-    along, across = grasp_frame(px, py, x, y, theta)                          # B, M, S, S
+    r = torch.arange(size, device=g.device, dtype=torch.float32)
+    # the pixel grid as a row of x and a column of y: the grasp frame is then a sum of a (1, S) and an
+    # (S, 1) term, so only the last add and the comparisons run over every (B, M, S, S) element
+    along, across = grasp_frame(r[None, :], r[:, None], x, y, theta)           # B, M, S, S
     # a pixel centre on the boundary is inside (EDGE_TOL absorbs float rounding of cos/sin at right angles)
     inside = ((along.abs() <= quality_fraction * w / 2 + EDGE_TOL) & (across.abs() <= h / 2 + EDGE_TOL)
               & valid[..., None, None])
     # the last rectangle (in label order) covering a pixel sets its angle and width
-    order = torch.arange(1, m + 1, device=g.device, dtype=torch.float32)[None, :, None, None]
-    last = (inside.float() * order).argmax(1, keepdim=True)                   # B, 1, S, S
+    last = (m - 1 - inside.flip(1).to(torch.uint8).argmax(1, keepdim=True))    # B, 1, S, S
     quality = inside.any(1).float()
 
-    def pick(v):
-        return torch.gather(v.expand(b, m, size, size), 1, last)[:, 0] * quality
+    def pick(v):                                                               # v: B, M, 1, 1
+        return v[:, :, 0, 0].gather(1, last.reshape(b, -1)).reshape(b, size, size) * quality
 
     return {"quality": quality, "cos2": pick(torch.cos(2 * theta)), "sin2": pick(torch.sin(2 * theta)),
             "width": pick(w / size)}

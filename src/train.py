@@ -89,6 +89,22 @@ def build_datamodule(cfg: DictConfig):
                 eval_augment_batch_size=int(cfg.eval.batch_size))
 
 
+def progress_bar(setting, callbacks: list) -> bool:
+    """``trainer.enable_progress_bar``: ``auto`` shows a live bar only on a terminal (a run in a log file
+    gets :class:`src.callbacks.EpochLine`'s one line per epoch instead). A bar is always tqdm's, so a
+    run looks the same whether or not ``rich`` is installed (Lightning would switch to its rich bar,
+    which prints nothing to a file until the run ends)."""
+    from lightning.pytorch.callbacks import ProgressBar, TQDMProgressBar
+
+    if isinstance(setting, str):
+        if setting.lower() != "auto":
+            raise ConfigError(f"trainer.enable_progress_bar must be true, false or auto, got {setting!r}")
+        setting = sys.stderr.isatty()
+    if setting and not any(isinstance(c, ProgressBar) for c in callbacks):
+        callbacks.append(TQDMProgressBar())
+    return bool(setting)
+
+
 def build_callbacks(cfg: DictConfig) -> list:
     """Every callback of ``cfg.callbacks`` that has a ``_target_``."""
     from .utils import instantiate
@@ -465,6 +481,8 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress | None = None) -> di
     loggers = build_loggers(cfg)
     tensorboard = next((lg for lg in loggers if isinstance(lg, TensorBoardLogger)), None)
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
+    trainer_kwargs["enable_progress_bar"] = progress_bar(trainer_kwargs.get("enable_progress_bar", "auto"),
+                                                         callbacks)
     trainer = L.Trainer(default_root_dir=str(run_dir), callbacks=callbacks, logger=loggers or False,
                         **trainer_kwargs)
     progress.last_ckpt = str(Path(best_ckpt.dirpath or run_dir / "checkpoints") / "last.ckpt") if best_ckpt else None

@@ -127,3 +127,37 @@ def test_separable_smoothing_is_the_two_dimensional_blur():
         r = k.shape[-1] // 2
         full = F.conv2d(F.pad(q[:, None], (r, r, r, r), mode="replicate"), k)[:, 0]
         assert torch.allclose(smooth(q, sigma), full, atol=1e-6), sigma
+
+
+def _loop_maps(grasps, size, fraction):
+    """The targets pixel by pixel, in plain Python: the independent reference for :func:`rasterise`."""
+    out = {k: np.zeros((size, size)) for k in ("quality", "cos2", "sin2", "width")}
+    for row in range(size):
+        for col in range(size):
+            for x, y, t, w, h in grasps:          # label order: a later rectangle overwrites
+                if not np.isfinite([x, y, t, w, h]).all():
+                    continue
+                dx, dy = col - x, row - y
+                along, across = dx * math.cos(t) + dy * math.sin(t), -dx * math.sin(t) + dy * math.cos(t)
+                if abs(along) <= fraction * w / 2 + 1e-4 and abs(across) <= h / 2 + 1e-4:
+                    out["quality"][row, col] = 1
+                    out["cos2"][row, col], out["sin2"][row, col] = math.cos(2 * t), math.sin(2 * t)
+                    out["width"][row, col] = w / size
+    return out
+
+
+def test_overlapping_rectangles_and_padding_match_a_pixel_loop():
+    # a batch whose images have different counts (NaN padding rows last, as the loaders pad them), with
+    # overlapping rectangles at arbitrary angles: the last one in label order sets angle and width
+    rng = np.random.default_rng(3)
+    size, m = 20, 6
+    batch = np.full((3, m, 5), np.nan)
+    for i, n in enumerate((6, 2, 0)):
+        batch[i, :n] = np.c_[rng.uniform(4, 16, (n, 2)), rng.uniform(-1.5, 1.5, n), rng.uniform(4, 14, n),
+                             rng.uniform(2, 8, n)]
+    t = rasterise(torch.tensor(batch, dtype=torch.float32), size, 0.5)
+    for i in range(3):
+        ref = _loop_maps(batch[i], size, 0.5)
+        for k in ref:
+            np.testing.assert_allclose(t[k][i].numpy(), ref[k], atol=1e-5, err_msg=f"image {i}, map {k}")
+    assert t["quality"][0].sum() > 20 and t["quality"][2].sum() == 0
