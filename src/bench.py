@@ -10,6 +10,9 @@ Commands
 ``latency``
     Batch-1 latency per backbone: preprocessing, forward and decode (median
     and p95), end-to-end FPS, fp32/bf16 x eager/compiled (:mod:`src.latency`).
+``step``
+    Per recipe: data, forward+backward and step times, the data wait, FLOPs per view and the
+    achieved share of the machine's measured matmul / convolution peak (:mod:`src.bench_step`).
 ``metric``
     Time :func:`src.metrics.rectangle_success` on ``--n`` random predictions,
     each against about ``--gts`` ground-truth rectangles of its image, with
@@ -313,9 +316,11 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=cmd_speed)
 
     from .bench_families import add_families_parser
+    from .bench_step import add_step_parser
     from .latency import add_latency_parser
     add_latency_parser(sub)
     add_families_parser(sub)
+    add_step_parser(sub)
 
     args = parser.parse_args(argv)
     args.func(args)

@@ -147,7 +147,7 @@ def build_datamodule(cfg, view):
         if key in data and int(data[key]) != getattr(view, key):
             log.info("data.%s=%s is replaced by the checkpoint's %s", key, data[key], getattr(view, key))
     kw = {"input_size": view.input_size, "crop_size": view.crop_size, "crop_center": view.crop_center,
-          "depth": view.depth, "seed": int(cfg.seed)}
+          "depth": view.depth, "border": view.border, "seed": int(cfg.seed)}
     if cfg.get("batch_size"):
         kw["val_batch_size"] = int(cfg.batch_size)
     dm = instantiate(cfg.data, **kw)

@@ -15,7 +15,7 @@ Inside, in torch: the view of :func:`src.grasp.view_matrix` (crop ``crop_size``
 around ``center``, resize to ``input_size``) as an affine sampling grid whose
 matrix is the inverse of the view matrix, computed in the graph
 (:func:`torch.nn.functional.grid_sample`, bilinear, ``padding_mode="border"`` =
-OpenCV's ``BORDER_REPLICATE``; the sampled RGB is rounded to integers like
+OpenCV's ``BORDER_REPLICATE``, or ``"zeros"`` for a view with ``border=constant``; the sampled RGB is rounded to integers like
 OpenCV's uint8 output), the depth placement of the checkpoint, Eq. 4's
 per-channel min-max to [-1, 1], the network (traced), the model family's own
 decoding (traced from :meth:`src.models.family.GraspModel.export_parts`) and the
@@ -70,6 +70,8 @@ class ExportedGrasp(nn.Module):
         self.input_size = int(view.input_size)
         self.crop_size = float(view.crop_size)
         self.channels: List[int] = view.channel_sources
+        # the view's border: replicate -> grid_sample's "border", constant (black) -> "zeros"
+        self.padding_mode = "zeros" if view.border == "constant" else "border"
 
     def view_matrix(self, center: torch.Tensor) -> torch.Tensor:
         """``src.grasp.view_matrix(center, crop_size, input_size)`` (no rotation, no zoom), 2 x 3."""
@@ -109,7 +111,7 @@ class ExportedGrasp(nn.Module):
         sy = inv[1, 0] * j + inv[1, 1] * i + inv[1, 2]
         # pixel centres at integer coordinates (OpenCV) -> grid_sample's [-1, 1], align_corners=False
         grid = torch.stack([(2 * sx + 1) / w - 1, (2 * sy + 1) / h - 1], -1).unsqueeze(0)
-        v = F.grid_sample(img, grid, mode="bilinear", padding_mode="border", align_corners=False)
+        v = F.grid_sample(img, grid, mode="bilinear", padding_mode=self.padding_mode, align_corners=False)
         v = torch.cat([torch.round(v[:, :3]).clamp(0, 255), v[:, 3:]], 1)   # OpenCV's uint8 RGB output
         x = v[:, self.channels]
         lo = x.amin(dim=(2, 3), keepdim=True)

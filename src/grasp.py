@@ -189,13 +189,20 @@ def transform_grasps(grasps, m: np.ndarray):
     return corners_to_grasps(transform_points(grasps_to_corners(grasps), m))
 
 
+#: how a warp fills pixels outside the source: the nearest border pixel, or zeros (black; depth 0)
+BORDER_MODES = {"replicate": cv2.BORDER_REPLICATE, "constant": cv2.BORDER_CONSTANT}
+
+
 def warp_image(image: np.ndarray, m: np.ndarray, out_size: int,
-               interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+               interpolation: int = cv2.INTER_LINEAR, border: str = "replicate") -> np.ndarray:
     """Resample ``image`` (H x W or H x W x C) through ``m`` into an ``out_size`` square.
 
-    Pixels that fall outside the source replicate its nearest border pixel
-    (``cv2.BORDER_REPLICATE``): no black wedges for the network to learn from,
-    and depth keeps the table's value rather than a fake zero-distance edge.
+    ``border="replicate"``: pixels that fall outside the source replicate its
+    nearest border pixel (``cv2.BORDER_REPLICATE``), so depth keeps the table's
+    value rather than a fake zero-distance edge. ``"constant"``: they are 0
+    (black), which is how Cornell crops made by rotating the frame already look
+    at their corners (the preprocessing of Chu et al. leaves black wedges), so
+    a rotated view adds no streaks of stretched edge pixels that no real input has.
     """
     m = np.asarray(m, dtype=np.float64)
     # Only the source region the view reads is touched (and converted, for
@@ -216,16 +223,16 @@ def warp_image(image: np.ndarray, m: np.ndarray, out_size: int,
         roi = roi.astype(np.float32)
     m_roi = m.copy()
     m_roi[:, 2] += m[:, :2] @ np.array([x0, y0], dtype=np.float64)
-    return cv2.warpAffine(roi, m_roi, (out_size, out_size),
-                          flags=interpolation, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.warpAffine(roi, m_roi, (out_size, out_size), flags=interpolation,
+                          borderMode=BORDER_MODES[border], borderValue=0)
 
 
-def warp_sample(images: Sequence[np.ndarray], corners, m: np.ndarray, out_size: int):
+def warp_sample(images: Sequence[np.ndarray], corners, m: np.ndarray, out_size: int, border: str = "replicate"):
     """Move images and their rectangles with the same transform, so they cannot disagree.
 
     Returns ``(warped_images, warped_corners)``.
     """
-    return ([warp_image(im, m, out_size) for im in images],
+    return ([warp_image(im, m, out_size, border=border) for im in images],
             transform_points(corners, m))
 
 

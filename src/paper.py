@@ -88,3 +88,21 @@ def protocol(key: str):
     except KeyError:
         raise ConfigError(f"${{paper:{key}}}: the paper's protocol has no {key!r}; "
                           f"known: {', '.join(PROTOCOL)}") from None
+
+
+# --------------------------------------------------------------------------
+# The field's published Cornell figures, for scale beside the real-data benchmark
+# --------------------------------------------------------------------------
+
+#: the field's protocol for these figures: 5-fold cross-validation split image-wise (IW) and object-wise
+#: (OW), the rectangle metric of Jiang et al. (IoU > 25 %, angle < 30 degrees), one prediction per image,
+#: the input cropped around the labelled grasps (GT-centred); what each method was given as input
+ANCHOR_PROTOCOL = ("5-fold cross-validation, image-wise (IW) and object-wise (OW); rectangle metric "
+                   "(IoU > 25 %, angle < 30 degrees), top-1; the crop placed by the labels (GT-centred)")
+#: (method, venue, input, image-wise %, object-wise %), as each paper publishes them
+CORNELL_ANCHORS: list[tuple[str, str, str, float, float]] = [
+    ("Lenz et al.", "IJRR 2015", "RGB-D", 73.9, 75.6),
+    ("Redmon & Angelova", "ICRA 2015", "RGB-D", 88.0, 87.1),
+    ("Kumra & Kanan", "IROS 2017", "RGB-D", 89.21, 88.96),
+    ("Kumra et al., GR-ConvNet", "IROS 2020", "RGB-D", 97.7, 96.6),
+]

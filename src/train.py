@@ -89,6 +89,17 @@ def build_datamodule(cfg: DictConfig):
                 eval_augment_batch_size=int(cfg.eval.batch_size))
 
 
+#: ``val/acc_last5``: the mean of the last epochs' val/acc, steadier than one epoch's (issue #17's figure)
+LAST_EPOCHS = 5
+
+
+def last_epochs_mean(history: list[dict], key: str, n: int = LAST_EPOCHS) -> float:
+    """The mean of ``key`` over the last ``n`` epochs of ``history`` that have it (fewer when the run is
+    shorter; NaN when none has it)."""
+    values = [r[key] for r in history if r.get(key) is not None][-n:]
+    return float(sum(values) / len(values)) if values else math.nan
+
+
 def progress_bar(setting, callbacks: list) -> bool:
     """``trainer.enable_progress_bar``: ``auto`` shows a live bar only on a terminal (a run in a log file
     gets :class:`src.callbacks.EpochLine`'s one line per epoch instead). A bar is always tqdm's, so a
@@ -519,6 +530,7 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress | None = None) -> di
     if history.history:
         best_row = max(history.history, key=lambda r: r.get("val/acc", -1))
         best_epoch = best_row["epoch"]
+        final["val/acc_last5"] = last_epochs_mean(history.history, "val/acc", LAST_EPOCHS)
     if tensorboard is not None:
         flat = {k: (v if isinstance(v, (int, float, str, bool)) else str(v))
                 for k, v in essentials(cfg).items() if v is not None}

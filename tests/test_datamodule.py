@@ -397,3 +397,18 @@ def test_a_placement_with_depth_refuses_a_view_made_without_it():
         View(input_size=8, crop_size=8, depth="blue").make(rgb, None, None, (4, 4))
     assert View(depth="none").needs_depth is False and View(depth="rgbd4").needs_depth is True
     assert View(depth="none", crop_center="depth").needs_depth is True
+
+
+def test_view_border_is_checked_and_a_constant_border_reaches_the_views(synth_root):
+    with pytest.raises(ConfigError, match="unknown view border 'mirror'"):
+        View(border="mirror")
+    # a crop reaching past the 640 x 480 frame: black (0 -> -1 after min-max) there with border=constant
+    kw = dict(root=str(synth_root), input_size=INPUT, crop_size=600, crop_center="image", depth="none")
+    black = GraspDataModule(border="constant", **kw)
+    black.setup()
+    edge = GraspDataModule(**kw)
+    edge.setup()
+    xb, xe = black.eval_dataset("val")[0]["x"], edge.eval_dataset("val")[0]["x"]
+    # rows 0..2 of a 600-px crop of a 480-px frame, resized to 64, lie above the frame
+    assert torch.all(xb[:, :2] == -1) and not torch.all(xe[:, :2] == -1)
+    assert black.view.border == "constant" and black.view.to_dict()["border"] == "constant"

@@ -29,13 +29,13 @@ def frames(ids=(101, 112)):
         yield sc.rgb, sc.depth.astype(np.float32)
 
 
-def random_model(backbone: str, size: int, depth: str = "blue", seed: int = 0):
+def random_model(backbone: str, size: int, depth: str = "blue", seed: int = 0, border: str = "replicate"):
     from src.models.module import GraspModule
 
     torch.manual_seed(seed)
     return GraspModule(backbone=backbone, pretrained=False, input_size=size, in_channels=4 if depth == "rgbd4" else 3,
                        preprocessing={"input_size": size, "crop_size": 300, "crop_center": "gt",
-                                      "depth": depth}).eval()
+                                      "depth": depth, "border": border}).eval()
 
 
 def close(got, ref):
@@ -46,12 +46,14 @@ def close(got, ref):
     assert np.abs(got[3:] - ref[3:]).max() < WH_PX, (got, ref)
 
 
-@pytest.mark.parametrize("backbone,size,depth", [("alexnet", 64, "blue"), ("efficientnet_lite0", 96, "rgbd4"),
-                                                  ("alexnet", 64, "only")])
-def test_scripted_export_matches_python_pipeline(backbone, size, depth):
+@pytest.mark.parametrize("backbone,size,depth,border", [("alexnet", 64, "blue", "replicate"),
+                                                         ("efficientnet_lite0", 96, "rgbd4", "replicate"),
+                                                         ("alexnet", 64, "only", "replicate"),
+                                                         ("alexnet", 64, "blue", "constant")])
+def test_scripted_export_matches_python_pipeline(backbone, size, depth, border):
     from src.export import build_export, python_reference
 
-    model = random_model(backbone, size, depth)
+    model = random_model(backbone, size, depth, border=border)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         exported = torch.jit.script(build_export(model))

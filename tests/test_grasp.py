@@ -559,3 +559,19 @@ def test_draw_rectangles_colours_edges_and_copies(kind):
         assert np.all(row.max(0) > 0) and np.all(row.max(0) <= 100) and np.all(row.argmax(0) == 1)
     # inside and far outside stay black
     assert out[25, 30].sum() == 0 and out[5, 5].sum() == 0 and out[25, 55].sum() == 0
+
+
+def test_constant_border_is_black_outside_the_source_and_replicate_copies_the_edge():
+    # a white 20 x 20 image, viewed through a 45-degree rotation about its centre at the same scale:
+    # the view's corners fall outside the source (a point at distance 10 sqrt 2 from the centre)
+    img = np.full((20, 20), 255, np.uint8)
+    m = G.rotation(math.pi / 4, (9.5, 9.5))
+    black = G.warp_image(img, m, 20, border="constant")
+    edge = G.warp_image(img, m, 20, border="replicate")
+    assert black[0, 0] == 0 and black[19, 19] == 0 and black[10, 10] == 255
+    assert (edge == 255).all()
+    # the black wedge is the part of the view outside the rotated square: |x'| + |y'| > 10 sqrt 2 about the centre
+    ys, xs = np.mgrid[:20, :20] - 9.5
+    outside = np.abs(xs) + np.abs(ys) > 10 * math.sqrt(2) + 1.0
+    inside = np.abs(xs) + np.abs(ys) < 10 * math.sqrt(2) - 1.0
+    assert (black[outside] == 0).all() and (black[inside] == 255).all()

@@ -14,6 +14,7 @@ val_batch_size: 64
 input_size: 224
 crop_size: 300
 crop_center: image     # image: image centre | depth: object found in depth (both label-free) | gt: mean of the ground-truth centres (literature, optimistic)
+border: replicate      # outside the image: replicate (the nearest pixel) | constant (black, as rotated crops have)
 num_workers: 0         # DataLoader workers for online preprocessing
 decode_workers: 2      # threads decoding images at setup
 in_memory: auto        # keep decoded images in memory: auto (unless over half the free memory) | true | false

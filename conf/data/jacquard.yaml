@@ -19,4 +19,5 @@ val_fraction: 0.1
 # image around its centre. A tighter view (e.g. crop_size=600 crop_center=gt) shows the object larger.
 crop_size: 1024
 crop_center: image
+border: replicate      # outside the image: replicate (the nearest pixel) | constant (black, as rotated crops have)
 input_size: 224

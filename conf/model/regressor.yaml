@@ -36,4 +36,5 @@ preprocessing:
   input_size: ${data.input_size}
   crop_size: ${data.crop_size}
   crop_center: ${data.crop_center}
+  border: ${oc.select:data.border,replicate}
   depth: ${depth.placement}

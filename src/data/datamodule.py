@@ -55,7 +55,7 @@ class GraspDataModule(L.LightningDataModule):
                  val_fraction: float = 0.1, test_fraction: float = 0.0, folds: int = 1, fold: int = 0,
                  batch_size: int = 128, batches_per_epoch: int = 100, val_batch_size: int = 64,
                  input_size: int = View.input_size, crop_size: int = View.crop_size,
-                 crop_center: str = View.crop_center, num_workers: int = 0,
+                 crop_center: str = View.crop_center, border: str = View.border, num_workers: int = 0,
                  augmentation: Augmentation | None = None, depth: str = View.depth,
                  eval_augment: bool = False, eval_augment_batches: int = 100,
                  eval_augment_batch_size: int = 10, seed: int = 0, max_images: int | None = None,
@@ -83,7 +83,8 @@ class GraspDataModule(L.LightningDataModule):
         if crop_center == "point":
             raise DataConfigError("data.crop_center=point needs a point per image; use gt, image or depth "
                                   "(point is for python -m src.predict)")
-        self.view = View(input_size=input_size, crop_size=crop_size, crop_center=crop_center, depth=depth)
+        self.view = View(input_size=input_size, crop_size=crop_size, crop_center=crop_center, depth=depth,
+                         border=border)
         self.source: GraspSource | None = None
         self.stores: dict[str, ImageStore] = {}
         self.sample_indices: dict[str, np.ndarray] = {}

@@ -13,8 +13,8 @@ One view is made in three steps, always the same:
 1. **Geometry.** :func:`src.grasp.view_matrix` crops ``crop_size`` pixels
    around a centre, rotates by the variant's angle, zooms by its factor and
    resizes to ``input_size``; RGB, depth and rectangles go through that one
-   matrix (:func:`src.grasp.warp_sample`). Borders replicate the nearest
-   source pixel (see :func:`src.grasp.warp_image`).
+   matrix (:func:`src.grasp.warp_sample`). Borders (``border``) replicate the
+   nearest source pixel, or are black (``constant``; see :func:`src.grasp.warp_image`).
 2. **Depth placement** (``depth=``): ``blue`` replaces the blue channel with
    depth (the paper); ``red`` / ``green`` replace those; ``none`` keeps RGB;
    ``only`` repeats depth to three channels; ``only1`` is depth alone as one
@@ -35,7 +35,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import ConfigError
-from ..grasp import view_matrix, warp_sample
+from ..grasp import BORDER_MODES, view_matrix, warp_sample
 from .centers import Center, CenterError, depth_center, image_center, point_center
 
 #: depth placement -> the network's channels, each one of r, g, b or d(epth)
@@ -44,7 +44,7 @@ DEPTH_PLACEMENTS: dict[str, str] = {"blue": "rgd", "red": "dgb", "green": "rdb",
 #: where a crop is centred: on the labels (the literature's, optimistic) or by none
 CROP_CENTERS = ("gt", "image", "depth", "point")
 LABEL_FREE_CENTERS = ("image", "depth", "point")
-BORDERS = ("replicate",)
+BORDERS = tuple(BORDER_MODES)
 NORMALISATION = "per-channel min-max to [-1, 1] (Eq. 4)"
 #: the view of checkpoints written before the view carried its crop centre
 LEGACY_CROP_CENTER = "gt"
@@ -174,7 +174,7 @@ class View:
         corners = np.zeros((0, 4, 2)) if corners is None else corners
         m = self.matrix(center, angle, zoom)
         planes = [rgb] if depth is None else [rgb, depth]
-        warped, corners_v = warp_sample(planes, corners, m, self.input_size)
+        warped, corners_v = warp_sample(planes, corners, m, self.input_size, self.border)
         x = minmax_channels(place_depth(warped[0], warped[1] if depth is not None else None, self.depth))
         return x, corners_v, m
 
@@ -183,7 +183,7 @@ class View:
         """The RGB of a view, uint8, for drawing (same geometry as :meth:`make`)."""
         size = size or self.input_size
         m = self.matrix(center, angle, zoom, size)
-        return warp_sample([rgb], np.zeros((0, 4, 2)), m, size)[0][0]
+        return warp_sample([rgb], np.zeros((0, 4, 2)), m, size, self.border)[0][0]
 
 
 def place_depth(rgb: np.ndarray, depth: np.ndarray | None, mode: str) -> np.ndarray:

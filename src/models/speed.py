@@ -3,7 +3,14 @@
 from __future__ import annotations
 
 import functools
+import os
 import platform
+
+#: oneDNN's ISA caps (``ONEDNN_MAX_CPU_ISA``) below native bf16: a CPU capped there runs bf16 emulated.
+#: Setting ``ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=avx2`` makes an AVX-512 / AMX machine behave like
+#: an AVX2-only one, for measuring what such a CPU gets (see README "Speed").
+ISA_CAPS_WITHOUT_BF16 = frozenset({"SSE41", "AVX", "AVX2", "AVX2_VNNI", "AVX2_VNNI_2", "AVX512_CORE",
+                                   "AVX512_CORE_VNNI"})
 
 
 @functools.lru_cache(maxsize=1)
@@ -21,8 +28,11 @@ def cpu_flags() -> frozenset[str]:
 def cpu_bf16_supported() -> bool:
     """True on CPUs with native bf16 matrix units (AVX-512 BF16 or AMX-BF16).
 
-    Elsewhere bf16 autocast is emulated and slower than fp32, so it stays off.
+    Elsewhere bf16 autocast is emulated and slower than fp32, so it stays off; so it does where
+    ``ONEDNN_MAX_CPU_ISA`` caps oneDNN below native bf16.
     """
+    if os.environ.get("ONEDNN_MAX_CPU_ISA", "").strip().upper() in ISA_CAPS_WITHOUT_BF16:
+        return False
     return bool({"avx512_bf16", "amx_bf16"} & cpu_flags())
 
 

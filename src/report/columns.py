@@ -1,6 +1,7 @@
 """The report's optional columns: numbers that only some records carry, shown where a group's jobs
 have them and left out where none does (older records, other models).
 
+* ``val/acc_last5``: the mean top-1 of the last five epochs (steadier than the final epoch's);
 * ``val/acc_top{k}``: top-k accuracy beside the top-1 ``val/acc``;
 * ``val/acc_constant``: the fixed-grasp floor (one grasp for every image) of the same images;
 * ``val_labelfree/...``: a GT-centred job's checkpoint evaluated again with the label-free image-centred
@@ -51,7 +52,8 @@ def _topk(jobs: Sequence[Job], prefix: str) -> list[int]:
 
 def candidates(jobs: Sequence[Job]) -> list[Column]:
     """Every optional column, in table order (top-k ones for the k the jobs' metrics name)."""
-    cols = [_metric(f"top-{k} %", f"val/acc_top{k}", "accuracy") for k in _topk(jobs, "val")]
+    cols = [_metric("last-5 mean %", "val/acc_last5", "accuracy")]
+    cols += [_metric(f"top-{k} %", f"val/acc_top{k}", "accuracy") for k in _topk(jobs, "val")]
     cols += [_metric("fixed-grasp floor %", "val/acc_constant", "floor"),
              _metric("label-free %", "val_labelfree/acc", "floor")]
     cols += [_metric(f"label-free top-{k} %", f"val_labelfree/acc_top{k}", "floor")

@@ -326,6 +326,19 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
     return L
 
 
+def _anchors_section(jobs: Sequence[Job]) -> list[str]:
+    """The field's published Cornell figures (GR-ConvNet's Table I style), beside real-data sweeps."""
+    if is_synthetic(jobs):
+        return []
+    L = ["## Reference: the field on Cornell (as published)", "",
+         f"Protocol of these figures: {paper.ANCHOR_PROTOCOL}. Our label-free rows place the crop by no "
+         "label and are scored on the whole crop; their *GT-centred* columns are the closest to this protocol.",
+         ""]
+    L += md_table(["method", "venue", "input", "image-wise %", "object-wise %"],
+                  [[m, v, i, f"{iw:g}", f"{ow:g}"] for m, v, i, iw, ow in paper.CORNELL_ANCHORS]) + [""]
+    return L
+
+
 def build_report(root: Path, out: Path, command: str | None = None, plots: bool = True,
                  sweep_cmd: str | None = None) -> Report:
     root, out = Path(root), Path(out)
@@ -350,6 +363,7 @@ def build_report(root: Path, out: Path, command: str | None = None, plots: bool 
           "references, not a controlled comparison. Our rows with the GT-centred crop are the closest to "
           "these protocols.", ""]
     L += md_table(["approach", "accuracy %"], [[a, f"{v:g}"] for a, v in paper.TABLE3]) + [""]
+    L += _anchors_section(jobs)
 
     report_csv = _csv_text(CSV_HEAD + all_axes + CSV_TAIL + [c.csv for c in extra], csv_rows)
     return Report("\n".join(L).rstrip() + "\n", report_csv, _csv_text(GAIN_CSV, gain_rows), pngs, len(jobs),
