@@ -229,3 +229,26 @@ def test_latency_variants_time_every_stage_and_take_a_compiled_forward():
         assert 0 < r["fwd_min"] <= r["fwd_med"] <= r["fwd_p95"] and r["pre_med"] > 0 and r["dec_med"] > 0
         assert r["fps"] == pytest.approx(1000 / (r["pre_med"] + r["fwd_med"] + r["dec_med"]), rel=0.5)
     assert "error" in rows["fp32-nonsense"] and "fwd_med" not in rows["fp32-nonsense"]
+
+
+def test_cornell_quick_trains_on_full_640x480_frames_with_the_label_free_crop(synth_root, tmp_path):
+    """experiment=cornell_quick on a set of Cornell's full frames (the synthetic set is 640 x 480, in Cornell's
+    layout): the 224 crop at the image centre, fold 0 of an image-wise 5-fold split, scored label-free and
+    GT-centred; val/acc_last5 is the mean of the epochs' val/acc."""
+    from src.train import train
+
+    cfg = compose_cfg(["experiment=cornell_quick", f"data.root={synth_root}", "data.input_size=32",
+                       "backbone.channels=4", "data.batch_size=4", "data.batches_per_epoch=2", "trainer.max_epochs=3",
+                       "data.val_batch_size=16", "logger=none", "callbacks.image_grid.every_n_epochs=0",
+                       "trainer.enable_progress_bar=false", "record_latency=false"], run_dir=tmp_path / "run")
+    record = train(cfg)
+    assert record["status"] == "completed"
+    assert record["data"]["images"] == {"train": 25, "val": 7, "test": 0}    # 32 images, fold 0 of 5: ceil(32/5)
+    m = record["metrics"]
+    for key in ("val/acc", "val/acc_top5", "val/acc_constant", "val_gt/acc", "val_gt/acc_constant"):
+        assert 0.0 <= m[key] <= 1.0, key
+    accs = [r["val/acc"] for r in record["history"]]
+    assert len(accs) == 3 and m["val/acc_last5"] == pytest.approx(sum(accs) / 3)
+    ck = torch.load(tmp_path / "run" / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
+    view = ck["hyper_parameters"]["preprocessing"]
+    assert (view["crop_size"], view["crop_center"], view["border"], view["input_size"]) == (224, "image", "constant", 32)

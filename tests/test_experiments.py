@@ -234,3 +234,33 @@ def test_grasp_families_compares_the_families_label_free():
     best = _compose(["experiment=grasp_families", "detector=best_regressor", "seed=0"])
     # what grasp_assignment measured: (sin 2t, cos 2t), a 4x4 spatial pool, the paper's random assignment
     assert (best.angle, best.backbone.pool, best.backbone.pool_size, best.model.assign) == ("sincos2", "spatial", 4, "random")
+
+
+def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
+    """experiment=cornell_quick / cornell_full: the image-centre crop of 224 px (a whole 224 crop, the centre
+    of a 640 x 480 frame), the image-wise 5-fold split, the tier's recipe; data.root and depth stay the
+    user's to set."""
+    for tier in ("cornell_quick", "cornell_full"):
+        cfg = _compose([f"experiment={tier}"])
+        assert cfg.experiment_name == tier and cfg.detector_name == tier
+        assert (cfg.data.source, cfg.data.crop_size, cfg.data.crop_center) == ("cornell", 224, "image")
+        assert (cfg.data.split, cfg.data.folds, cfg.data.fold) == ("image", 5, 0)
+        assert cfg.model.family == "dense" and cfg.data.border == "constant"
+        assert cfg.model.preprocessing.border == "constant"     # the checkpoint carries it
+        job = _compose([f"experiment={tier}", "data.root=/some/crops", "depth=none", "data.split=object"])
+        assert (job.data.root, job.depth.placement, job.data.split) == ("/some/crops", "none", "object")
+    quick, full = _compose(["experiment=cornell_quick"]), _compose(["experiment=cornell_full"])
+    assert full.trainer.max_epochs > quick.trainer.max_epochs
+
+
+def test_cornell_benchmark_sweeps_every_recipe_over_both_splits_and_five_folds():
+    cfg = _compose(["experiment=cornell_benchmark"])
+    axes = sweep_axes(cfg)
+    assert list(axes) == ["detector", "data.split", "data.fold"]
+    assert set(axes["detector"]) == {p.stem for p in (CONF / "detector").glob("*.yaml")}
+    assert axes["data.split"] == ["image", "object"] and axes["data.fold"] == [str(k) for k in range(5)]
+    assert n_jobs(axes) == len(axes["detector"]) * 2 * 5
+    for name in axes["detector"]:
+        job = _compose(["experiment=cornell_benchmark", f"detector={name}", "data.split=object", "data.fold=3"])
+        assert job.detector_name == name and job.data.crop_center == "image" and job.data.crop_size == 224
+        assert (job.data.split, job.data.fold, job.data.folds) == ("object", 3, 5)

@@ -9,6 +9,7 @@ freeze: ${backbone.freeze}
 backbone_lr_mult: ${backbone.lr_mult}
 channels: ${oc.select:backbone.channels,32}   # the network's width (GR-ConvNet: 32)
 dropout: ${oc.select:backbone.dropout,0.0}
+stem_stride: ${oc.select:backbone.stem_stride,1}   # unet: 2 runs it at half the input's resolution
 quality_loss: bce        # bce (on the quality logit) | mse | smooth_l1 (on the quality, as GR-ConvNet)
 loss: mse                # on cos 2t, sin 2t and width: mse | smooth_l1
 masked: true             # angle and width losses on the grasp pixels only (true) or on every pixel

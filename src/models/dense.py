@@ -52,7 +52,8 @@ class DenseGraspModule(GraspModel):
     checkpoint_prefixes = ("net.",)
 
     def __init__(self, backbone: str = "grconvnet", pretrained: bool = False, freeze: bool = False,
-                 channels: int = 32, dropout: float = 0.0, preprocessing: dict | None = None,
+                 channels: int = 32, dropout: float = 0.0, stem_stride: int = 1,
+                 preprocessing: dict | None = None,
                  quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
                  quality_fraction: float = 1 / 3, decode: dict | None = None, optimizer: dict | None = None,
                  scheduler: dict | None = None,
@@ -73,7 +74,7 @@ class DenseGraspModule(GraspModel):
         self.save_hyperparameters({**args, "decode": decode, "optimizer": optimizer, "preprocessing": view.to_dict(),
                                    "topk": list(topk), "family": self.family})
         self.net = build_dense_net(backbone, view.in_channels, pretrained=pretrained, freeze=freeze,
-                                   channels=channels, dropout=dropout)
+                                   channels=channels, dropout=dropout, stem_stride=stem_stride)
         self.channels_last = bool(channels_last)
         if self.channels_last:
             self.net.to(memory_format=torch.channels_last)

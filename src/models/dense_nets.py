@@ -15,7 +15,8 @@ that (pretrained, frozen or fine-tuned) encoder's multi-scale features.
   (9x9/3, 5x5/2, 3x3/2) and three transposed ones back, about 62k
   parameters, meant for depth alone (``depth=only1``).
 * ``unet`` -- a small U-Net trained from scratch: three stride levels with
-  skip connections (``channels`` 32: about 0.68M parameters).
+  skip connections (``channels`` 32: 0.84M parameters on RGB); ``stem_stride=2``
+  runs it at half the input's resolution.
 
 Every network is trained from scratch except the encoder of ``EncoderUNet``.
 """
@@ -47,6 +48,8 @@ def list_dense_nets() -> list[str]:
 def build_dense_net(name: str, in_channels: int, pretrained: bool = False, freeze: bool = False,
                     **options) -> nn.Module:
     """A registered dense network, or a U-Net decoder over the image backbone ``name``."""
+    if int(options.get("stem_stride", 1)) != 1 and name != "unet":
+        raise ConfigError(f"backbone.stem_stride is an option of backbone=unet only, not of {name!r}")
     if name in _NETS:
         return _NETS[name](in_channels=in_channels, **options)
     if name in list_backbones():
@@ -160,12 +163,18 @@ class Up(nn.Module):
 
 
 class UNet(nn.Module):
-    """Three stride levels with skip connections: ``c`` at full, ``2c`` at 1/2, ``4c`` at 1/4, ``8c`` at 1/8."""
+    """Three stride levels with skip connections: ``c`` at full, ``2c`` at 1/2, ``4c`` at 1/4, ``8c`` at 1/8.
 
-    def __init__(self, in_channels: int = 3, channels: int = 32, dropout: float = 0.0):
+    ``stem_stride=2`` makes the first convolution strided, so every level works at half the resolution
+    (a quarter of the FLOPs) and the maps are upsampled (bilinear) to the input size at the end: grasp
+    centres at 2-pixel steps, for four times the views in the same CPU time."""
+
+    def __init__(self, in_channels: int = 3, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1):
         super().__init__()
         c = int(channels)
-        self.enc0 = nn.Sequential(conv_bn(in_channels, c), conv_bn(c, c))
+        if int(stem_stride) not in (1, 2):
+            raise ConfigError(f"backbone.stem_stride must be 1 or 2, got {stem_stride}")
+        self.enc0 = nn.Sequential(conv_bn(in_channels, c, 3, int(stem_stride)), conv_bn(c, c))
         self.enc1 = nn.Sequential(conv_bn(c, 2 * c, 3, 2), conv_bn(2 * c, 2 * c))
         self.enc2 = nn.Sequential(conv_bn(2 * c, 4 * c, 3, 2), conv_bn(4 * c, 4 * c))
         self.enc3 = nn.Sequential(conv_bn(4 * c, 4 * c, 3, 2), conv_bn(4 * c, 4 * c))
@@ -179,12 +188,12 @@ class UNet(nn.Module):
         e1 = self.enc1(e0)
         e2 = self.enc2(e1)
         e3 = self.enc3(e2)
-        return self.heads(self.up0(self.up1(self.up2(e3, e2), e1), e0))
+        return _to_size(self.heads(self.up0(self.up1(self.up2(e3, e2), e1), e0)), x)
 
 
 @register_dense_net("unet")
-def unet(in_channels: int, channels: int = 32, dropout: float = 0.0, **_) -> nn.Module:
-    return UNet(in_channels, channels, dropout)
+def unet(in_channels: int, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1, **_) -> nn.Module:
+    return UNet(in_channels, channels, dropout, stem_stride)
 
 
 def stage_outputs(trunk: nn.Module, x: torch.Tensor) -> list[torch.Tensor]:
