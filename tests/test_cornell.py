@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from src.data.cornell import (IMAGE_SHAPE, CornellFormatError, CornellSample, discover, inpaint_depth,
-                              load_depth, load_rgb, read_depth_tiff, read_object_ids, read_pcd_depth,
+from src.data.cornell import (IMAGE_SHAPE, CornellFormatError, CornellSample, depth_holes, discover, inpaint_depth,
+                              MAX_DEPTH_M, load_depth, load_rgb, read_depth_tiff, read_object_ids, read_pcd_depth,
                               read_rectangles, write_depth_tiff, write_pcd)
 
 H, W = IMAGE_SHAPE
@@ -368,6 +368,23 @@ def test_load_depth_inpaints_tiff_holes(tmp_path):
     got = load_depth(sample)
     assert np.isfinite(got).all() and (got > 0).all()
     np.testing.assert_allclose(got, 0.6, atol=1e-6)
+
+
+def test_one_huge_depth_pixel_is_a_hole_not_an_inf_in_the_stored_float16(tmp_path):
+    """Issue #21: a 7e4 pixel (or 65535, a uint16 tiff's "no reading" taken as metres) is past float16's
+    65504; stored as it was, it became inf and made the loss NaN. It is a hole now, inpainted from its
+    neighbours like a NaN."""
+    sample = CornellSample(100, tmp_path)
+    depth = np.full((H, W), 0.6, np.float32)
+    depth[240, 320] = 7e4
+    depth[10, 10] = 65535.0
+    depth[20, 20] = MAX_DEPTH_M + 1.0
+    write_depth_tiff(sample.depth_tiff, depth)
+    got = load_depth(sample)
+    np.testing.assert_allclose(got, 0.6, atol=1e-6)
+    assert np.isfinite(got.astype(np.float16)).all()
+    # the limit itself is a depth, past it a hole
+    assert not depth_holes(np.array([MAX_DEPTH_M]))[0] and depth_holes(np.array([MAX_DEPTH_M * 1.01]))[0]
 
 
 def test_load_depth_all_holes_tiff(tmp_path):

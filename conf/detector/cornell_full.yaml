@@ -6,4 +6,4 @@ defaults:
   - _self_
 detector_name: cornell_full
 trainer:
-  max_epochs: 24
+  max_epochs: 36

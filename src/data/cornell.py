@@ -274,7 +274,7 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
                 f"{path}: {int((~inside).sum())} point index(es) fall outside a {shape[1]}x{shape[0]} image")
         dist = np.sqrt((pts[:, :3] ** 2).sum(1)) / 1000.0
         depth[index // shape[1], index % shape[1]] = dist
-    holes = ~np.isfinite(depth) | (depth <= 0)
+    holes = depth_holes(depth)
     if holes.all():
         raise CornellFormatError(f"point cloud {path} has no valid point")
     return inpaint_depth(depth, holes)
@@ -291,6 +291,18 @@ def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, inde
     rows = "".join(f"{x:.4f} {y:.4f} {z:.4f} {c:.6e} {i}\n"
                    for (x, y, z), c, i in zip(xyz_mm, rgb, index))
     atomic_write_bytes(path, (header + rows).encode())
+
+
+#: the farthest depth (metres) a tabletop RGB-D camera reports; beyond it a pixel is a hole. It also keeps
+#: every depth inside float16's range (65504), in which the data module stores decoded depth: one 7e4 pixel
+#: (or a uint16 tiff's 65535 "no reading" read as metres) would otherwise become inf and poison training
+MAX_DEPTH_M = 20.0
+
+
+def depth_holes(depth: np.ndarray) -> np.ndarray:
+    """Pixels without a usable depth: NaN, inf, zero or negative, or farther than :data:`MAX_DEPTH_M`."""
+    with np.errstate(invalid="ignore"):
+        return ~np.isfinite(depth) | (depth <= 0) | (depth > MAX_DEPTH_M)
 
 
 def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
@@ -317,13 +329,14 @@ def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
 def load_depth(sample: CornellSample) -> np.ndarray:
     """Depth in metres: the ``d.tiff`` when present, else computed from the point cloud.
 
-    Non-finite or non-positive pixels of a tiff are holes and are inpainted too.
+    Non-finite, non-positive or implausibly far (:data:`MAX_DEPTH_M`) pixels of a tiff are holes and are
+    inpainted too.
     """
     if sample.depth_tiff.is_file():
         depth = read_depth_tiff(sample.depth_tiff)
-        holes = ~np.isfinite(depth) | (depth <= 0)
+        holes = depth_holes(depth)
         if holes.all():
-            raise CornellFormatError(f"depth image {sample.depth_tiff} has no valid (finite, positive) pixel")
+            raise CornellFormatError(f"depth image {sample.depth_tiff} has no valid pixel (finite, positive, at most {MAX_DEPTH_M:g} m)")
         return inpaint_depth(depth, holes) if holes.any() else depth
     return read_pcd_depth(sample.cloud)
 

@@ -52,7 +52,7 @@ import numpy as np
 
 from ..grasp import grasps_to_corners, scaling, wrap_angle
 from ..utils import atomic_write_bytes
-from .cornell import CornellFormatError, inpaint_depth, read_depth_tiff
+from .cornell import CornellFormatError, depth_holes, inpaint_depth, read_depth_tiff
 
 log = logging.getLogger(__name__)
 
@@ -249,7 +249,7 @@ def load_depth(path: str | os.PathLike) -> np.ndarray:
     if not path.is_file():
         raise FileNotFoundError(f"depth image {path} is missing")
     depth = read_depth_tiff(path)
-    holes = ~np.isfinite(depth) | (depth <= 0)
+    holes = depth_holes(depth)
     if holes.all():
         raise JacquardFormatError(f"depth image {path} has no valid (finite, positive) pixel")
     return inpaint_depth(depth, holes) if holes.any() else depth
