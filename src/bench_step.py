@@ -103,7 +103,12 @@ def measure_recipe(overrides: list[str], steps: int) -> dict:
     if getattr(model, "caches_features", False) and bool(getattr(model, "freeze", False)):
         model.on_fit_start = lambda: None      # the cached-feature path is timed by `bench speed`
     loader = dm.train_dataloader()
-    it = iter(loader)
+
+    def forever():      # epoch after epoch, however short the recipe's epochs are
+        while True:
+            yield from loader
+
+    it = forever()
     batches = [next(it) for _ in range(2)]
     bs = len(batches[0]["x"])
     # data alone: the loader's next batch, with nothing else running

@@ -1,0 +1,42 @@
+"""src.bench step: FLOPs per view against a hand count, the step's parts from a real recipe, and the machine line."""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from conftest import tiny_overrides
+from src.bench_step import flops_per_view, measure_recipe
+
+
+class OneConv(nn.Module):
+    """A 3 -> 4 channel 3x3 convolution (no bias) whose loss is the sum of its output."""
+
+    def __init__(self):
+        super().__init__()
+        self.conv = nn.Conv2d(3, 4, 3, padding=1, bias=False)
+
+    def forward(self, x):
+        return self.conv(x)
+
+    def loss(self, out, batch):
+        return out.sum()
+
+
+def test_flops_per_view_is_the_hand_count_of_forward_and_weight_gradient():
+    # forward: 2 FLOPs (multiply, add) x 8 x 8 outputs x 4 channels x 3 x 3 x 3 taps = 13,824 per view;
+    # backward: the weight gradient costs the same again (the input needs no gradient), so 27,648 a view
+    batch = {"x": torch.randn(5, 3, 8, 8)}
+    assert flops_per_view(OneConv(), batch) == 2 * 13_824
+
+
+def test_measure_recipe_times_the_parts_of_a_real_step(synth_root):
+    overrides = [o for o in tiny_overrides(synth_root) if not o.startswith("backbone")] + [
+        "model=dense", "backbone=unet", "backbone.channels=4", "backbone.stem_stride=2", "data.batch_size=4"]
+    r = measure_recipe(overrides, steps=1)
+    assert r["batch"] == 4 and r["input"] == 64 and r["params"] > 1000
+    assert r["data_ms"] > 0 and r["fb_ms"] > 0 and r["step_ms"] > 0
+    assert 0 < r["wait"] < 1 and r["views_s"] == 4 / (r["step_ms"] / 1e3)
+    # the strided stem: a quarter of the full-resolution network's FLOPs, give or take the first layer
+    full = measure_recipe(overrides[:-2] + ["backbone.stem_stride=1", "data.batch_size=4"], steps=1)
+    assert 0.2 < r["gflop_view"] / full["gflop_view"] < 0.3
