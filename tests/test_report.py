@@ -88,6 +88,7 @@ def test_report_rows_equal_the_jobs_metrics(sweep, tmp_path):
     assert str(records[0]["data"]["root"]) in md and "Synthetic data" in md
     assert R.CROP_LABELS["gt"] in md
     assert "Table III" in md and "84.76" in md
+    assert "the field on Cornell" not in md        # its figures stand beside real-data sweeps only
     assert "2/2 ok" in md
     if HAS_MPL:
         assert "![accuracy per configuration, improved](plots/acc_improved.png)" in md
@@ -395,6 +396,10 @@ def test_model_family_columns_and_old_records(tmp_path):
     assert main([str(root), "--out", str(out), "--no-plots"]) == 0
     md = (out / "report.md").read_text()
     assert "| parameters | trainable parameters | wall time | latency ms (batch 1) | status |" in md
+    # a real-data sweep (data.source cornell, no synthetic.json): the field's published figures beside it
+    anchors = _md_table(md, "Reference: the field on Cornell (as published)")
+    assert [(r["method"], r["image-wise %"], r["object-wise %"]) for r in anchors][-1] == \
+        ("Kumra et al., GR-ConvNet", "97.7", "96.6")
     rows = {r["model.family"]: r for r in _md_table(md, "sweep")}
     assert rows["small"]["parameters"] == "0.68M" and rows["small"]["trainable parameters"] == "12.3k"
     assert rows["large"]["parameters"] == "61.1M" and rows["large"]["trainable parameters"] == "2M"
@@ -411,8 +416,10 @@ def test_model_family_columns_and_old_records(tmp_path):
         fake_job(old, seed, {"seed": seed}, {"seed": seed, "family": None, "hypotheses": None}, 0.5)
     assert main([str(old), "--out", str(tmp_path / "old_out"), "--no-plots"]) == 0
     md = (tmp_path / "old_out" / "report.md").read_text()
+    # no such column in any table (the prose under a real-data report names label-free rows)
+    tables = "\n".join(ln for ln in md.splitlines() if ln.startswith("|"))
     for header in ("parameters", "latency", "top-5", "label-free"):
-        assert header not in md, header
+        assert header not in tables, header
     header = next(csv.reader(open(tmp_path / "old_out" / "report.csv")))
     assert not {"parameters", "latency_batch1_forward_median_ms", "val_acc_top5_mean"} & set(header)
     assert "family" not in R.find_jobs(old)[0].settings
