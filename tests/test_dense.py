@@ -252,3 +252,33 @@ def test_cornell_quick_trains_on_full_640x480_frames_with_the_label_free_crop(sy
     ck = torch.load(tmp_path / "run" / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
     view = ck["hyper_parameters"]["preprocessing"]
     assert (view["crop_size"], view["crop_center"], view["border"], view["input_size"]) == (224, "image", "constant", 32)
+
+
+def test_no_data_pixels_get_no_quality_and_export_does_the_same():
+    """decode.mask_no_data: where every channel of the view is exactly -1 (a black border or a rotated
+    crop's black wedge, 0 in RGB and depth), the quality logit is -30, so no peak sits there; elsewhere
+    the maps are the network's own; export's network does the same."""
+    from src.models.dense import DenseGraspModule, no_data_pixels
+
+    torch.manual_seed(0)
+    kw = dict(backbone="unet", channels=4, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
+                                                         "depth": "none"}, backbone_autocast="off")
+    plain = DenseGraspModule(**kw).eval()
+    masked = DenseGraspModule(**kw, decode={"mask_no_data": True}).eval()
+    masked.load_state_dict(plain.state_dict())
+    x = torch.rand(2, 3, 32, 32) * 2 - 1
+    x[:, :, :, :12] = -1.0                       # columns 0..11: no data
+    x[1, 0, 5, 20] = -1.0                        # one channel at its minimum is still data
+    hole = no_data_pixels(x)
+    assert hole[:, :, :12].all() and not hole[:, :, 12:].any()
+    with torch.no_grad():
+        a, b = plain(x), masked(x)
+        grasps, _ = masked.decode(b)
+        net, _ = masked.export_parts()
+        exported = net(x)
+    assert torch.all(b[:, 0, :, :12] == -30.0)
+    torch.testing.assert_close(b[:, 0, :, 12:], a[:, 0, :, 12:])
+    torch.testing.assert_close(b[:, 1:], a[:, 1:])
+    ok = torch.isfinite(grasps[..., 0])
+    assert ok.any() and (grasps[..., 0][ok] >= 12).all()
+    torch.testing.assert_close(exported, b, atol=1e-5, rtol=1e-5)

@@ -42,7 +42,7 @@ log = logging.getLogger(__name__)
 QUALITY_LOSSES = ("bce", "mse", "smooth_l1")
 MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
 DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "data",
-                   "jaw_value": 0.5}
+                   "jaw_value": 0.5, "mask_no_data": False}
 #: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
 DENSE_JAW_RULES = (*JAW_RULES, "data")
 
@@ -86,12 +86,16 @@ class DenseGraspModule(GraspModel):
 
     # ------------------------------------------------------------- forward
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, 4, S, S)`` raw maps: quality logit (or value), cos 2θ, sin 2θ, width / S."""
+        """``(B, 4, S, S)`` raw maps: quality logit (or value), cos 2θ, sin 2θ, width / S; with
+        ``decode.mask_no_data`` no quality where the view holds no data (:func:`no_data_pixels`)."""
         if self.channels_last and x.dim() == 4:
             x = x.contiguous(memory_format=torch.channels_last)
         with self.autocast_context(x.device):
             out = self.net(x)
-        return out.float().contiguous()
+        out = out.float().contiguous()
+        if self.hparams.decode.get("mask_no_data", False):
+            out = mask_no_data(out, x, self.hparams.quality_loss)
+        return out
 
     def maps(self, raw: torch.Tensor) -> torch.Tensor:
         """Raw outputs -> the maps of :mod:`src.maps` (quality in [0, 1])."""
@@ -166,7 +170,37 @@ class DenseGraspModule(GraspModel):
     # -------------------------------------------------------------- export
     def export_parts(self) -> tuple[nn.Module, nn.Module]:
         net = copy.deepcopy(self.net).eval().float().to(memory_format=torch.contiguous_format)
+        if self.hparams.decode.get("mask_no_data", False):
+            net = _MaskNoData(net, self.hparams.quality_loss)
         return net, _Decode(self.hparams.quality_loss, _decode_args(self.hparams.decode, float(self.jaw_ratio)))
+
+
+def no_data_pixels(x: torch.Tensor) -> torch.Tensor:
+    """``(B, S, S)``: the view's pixels that hold no data, every channel exactly -1.
+
+    A black border (``data.border=constant``) or the black wedge of a rotated crop is 0 in every
+    plane, RGB and depth alike, and Eq. 4's min-max maps 0 to exactly -1 wherever 0 is the channel's
+    minimum, as it is for such an image. A real pixel at every channel's own minimum at once is rare."""
+    return (x == -1).all(1)
+
+
+def mask_no_data(raw: torch.Tensor, x: torch.Tensor, quality_loss: str) -> torch.Tensor:
+    """``raw`` with no grasp quality where the view ``x`` holds no data (a logit of -30 for BCE, 0 else):
+    the quality map's peak can never sit on a black border, which the network never saw labelled."""
+    off = -30.0 if quality_loss == "bce" else 0.0
+    q = torch.where(no_data_pixels(x)[:, None], torch.full_like(raw[:, :1], off), raw[:, :1])
+    return torch.cat([q, raw[:, 1:]], 1)
+
+
+class _MaskNoData(nn.Module):
+    """The network, then :func:`mask_no_data` (what ``forward`` does, for export)."""
+
+    def __init__(self, net: nn.Module, quality_loss: str):
+        super().__init__()
+        self.net, self.quality_loss = net, str(quality_loss)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return mask_no_data(self.net(x), x, self.quality_loss)
 
 
 def checked_decode(decode: dict) -> dict:
