@@ -272,10 +272,17 @@ def test_refuses_foreign_folder_but_takes_empty_one(tmp_path):
     assert S.is_complete(empty, 1, 0)
 
 
-def test_other_parameters_replace_a_synthetic_set(tmp_path):
+def test_a_synthetic_set_of_other_parameters_is_replaced_only_when_asked(tmp_path):
+    # issue #21: `--out <an existing set> --images 4` used to delete the set in it and exit 0; a set of
+    # other parameters may be one a user works with, so replacing it takes --force (replace=True) now
     out = tmp_path / "set"
     S.generate(out, images=2, seed=0, progress=False)
-    S.ensure_synthetic(out, 3, 0, progress=False)
+    (out / "my_notes.txt").write_text("mine\n")
+    with pytest.raises(S.SyntheticError, match="refusing to replace .* 2 images of seed 0"):
+        S.ensure_synthetic(out, 3, 0, progress=False)
+    assert S.main(["--out", str(out), "--images", "3", "--no-progress"]) == 2
+    assert S.is_complete(out, 2, 0) and (out / "my_notes.txt").read_text() == "mine\n"
+    assert S.main(["--out", str(out), "--images", "3", "--no-progress", "--force", "--workers", "1"]) == 0
     assert S.is_complete(out, 3, 0) and len(discover(out)) == 3
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".set.") and not p.name.endswith(".lock")] == []
 

@@ -27,7 +27,8 @@ def main(argv: Iterable[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=None,
                         help="parallel processes (default: the CPU count); the files do not depend on it")
     parser.add_argument("--force", action="store_true",
-                        help="regenerate even when a complete set of these parameters is already there")
+                        help="regenerate even when a complete set of these parameters is already there, and "
+                             "replace a synthetic set of other parameters at --out (refused without it)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = parser.parse_args(None if argv is None else list(argv))
     try:
@@ -38,7 +39,7 @@ def main(argv: Iterable[str] | None = None) -> int:
                   f"already there; use --force to regenerate")
             return 0
         stats = generate(args.out, args.images, args.seed, progress=not args.no_progress, workers=args.workers,
-                         format=args.format)
+                         format=args.format, replace=args.force)
     except (SyntheticError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

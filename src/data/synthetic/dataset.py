@@ -98,7 +98,7 @@ def _init_worker() -> None:
 
 
 def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = DEFAULT_SEED, progress: bool = True,
-             workers: int | None = None, format: str = "cornell") -> dict:
+             workers: int | None = None, format: str = "cornell", replace: bool = False) -> dict:
     """Write a synthetic set of ``images`` images to ``out``; returns its statistics.
 
     ``format``: ``cornell`` (the Cornell layout) or ``jacquard`` (the Jacquard
@@ -107,7 +107,10 @@ def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = D
     Files are written into a temporary sibling folder; ``synthetic.json`` is
     written last, and the folder is then renamed onto ``out``, so a killed run
     never leaves a set that looks complete. An existing synthetic set at
-    ``out`` is replaced; any other non-empty folder is refused. ``workers``
+    ``out`` is replaced when it has the same parameters (an older generator's
+    files); one of other parameters only with ``replace=True`` (the CLI's
+    ``--force``), since it may be a set a user works with; any other non-empty
+    folder is refused. ``workers``
     processes render in parallel (default: the CPU count, one for small sets);
     the files do not depend on it.
     """
@@ -115,6 +118,13 @@ def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = D
     images, seed = int(images), int(seed)
     out = Path(out).expanduser().absolute()
     _check_target(out)
+    meta = read_metadata(out) if out.is_dir() else None
+    if meta is not None and not replace and meta.get("params") != params(images, seed, format):
+        have = meta.get("params") or {}
+        raise SyntheticError(
+            f"refusing to replace the synthetic set at {out}: it holds {have.get('images')} images of seed "
+            f"{have.get('seed')} ({have.get('format', 'cornell')} layout), not the {images} images of seed {seed} "
+            f"({format}) asked for. Choose another folder, or pass --force (replace=True) to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
     _clean_stale(out)
     if workers is None:
