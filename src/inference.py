@@ -47,6 +47,12 @@ from .models.family import GraspModel
 def inspect_checkpoint(path: str | Path) -> dict:
     """The checkpoint's contents (memory-mapped), checked to be a rectgrasp one; else :class:`CheckpointError`."""
     path = Path(path)
+    if path.is_dir():
+        found = sorted(p.name for p in path.glob("*.ckpt")) + sorted(
+            f"checkpoints/{p.name}" for p in (path / "checkpoints").glob("*.ckpt"))
+        hint = f"; it holds {', '.join(found[:4])}" if found else ""
+        raise CheckpointError(f"checkpoint {path} is a folder, not a checkpoint file{hint}: give the file, "
+                              f"e.g. <run>/checkpoints/best.ckpt")
     if not path.is_file():
         raise CheckpointError(f"checkpoint {path} does not exist")
     try:

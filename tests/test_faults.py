@@ -407,3 +407,19 @@ def test_data_summaries_count_every_dropped_rectangle_and_name_the_empty_samples
     # 3 + 1: the excluded sample's rectangles are counted too
     assert f"4 rectangle(s) with NaN coordinates were dropped, in 2 sample(s): {names[0]} (3), " in text
     assert sum(len(s) for s in dm.stores.values()) == len(samples) - 12
+
+
+def test_a_folder_given_as_a_checkpoint_is_named_a_folder_with_the_checkpoints_in_it(tmp_path):
+    """Issue #21: a run folder given as the checkpoint was reported as missing."""
+    from src.errors import CheckpointError
+    from src.inference import inspect_checkpoint
+
+    run = tmp_path / "run"
+    (run / "checkpoints").mkdir(parents=True)
+    for name in ("best.ckpt", "last.ckpt"):
+        (run / "checkpoints" / name).write_bytes(b"")
+    with pytest.raises(CheckpointError, match=r"is a folder, not a checkpoint file; it holds "
+                                              r"checkpoints/best\.ckpt, checkpoints/last\.ckpt"):
+        inspect_checkpoint(run)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        inspect_checkpoint(run / "nope.ckpt")
