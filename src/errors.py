@@ -28,6 +28,18 @@ class CheckpointError(RectgraspError, ValueError):
     """A checkpoint that is missing, unreadable or not a rectgrasp one; the message names the file."""
 
 
+def positive_int(value, key: str) -> int:
+    """``value`` as a whole number >= 1; else a :class:`ConfigError` naming ``key`` (e.g. ``threads``)."""
+    try:
+        n = int(value)
+        ok = not isinstance(value, bool) and n == float(value) and n >= 1
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ConfigError(f"{key}={value!r}: must be a whole number, at least 1")
+    return n
+
+
 #: what the command-line tools report as one line: ours, and a missing file named by the OS
 USER_ERRORS: tuple[type[BaseException], ...] = (RectgraspError, FileNotFoundError)
 

@@ -49,7 +49,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, run_or_exit
+from .errors import ConfigError, positive_int, run_or_exit
 
 log = logging.getLogger("src.evaluate")
 
@@ -164,8 +164,8 @@ def evaluate(cfg) -> dict[str, Any]:
     from .utils import atomic_write_bytes, atomic_write_text
 
     started = time.time()
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
+    if cfg.get("threads") is not None:
+        torch.set_num_threads(positive_int(cfg.threads, "threads"))
     split = str(cfg.split)
     if split not in PARTS:
         raise EvaluateError(f"split must be one of {', '.join(PARTS)}, got {split!r}")

@@ -57,7 +57,7 @@ import numpy as np
 
 from .camera import DEPTH_REGION, Camera, DepthError, camera_from_setting, camera_grasp, camera_record, \
     check_depth_kind
-from .errors import DataError, run_or_exit
+from .errors import DataError, positive_int, run_or_exit
 from .grasp import draw_detections, draw_rectangles, invert, transform_points
 from .inference import Detection, Detector
 from .stream import FolderWatch, Frame, PredictError, open_frames, pair_inputs
@@ -224,8 +224,8 @@ def run(cfg) -> int:
     """Predict every frame of ``cfg``; returns the exit status (0, or 1 when a frame failed)."""
     import torch
 
-    if cfg.get("threads"):
-        torch.set_num_threads(int(cfg.threads))
+    if cfg.get("threads") is not None:
+        torch.set_num_threads(positive_int(cfg.threads, "threads"))
     settings = check_settings(cfg)
     if cfg.get("rgb") is None:
         raise PredictError("pass rgb=FILE|DIR|GLOB (and depth=FILE|DIR|GLOB), rgb=watch:DIR or rgb=video:N")

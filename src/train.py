@@ -38,7 +38,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-from .errors import USER_ERRORS, ConfigError
+from .errors import USER_ERRORS, ConfigError, positive_int
 from .record import RECORD_NAME, attempt_record_name, essentials, rank_record_name, write_record
 from .utils import git_commit, quiet_console
 
@@ -173,8 +173,8 @@ def threads_per_job(cfg: DictConfig) -> int:
     don't oversubscribe the machine."""
     import torch
 
-    if cfg.get("threads"):
-        return max(1, int(cfg.threads))
+    if cfg.get("threads") is not None:
+        return positive_int(cfg.threads, "threads")
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     parallel = 1
     if HydraConfig.initialized():

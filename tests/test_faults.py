@@ -423,3 +423,16 @@ def test_a_folder_given_as_a_checkpoint_is_named_a_folder_with_the_checkpoints_i
         inspect_checkpoint(run)
     with pytest.raises(CheckpointError, match="does not exist"):
         inspect_checkpoint(run / "nope.ckpt")
+
+
+@pytest.mark.parametrize("value", [-3, 0, 2.5, "two"])
+def test_a_bad_thread_count_is_one_line_naming_the_key(value, tmp_path):
+    """Issue #21: threads=-3 ended in a traceback; now every tool refuses it naming `threads`."""
+    from src.errors import ConfigError, positive_int
+    from src.train import train
+
+    with pytest.raises(ConfigError, match=r"^threads=.*: must be a whole number, at least 1$"):
+        positive_int(value, "threads")
+    with pytest.raises(ConfigError, match="threads="):
+        train(compose_cfg(tiny_overrides(tmp_path / "data") + [f"threads={value}"], tmp_path / "run"))
+    assert positive_int(2, "threads") == 2 and positive_int("3", "threads") == 3
