@@ -59,28 +59,30 @@ def test_rectangles_tolerate_whitespace_and_blank_lines(tmp_path):
                       "  307 339\t\n"
                       "254 341\n"
                       "\n\n"
-                      "10.5 20.25\n11 21\r\n12 22\n13 23\n   \n")
+                      "10.5 20.25\n30 21\r\n30 32\n10.5 31\n   \n")
     rects = read_rectangles(path)
     assert rects.dropped_nan == 0
     assert rects.corners.dtype == np.float64
     np.testing.assert_array_equal(rects.corners, [
         [[253, 319.7], [309, 315], [307, 339], [254, 341]],
-        [[10.5, 20.25], [11, 21], [12, 22], [13, 23]],
+        [[10.5, 20.25], [30, 21], [30, 32], [10.5, 31]],
     ])
 
 
 def test_nan_rectangles_dropped_counted_and_logged_once(tmp_path, caplog):
+    # (the kept rectangles are real ones: a 10 x 5 box and a tilted square; degenerate ones are dropped
+    # on their own count, see test_degenerate_rectangles_are_dropped_and_counted)
     path = write_text(tmp_path / "pcd0101cpos.txt",
-                      "1 2\n3 4\n5 6\n7 8\n"
+                      "1 2\n11 2\n11 7\n1 7\n"
                       "NaN NaN\nNaN NaN\n9 9\n9 9\n"       # NaN rectangle (Cornell writes 'NaN')
-                      "10 11\n12 13\n14 15\n16 17\n"
+                      "10 11\n14 14\n11 18\n7 15\n"
                       "1 1\n2 2\n3 nan\n4 4\n")             # one NaN coordinate is enough
     with caplog.at_level(logging.INFO, logger="src.data.cornell"):
         rects = read_rectangles(path)
-    assert rects.dropped_nan == 2
+    assert rects.dropped_nan == 2 and rects.dropped_degenerate == 0
     np.testing.assert_array_equal(rects.corners, [
-        [[1, 2], [3, 4], [5, 6], [7, 8]],
-        [[10, 11], [12, 13], [14, 15], [16, 17]],
+        [[1, 2], [11, 2], [11, 7], [1, 7]],
+        [[10, 11], [14, 14], [11, 18], [7, 15]],
     ])
     records = [r for r in caplog.records if str(path) in r.getMessage()]
     assert len(records) == 1
@@ -88,10 +90,31 @@ def test_nan_rectangles_dropped_counted_and_logged_once(tmp_path, caplog):
 
 
 def test_no_nan_no_log(tmp_path, caplog):
-    path = write_text(tmp_path / "pcd0101cpos.txt", "1 2\n3 4\n5 6\n7 8\n")
+    path = write_text(tmp_path / "pcd0101cpos.txt", "1 2\n11 2\n11 7\n1 7\n")
     with caplog.at_level(logging.INFO, logger="src.data.cornell"):
         assert read_rectangles(path).dropped_nan == 0
     assert not caplog.records
+
+
+def test_degenerate_rectangles_are_dropped_and_counted(tmp_path, caplog):
+    """Issue #21: zero-area and self-crossing rectangles were accepted; they are dropped, counted, warned."""
+    path = write_text(tmp_path / "pcd0101cpos.txt",
+                      "\ufeff1 2\n11 2\n11 7\n1 7\n"        # a UTF-8 byte-order mark, then a 10 x 5 box
+                      "1 2\n3 4\n5 6\n7 8\n"                # collinear: no area
+                      "0 0\n10 10\n10 0\n0 10\n"            # a bow-tie: its edges cross
+                      "5 5\n5 5\n5 5\n5 5\n")               # one point
+    with caplog.at_level(logging.WARNING, logger="src.data.cornell"):
+        rects = read_rectangles(path)
+    assert rects.dropped_degenerate == 3 and rects.dropped_nan == 0
+    np.testing.assert_array_equal(rects.corners, [[[1, 2], [11, 2], [11, 7], [1, 7]]])
+    assert any("3 degenerate" in r.getMessage() for r in caplog.records)
+
+
+@pytest.mark.parametrize("token", ["3_0_0", "inf", "-Infinity", "\u0663", "1e30e2", "0x10"])
+def test_numbers_that_no_label_file_means_are_refused_naming_the_line(tmp_path, token):
+    path = write_text(tmp_path / "pcd0101cpos.txt", f"1 2\n11 2\n11 {token}\n1 7\n")
+    with pytest.raises(CornellFormatError, match=f"{path}:3: not a number"):
+        read_rectangles(path)
 
 
 def test_incomplete_rectangle_names_file_and_line(tmp_path):

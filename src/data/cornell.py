@@ -114,23 +114,46 @@ def discover(root: str | os.PathLike) -> list[CornellSample]:
 
 @dataclass(frozen=True)
 class Rectangles:
-    """The rectangles of one label file: corners ``(N, 4, 2)`` and how many NaN ones were dropped."""
+    """The rectangles of one label file: corners ``(N, 4, 2)``, how many NaN ones were dropped and how
+    many degenerate ones (no area, or corners that do not go round a convex quadrilateral)."""
 
     corners: np.ndarray
     dropped_nan: int
+    dropped_degenerate: int = 0
+
+
+#: a coordinate as Cornell writes one: an optional sign, ASCII digits with an optional fraction and
+#: exponent, or NaN (a missing rectangle); Python's float() would also take "3_0_0", "inf" and
+#: non-ASCII digits, which no label file means
+_NUMBER = re.compile(r"^[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?$|^[+-]?nan$", re.IGNORECASE | re.ASCII)
+#: the smallest rectangle area kept, square pixels
+MIN_RECTANGLE_AREA = 1.0
+
+
+def proper_rectangles(corners: np.ndarray) -> np.ndarray:
+    """``(N,)`` bool: each ``(4, 2)`` corner set goes round a convex quadrilateral (the four turns have
+    one sign) of at least :data:`MIN_RECTANGLE_AREA`; a zero-area or self-crossing (bow-tie) one fails."""
+    c = np.asarray(corners, dtype=np.float64).reshape(-1, 4, 2)
+    e = np.roll(c, -1, axis=1) - c                                    # edges p0->p1, p1->p2, p2->p3, p3->p0
+    turns = e[:, :, 0] * np.roll(e, -1, axis=1)[:, :, 1] - e[:, :, 1] * np.roll(e, -1, axis=1)[:, :, 0]
+    area = 0.5 * np.abs((c[:, :, 0] * np.roll(c, -1, axis=1)[:, :, 1]
+                         - np.roll(c, -1, axis=1)[:, :, 0] * c[:, :, 1]).sum(1))
+    return ((turns > 0).all(1) | (turns < 0).all(1)) & (area >= MIN_RECTANGLE_AREA)
 
 
 def read_rectangles(path: str | os.PathLike) -> Rectangles:
     """Parse a ``pcdNNNNc{pos,neg}.txt`` file.
 
-    Blank lines and trailing or repeated whitespace are tolerated. A rectangle
-    with any NaN coordinate is dropped and counted (logged once per file). A
-    line count that is not a multiple of four, or a token that is not a
-    number, raises :class:`CornellFormatError` naming the file and line.
+    Blank lines, trailing or repeated whitespace and a UTF-8 byte-order mark are
+    tolerated. A rectangle with any NaN coordinate is dropped and counted
+    (logged once per file), and so is a degenerate one (:func:`proper_rectangles`).
+    A line count that is not a multiple of four, or a token that is not a plain
+    decimal number (``inf``, ``3_0_0`` and non-ASCII digits are not), raises
+    :class:`CornellFormatError` naming the file and line.
     """
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8-sig")
     except OSError as exc:
         raise CornellFormatError(f"cannot read rectangle file {path}: {exc.strerror or exc}") from exc
     except UnicodeDecodeError:
@@ -144,21 +167,24 @@ def read_rectangles(path: str | os.PathLike) -> Rectangles:
         if len(tokens) != 2:
             raise CornellFormatError(
                 f"{path}:{lineno}: expected two numbers 'x y', found {len(tokens)} fields: {line.strip()!r}")
-        try:
-            points.append((float(tokens[0]), float(tokens[1])))
-        except ValueError:
-            raise CornellFormatError(f"{path}:{lineno}: not a number in {line.strip()!r}") from None
+        if not all(_NUMBER.match(t) for t in tokens):
+            raise CornellFormatError(f"{path}:{lineno}: not a number in {line.strip()!r}")
+        points.append((float(tokens[0]), float(tokens[1])))
         line_numbers.append(lineno)
     if len(points) % 4:
         raise CornellFormatError(
             f"{path}:{line_numbers[-1]}: {len(points)} point lines is not a multiple of 4 "
             f"(each rectangle is four 'x y' lines); the last rectangle is incomplete")
     corners = np.asarray(points, dtype=np.float64).reshape(-1, 4, 2)
-    ok = np.isfinite(corners).all(axis=(1, 2))
-    dropped = int((~ok).sum())
+    finite = np.isfinite(corners).all(axis=(1, 2))
+    with np.errstate(invalid="ignore", over="ignore"):
+        proper = finite & proper_rectangles(np.nan_to_num(corners))
+    dropped, degenerate = int((~finite).sum()), int((finite & ~proper).sum())
     if dropped:
         log.info("%s: dropped %d rectangle(s) with NaN coordinates", path, dropped)
-    return Rectangles(corners[ok], dropped)
+    if degenerate:
+        log.warning("%s: dropped %d degenerate rectangle(s) (no area, or corners that cross)", path, degenerate)
+    return Rectangles(corners[proper], dropped, degenerate)
 
 
 def write_rectangles(path: str | os.PathLike, corners: np.ndarray) -> None:
