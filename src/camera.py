@@ -60,6 +60,8 @@ FRAME = ("camera optical frame (OpenCV / ROS *_optical_frame): x right, y down, 
          "optical axis; metres")
 APPROACH = (0.0, 0.0, 1.0)
 INTRINSICS = ("fx", "fy", "cx", "cy")
+#: the largest image side and focal length a camera file may give, pixels
+MAX_IMAGE_SIDE, MAX_FOCAL_PX = 100_000, 1e8
 
 
 class CameraError(ConfigError):
@@ -90,6 +92,16 @@ class Camera:
         if self.fx <= 0 or self.fy <= 0:
             raise CameraError(f"camera focal lengths must be positive, got fx={self.fx} fy={self.fy} "
                               f"({self.source})")
+        for key in ("width", "height"):
+            v = getattr(self, key)
+            if v is not None and not (isinstance(v, int) and 1 <= v <= MAX_IMAGE_SIDE):
+                raise CameraError(f"camera {key} must be a whole number of pixels, 1 to {MAX_IMAGE_SIDE}, got "
+                                  f"{v!r} ({self.source})")
+        # a focal length beyond every real lens (in pixels: f = side / (2 tan(fov / 2)); a 0.1-degree field
+        # of view on a 100,000-pixel side is 5.7e7) is a unit or typing mistake, not a camera
+        if max(self.fx, self.fy) > MAX_FOCAL_PX:
+            raise CameraError(f"camera focal length fx={self.fx} fy={self.fy} is beyond {MAX_FOCAL_PX:g} pixels: "
+                              f"give it in pixels ({self.source})")
 
     def check_size(self, width: int, height: int, what: str) -> None:
         """Refuse an image of another size than the camera's (when the camera states one)."""

@@ -54,6 +54,13 @@ def test_camera_files_ros_fields_and_errors(tmp_path):
                            ({"file": str(tmp_path / "info.yaml"), "fx": 5}, "not both")):
         with pytest.raises(CameraError, match=words):
             camera_from_setting(setting)
+    # issue #21: a negative height and fx = 1e308 used to pass
+    (tmp_path / "tall.yaml").write_text("K: [500, 0, 320, 0, 500, 240, 0, 0, 1]\nwidth: 640\nheight: -480\n")
+    (tmp_path / "far.yaml").write_text("K: [1e308, 0, 320, 0, 500, 240, 0, 0, 1]\n")
+    for setting, words in ((str(tmp_path / "tall.yaml"), "camera height must be a whole number of pixels"),
+                           (str(tmp_path / "far.yaml"), "beyond 1e\\+08 pixels")):
+        with pytest.raises(CameraError, match=words):
+            camera_from_setting(setting)
 
 
 # --------------------------------------------------------------------------
