@@ -203,9 +203,25 @@ def check_settings(cfg) -> Settings:
     if crop_center not in LABEL_FREE:
         raise PredictError(f"crop_center must be one of {', '.join(LABEL_FREE)}, got {crop_center!r}"
                            + (" (gt needs ground-truth labels)" if crop_center == "gt" else ""))
-    point = list(cfg.point) if cfg.get("point") is not None else None
+    point = cfg.get("point")
+    if point is not None:
+        # checked once here, as a setting (exit 2), rather than failing on every image (exit 1)
+        try:
+            point = [float(v) for v in point]
+        except (TypeError, ValueError):
+            point = None
+        if point is None or len(point) != 2 or not all(math.isfinite(v) and v >= 0 for v in point):
+            raise PredictError(f"point must be [x, y], two finite image pixel coordinates >= 0, "
+                               f"got {cfg.get('point')!r}")
     if crop_center == "point" and point is None:
         raise PredictError("crop_center=point needs point=[x,y] (original image pixels)")
+    try:
+        scale = float(cfg.get("depth_scale", 0.001))
+    except (TypeError, ValueError):
+        scale = math.nan
+    if not (math.isfinite(scale) and scale > 0):
+        raise PredictError(f"depth_scale must be a positive number (metres per unit of integer depth; "
+                           f"0.001 for millimetres), got {cfg.get('depth_scale')!r}")
     kind = str(cfg.get("depth_kind", "z"))
     check_depth_kind(kind)
     region = float(cfg.get("depth_region", DEPTH_REGION))
@@ -237,7 +253,7 @@ def run(cfg) -> int:
                            f"another out=")
     max_frames = int(cfg.max_frames) if cfg.get("max_frames") is not None else None
     detector = Detector.from_checkpoint(cfg.ckpt)
-    needs_depth = ("d" in detector.view.channels or settings.crop_center == "depth"
+    needs_depth = (detector.view.replace(crop_center=settings.crop_center).needs_depth
                    or settings.camera is not None)
     frames.check(needs_depth)
     detector.warm_up()

@@ -187,6 +187,11 @@ def test_bad_inputs_are_clear_errors_and_write_nothing(files, tmp_path, capsys):
         (dict(ckpt=d / "nope.ckpt"), ["nope.ckpt", "does not exist"], 2),
         (dict(crop_center="point"), ["point=[x,y]"], 2),
         (dict(crop_center="point", point="[900,10]"), ["outside"], 1),
+        # issue #21: settings no image can fix are refused once, as settings (exit 2), not per image
+        (dict(crop_center="point", point="[10]"), ["point must be [x, y]"], 2),
+        (dict(crop_center="point", point="[-5,10]"), ["point must be [x, y]"], 2),
+        (dict(depth_scale="0"), ["depth_scale must be a positive number"], 2),
+        (dict(depth_scale="-0.001"), ["depth_scale must be a positive number"], 2),
         (dict(crop_center="gt"), ["gt needs ground-truth labels"], 2),
     ]
     for i, (change, words, status) in enumerate(cases):
