@@ -25,60 +25,18 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import statistics
 import sys
 import time
 
 import numpy as np
 
+from .bench_common import compose_train, positive_int, print_machine, print_table
+from .bench_families import add_families_parser
+from .bench_step import add_step_parser
+from .latency import add_latency_parser
+
 INPUT_SIZE = 224
-
-
-def machine_info() -> dict[str, str]:
-    """CPU model, thread counts and library versions, for the record next to a timing."""
-    import shapely
-    import torch
-
-    from .models.speed import cpu_name
-
-    cpu = cpu_name()
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = os.cpu_count()
-    return {
-        "cpu": cpu,
-        "threads": f"{usable} usable of {os.cpu_count()} logical (torch {torch.get_num_threads()} threads)",
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "torch": torch.__version__,
-        "shapely": f"{shapely.__version__} (GEOS {shapely.geos_version_string})",
-    }
-
-
-def print_table(rows: list[dict], columns: list[tuple[str, str]]) -> None:
-    """Print ``rows`` as a plain aligned table; ``columns`` is ``(key, format)``."""
-    cells = [[key for key, _ in columns]] + [[format(r[key], fmt) for key, fmt in columns] for r in rows]
-    widths = [max(len(row[i]) for row in cells) for i in range(len(columns))]
-    for j, row in enumerate(cells):
-        print("  ".join(c.rjust(w) for c, w in zip(row, widths)))
-        if j == 0:
-            print("  ".join("-" * w for w in widths))
-
-
-def print_machine() -> None:
-    info = machine_info()
-    width = max(map(len, info))
-    for k, v in info.items():
-        print(f"{k.ljust(width)}  {v}")
-
-
-def positive_int(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
 
 
 def time_call(fn, repeats: int) -> list[float]:
@@ -173,14 +131,6 @@ class _BatchTimer:
         return Timer()
 
 
-def _compose(overrides: list[str]):
-    from hydra import compose, initialize_config_dir
-
-    conf = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "conf")
-    with initialize_config_dir(config_dir=conf, version_base="1.3"):
-        return compose(config_name="train", overrides=overrides)
-
-
 def _fit_timed(cfg, model, dm, epochs: int, batches: int | None = None):
     import lightning as L
 
@@ -209,7 +159,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
     for name in args.backbones:
         pre = "true" if (args.pretrained or name == "efficientnet_lite0") else "false"
         common = base + [f"backbone={name}", f"backbone.pretrained={pre}"]
-        cfg = _compose(common)
+        cfg = compose_train(common)
         torch.set_num_threads(threads_per_job(cfg))
         model = build_module(cfg)
         variants = 48
@@ -223,7 +173,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
             a = args.batch * args.backbone_batches / (time.perf_counter() - t0)
         # (b) cache build, from the files to the stored features, on the first --images images
         with tempfile.TemporaryDirectory(dir=os.path.dirname(root)) as tmp:
-            cfg_b = _compose(common + [f"data.max_images={args.images}", "data.val_fraction=0.1",
+            cfg_b = compose_train(common + [f"data.max_images={args.images}", "data.val_fraction=0.1",
                                         f"cache.dir={tmp}"])
             dm = build_datamodule(cfg_b)
             dm.build_source()
@@ -248,7 +198,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
 
             from .train import train
             with tempfile.TemporaryDirectory(dir=os.path.dirname(root)) as tmp:
-                cfg_d = _compose(common + [f"cache.dir={tmp}/cache", "trainer.enable_progress_bar=false"])
+                cfg_d = compose_train(common + [f"cache.dir={tmp}/cache", "trainer.enable_progress_bar=false"])
                 with open_dict(cfg_d):
                     cfg_d.run_dir = f"{tmp}/run"
                 t0 = time.perf_counter()
@@ -256,7 +206,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
                 d, d_kind = time.perf_counter() - t0, "measured"
                 print(f"{name}: full protocol val/acc {rec['metrics']['val/acc']:.3f}", flush=True)
         # (e) online, fp32, no cache: per-sample rate over a few batches, projected
-        cfg_e = _compose(common + ["cache=off", "model.backbone_autocast=off",
+        cfg_e = compose_train(common + ["cache=off", "model.backbone_autocast=off",
                                    f"data.batch_size={args.online_batch}", f"data.max_images={args.images}",
                                    f"data.num_workers={args.workers}"])
         model_e = build_module(cfg_e)
@@ -315,9 +265,6 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--full", action="store_true", help="run (d) for real instead of projecting it")
     p.set_defaults(func=cmd_speed)
 
-    from .bench_families import add_families_parser
-    from .bench_step import add_step_parser
-    from .latency import add_latency_parser
     add_latency_parser(sub)
     add_families_parser(sub)
     add_step_parser(sub)

@@ -22,6 +22,8 @@ import time
 
 import numpy as np
 
+from .bench_common import positive_int, print_machine
+
 DEFAULT_NETS = ("grconvnet",)
 DEFAULT_LATENCY = ("alexnet", "efficientnet_lite0", "dense:grconvnet:rgbd4", "dense:unet:rgbd4",
                    "dense:ggcnn:only1", "dense:efficientnet_lite0:blue")
@@ -29,22 +31,20 @@ TRAIN_VARIANTS = (("fp32", False, False), ("fp32-channels_last", False, True), (
 
 
 def add_families_parser(subparsers) -> argparse.ArgumentParser:
-    from .latency import _positive
-
     p = subparsers.add_parser("families", help="dense training throughput fp32 vs bf16 + batch-1 latency of "
                                                "every family", description=__doc__.split("\n\n")[0])
     p.add_argument("--nets", nargs="+", default=list(DEFAULT_NETS), help="dense networks for (a)")
-    p.add_argument("--channels", type=_positive, default=32, help="network width for (a) (GR-ConvNet: 32)")
-    p.add_argument("--batch", type=_positive, default=16)
-    p.add_argument("--input-size", type=_positive, default=224)
+    p.add_argument("--channels", type=positive_int, default=32, help="network width for (a) (GR-ConvNet: 32)")
+    p.add_argument("--batch", type=positive_int, default=16)
+    p.add_argument("--input-size", type=positive_int, default=224)
     p.add_argument("--depth", default="rgbd4", help="depth placement of (a) (default rgbd4: RGB-D)")
-    p.add_argument("--steps", type=_positive, default=5, help="timed steps per variant")
+    p.add_argument("--steps", type=positive_int, default=5, help="timed steps per variant")
     p.add_argument("--latency", nargs="+", default=list(DEFAULT_LATENCY),
                    help="models for (b), as for `src.bench latency --backbones`")
-    p.add_argument("--latency-input-size", type=_positive, default=224)
-    p.add_argument("--runs", type=_positive, default=15)
-    p.add_argument("--warmup", type=_positive, default=3)
-    p.add_argument("--threads", type=_positive, default=None)
+    p.add_argument("--latency-input-size", type=positive_int, default=224)
+    p.add_argument("--runs", type=positive_int, default=15)
+    p.add_argument("--warmup", type=positive_int, default=3)
+    p.add_argument("--threads", type=positive_int, default=None)
     p.set_defaults(func=cmd_families)
     return p
 
@@ -81,7 +81,6 @@ def train_throughput(net: str, channels: int, batch: int, size: int, depth: str,
 def cmd_families(args: argparse.Namespace) -> None:
     import torch
 
-    from .bench import print_machine
     from .data.view import View
     from .latency import build_model, frame, measure, print_row
     from .models.dense_nets import build_dense_net

@@ -23,6 +23,8 @@ import time
 
 import numpy as np
 
+from .bench_common import compose_train, positive_int, print_machine
+
 DEFAULT_RECIPES = ("experiment=quickstart",)
 
 
@@ -32,18 +34,11 @@ def add_step_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--recipe", action="append", default=None, metavar="OVERRIDES",
                    help="one recipe: training overrides in one string, e.g. 'experiment=cornell_quick "
                         "data.root=DIR depth=none' (repeat for several; default: the quickstart)")
-    p.add_argument("--steps", type=_positive, default=6, help="timed steps per recipe (after 2 warm-up)")
-    p.add_argument("--threads", type=_positive, default=None, help="torch threads (default: all cores)")
+    p.add_argument("--steps", type=positive_int, default=6, help="timed steps per recipe (after 2 warm-up)")
+    p.add_argument("--threads", type=positive_int, default=None, help="torch threads (default: all cores)")
     p.add_argument("--no-peak", action="store_true", help="skip the peak measurements")
     p.set_defaults(func=cmd_step)
     return p
-
-
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text}")
-    return value
 
 
 def _median_time(fn, repeats: int, warmup: int = 1) -> float:
@@ -93,10 +88,9 @@ def measure_recipe(overrides: list[str], steps: int) -> dict:
     """The step's parts for one recipe, on its own data module and model (see the module docstring)."""
     import torch
 
-    from .bench import _compose
     from .train import build_datamodule, build_module
 
-    cfg = _compose(overrides)
+    cfg = compose_train(overrides)
     model = build_module(cfg).train()
     dm = build_datamodule(cfg)
     dm.setup("fit")
@@ -143,7 +137,6 @@ def measure_recipe(overrides: list[str], steps: int) -> dict:
 def cmd_step(args: argparse.Namespace) -> None:
     import torch
 
-    from .bench import print_machine
     from .models.speed import cpu_bf16_supported, cpu_flags
 
     if args.threads:
