@@ -356,9 +356,12 @@ def test_synthetic_source_generates_on_first_use_only(tmp_path):
     before = _mtimes(root)
     again = build_source("synthetic", root, images=12, seed=0, progress=False)
     assert _mtimes(root) == before and again.names == src.names
-    # other parameters make another set there
-    third = build_source("synthetic", root, images=13, seed=0, progress=False)
-    assert len(third) == 13 and S.is_complete(root, 13, 0)
+    # other parameters at the same root: refused, the set kept (issue #21: it used to be replaced silently;
+    # the default root names the parameters, outputs/data/synthetic-<seed>-<images>, so only a root given
+    # by hand can meet another set)
+    with pytest.raises(S.SyntheticError, match="refusing to replace .* 12 images of seed 0"):
+        build_source("synthetic", root, images=13, seed=0, progress=False)
+    assert _mtimes(root) == before and S.is_complete(root, 12, 0)
 
 
 def test_synthetic_jacquard_source(tmp_path):
