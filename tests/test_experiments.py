@@ -264,3 +264,15 @@ def test_cornell_benchmark_sweeps_every_recipe_over_both_splits_and_five_folds()
         job = _compose(["experiment=cornell_benchmark", f"detector={name}", "data.split=object", "data.fold=3"])
         assert job.detector_name == name and job.data.crop_center == "image" and job.data.crop_size == 224
         assert (job.data.split, job.data.fold, job.data.folds) == ("object", 3, 5)
+
+
+def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
+    """Issue #17: the quickstart follows the real measurements: detector=cornell_quick's network, views and
+    decoding, on the embedded synthetic set, label-free, with its own shorter budget."""
+    quick, real = _compose(["experiment=quickstart"]), _compose(["experiment=cornell_quick"])
+    assert quick.detector_name == "cornell_quick" and quick.data.source == "synthetic"
+    assert quick.data.crop_center == "image" and quick.data.crop_size == 300
+    for key in ("model.family", "backbone.name", "backbone.channels", "backbone.stem_stride", "data.input_size",
+                "data.border", "augmentation.name", "depth.placement", "model.decode.sigma", "optimizer.lr"):
+        assert _select(quick, key) == _select(real, key), key
+    assert quick.trainer.max_epochs < real.trainer.max_epochs

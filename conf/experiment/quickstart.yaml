@@ -1,17 +1,19 @@
 # @package _global_
 # The README's first command: a label-free grasp detector trained on the embedded default (the synthetic
-# set in Cornell's format, generated on first use), in about 10 minutes on a laptop CPU, generation
-# included. The dense family (detector=unet: a small U-Net predicting grasp quality, angle and width
-# maps, trained from scratch on RGB-D) with the crop placed by no label (the image centre); the README's
-# "The dense family" section gives the figures of both families.
+# set in Cornell's format, generated on first use). Its recipe is the one that scores best on real Cornell
+# within the quick budget (detector=cornell_quick, README "Results on real Cornell": 81 % label-free,
+# image-wise 5-fold): a U-Net from scratch predicting grasp quality, angle and width maps on 112-px RGD
+# views (depth in blue, as the real crops store it), 8 rotations, the crop placed by no label (the image
+# centre; 300 px of the 640 x 480 synthetic frames, where the objects stand), 5 epochs of 4,576 views.
+# The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 96 px, continuous
+# rotations and zooms).
 defaults:
   - override /data: synthetic
-  - override /detector: unet
-  - override /scheduler: cosine
+  - override /detector: cornell_quick
 
 experiment_name: quickstart
 data:
   crop_center: image
-  input_size: 96
+  crop_size: 300
 trainer:
-  max_epochs: 40
+  max_epochs: 5
