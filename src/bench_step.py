@@ -94,8 +94,6 @@ def measure_recipe(overrides: list[str], steps: int) -> dict:
     model = build_module(cfg).train()
     dm = build_datamodule(cfg)
     dm.setup("fit")
-    if getattr(model, "caches_features", False) and bool(getattr(model, "freeze", False)):
-        model.on_fit_start = lambda: None      # the cached-feature path is timed by `bench speed`
     loader = dm.train_dataloader()
 
     def forever():      # epoch after epoch, however short the recipe's epochs are
