@@ -38,7 +38,9 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
+from . import runlock
 from .errors import USER_ERRORS, ConfigError, positive_int
+from .runlock import RANK_VARIABLES, launcher_rank  # noqa: F401  (RANK_VARIABLES: the DDP tests read it here)
 from .record import RECORD_NAME, attempt_record_name, essentials, rank_record_name, write_record
 from .utils import git_commit, quiet_console
 
@@ -341,20 +343,6 @@ def _started_callback(progress: Progress):
     return TrainingStarted()
 
 
-#: where a DDP launcher (Lightning's, torchrun, Slurm) tells a process its rank, before any Trainer exists
-RANK_VARIABLES = ("RANK", "LOCAL_RANK", "NODE_RANK", "SLURM_PROCID")
-
-
-def launcher_rank() -> int:
-    """0 for the process that owns the run's record; non-zero for the other processes of a DDP run
-    (Lightning re-runs this script in each, with ``LOCAL_RANK`` / ``NODE_RANK`` set)."""
-    for name in RANK_VARIABLES:
-        value = os.environ.get(name, "0").strip() or "0"
-        if value.isdigit() and int(value) != 0:
-            return int(value)
-    return 0
-
-
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit one configuration; returns the metrics written to ``metrics.json``.
 
@@ -363,7 +351,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     Raises :class:`RunInterrupted` (a KeyboardInterrupt) after recording an interrupted run.
     """
     run_dir = run_dir_of(cfg)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    with runlock.hold(run_dir):
+        return _train_locked(cfg, run_dir)
+
+
+def _train_locked(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
     started = time.time()
     earlier = (run_dir / RECORD_NAME).is_file()     # a resume, or a rerun into the same folder
     progress = Progress(rank=launcher_rank())

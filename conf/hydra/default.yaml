@@ -19,6 +19,9 @@ job:
 # skips it. Then a sweep in which any job failed exits with status 1, its last line "k of n jobs failed;
 # sweep folder: ..."; hydra.callbacks.report.exit_nonzero=false exits 0 whatever the jobs did.
 callbacks:
+  # one owner per run (or sweep) folder: a second run into it is refused, naming the first (src/runlock.py)
+  run_lock:
+    _target_: src.runlock.RunFolderLock
   report:
     _target_: src.report.ReportCallback
     enabled: true
