@@ -161,7 +161,7 @@ def evaluate(cfg) -> dict[str, Any]:
     from .inference import Detector, detect_dataset, to_image
     from .metrics import best_iou_and_angle, pair_scores, success_from_pairs, topk_success
     from .record import RECORD_NAME, write_record
-    from .utils import atomic_write_bytes, atomic_write_text
+    from .utils import writable_folder
 
     started = time.time()
     if cfg.get("threads") is not None:
@@ -182,6 +182,10 @@ def evaluate(cfg) -> dict[str, Any]:
         raise EvaluateError(f"crop_center must be one of {', '.join(EVAL_CENTERS)} for a data set, got {crop!r}"
                             + (" (a point is one image's)" if crop == "point" else ""))
     view = trained_view.replace(crop_center=crop)
+    out = Path(_abs(cfg.out)) if cfg.get("out") else default_out(ckpt, split, crop)
+    writable_folder(out, "out")             # an output that cannot be written is found before the work
+    if cfg.get("jacquard_output"):
+        writable_folder(Path(_abs(cfg.jacquard_output)), "jacquard_output")
     dm, data = build_datamodule(cfg, view)
     diffs = data_differences(training_config(ckpt), data, int(cfg.seed))
     if diffs:
@@ -247,7 +251,6 @@ def evaluate(cfg) -> dict[str, Any]:
     for name, o, v, c, iou, ang, ok in zip(names, orig, preds, centers, best_iou, best_angle, success):
         w.writerow([name, *_fmt_grasp(o), *_fmt_grasp(v), f"{c[0]:.3f}", f"{c[1]:.3f}", f"{iou:.5f}",
                     f"{math.degrees(ang):.4f}", int(ok)])
-    out = Path(_abs(cfg.out)) if cfg.get("out") else default_out(ckpt, split, crop)
     g = cfg.get("gallery", {}) or {}
     png = gallery_png(rgbs, positives, orig, centers, success, best_iou, best_angle, names, view,
                       int(g.get("correct", 6)), int(g.get("failures", 6)), int(g.get("columns", 3)),
@@ -258,9 +261,8 @@ def evaluate(cfg) -> dict[str, Any]:
     metrics["wall_time_s"] = round(time.time() - started, 3)
     metrics["files"] = {"metrics": str(out / RECORD_NAME), "predictions": str(out / "predictions.csv"),
                         "gallery": str(out / "gallery.png")}
-    atomic_write_text(out / "predictions.csv", buf.getvalue())
-    atomic_write_bytes(out / "gallery.png", png)
-    write_record(out, metrics)
+    # all three or none: a failed write (a full disk) leaves no predictions.csv without its metrics.json
+    write_record(out, metrics, also={out / "predictions.csv": buf.getvalue().encode(), out / "gallery.png": png})
     return metrics
 
 

@@ -61,7 +61,7 @@ from .errors import DataError, positive_int, run_or_exit
 from .grasp import draw_detections, draw_rectangles, invert, transform_points
 from .inference import Detection, Detector
 from .stream import FolderWatch, Frame, PredictError, open_frames, pair_inputs
-from .utils import atomic_write_bytes, atomic_write_text, encode_png
+from .utils import atomic_write_many, encode_png, writable_folder
 
 __all__ = ["PredictError", "pair_inputs", "predict_frame", "record", "run", "main"]
 
@@ -175,9 +175,9 @@ def predict_frame(detector: Detector, ckpt, frame: Frame, out: Path, settings: S
     lat["end_to_end"] = round(frame.read_ms + (time.perf_counter() - t0) * 1000, 3)
     if frame.arrived is not None:
         lat["since_arrival"] = round((time.time() - frame.arrived) * 1000, 3)
-    if png is not None:
-        atomic_write_bytes(png_path, png)
-    atomic_write_text(json_path, json.dumps(rec, indent=2) + "\n")
+    # both or neither: a full disk leaves no overlay without its record
+    atomic_write_many({**({png_path: png} if png is not None else {}),
+                       json_path: (json.dumps(rec, indent=2) + "\n").encode()})
     rec["files"] = {"json": str(json_path), "png": str(png_path) if png is not None else None}
     return rec
 
@@ -251,6 +251,7 @@ def run(cfg) -> int:
     if isinstance(frames, FolderWatch) and out.resolve() in {f.resolve() for f in frames.folders()}:
         raise PredictError(f"out={out} is the watched folder: its outputs would be read as inputs; choose "
                            f"another out=")
+    writable_folder(out, "out")             # a setting to fix (exit 2), not a failure of every frame (exit 1)
     max_frames = int(cfg.max_frames) if cfg.get("max_frames") is not None else None
     detector = Detector.from_checkpoint(cfg.ckpt)
     needs_depth = (detector.view.replace(crop_center=settings.crop_center).needs_depth

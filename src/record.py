@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from .utils import atomic_write_json
+from .utils import atomic_write_many, json_bytes
 
 RECORD_NAME = "metrics.json"
 
@@ -85,10 +85,12 @@ def essentials(cfg) -> dict[str, Any]:
     return out
 
 
-def write_record(run_dir: str | os.PathLike, record: dict[str, Any], name: str = RECORD_NAME) -> Path:
-    """Write a run's record atomically into ``run_dir / name``; the one writer of ``metrics.json``."""
+def write_record(run_dir: str | os.PathLike, record: dict[str, Any], name: str = RECORD_NAME,
+                 also: dict | None = None) -> Path:
+    """Write a run's record atomically into ``run_dir / name``; the one writer of ``metrics.json``.
+    ``also`` (``{path: bytes}``) are written with it, all or none (:func:`src.utils.atomic_write_many`)."""
     path = Path(run_dir) / name
-    atomic_write_json(path, record)
+    atomic_write_many({**(also or {}), path: json_bytes(record)})
     return path
 
 

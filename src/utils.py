@@ -11,38 +11,82 @@ import tempfile
 from pathlib import Path
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename.
+def atomic_write_many(files) -> None:
+    """Write each ``{path: bytes}`` of ``files`` through a temporary file beside it, then rename them all
+    into place: a reader never sees half a file, and a write that fails (a read-only folder, a path that is
+    a file or a folder, a full disk, ``ulimit -f``) replaces none of them and leaves no temporary file.
+    An OS error becomes one :class:`~src.errors.OutputError` naming the path."""
+    from .errors import output_error
 
-    A reader never sees half a file: either the old content or the new one.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    staged: list[tuple[str, Path]] = []
+    umask = os.umask(0)
+    os.umask(umask)
+    path = None
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        # mkstemp makes the file private (0600); give it the usual permissions
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
+        for path, data in files.items():
+            path = Path(path)
+            if path.is_dir():
+                raise IsADirectoryError(21, "Is a directory", str(path))
+            path.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+            staged.append((tmp, path))
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o666 & ~umask)       # mkstemp makes the file private (0600): the usual permissions
+        for tmp, path in staged:
+            os.replace(tmp, path)
+    except BaseException as exc:
+        for tmp, _ in staged:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+        if isinstance(exc, OSError):
+            raise output_error(path, exc) from None
         raise
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename
+    (:func:`atomic_write_many`): either the old content or the new one, never half a file."""
+    atomic_write_many({path: data})
+
+
+def writable_folder(folder: str | os.PathLike, key: str) -> Path:
+    """``folder`` after a probe write: an output folder that cannot take files is a setting to fix before
+    any work (an :class:`~src.errors.OutputError` naming ``key``), not a failure of every input later.
+    The probe leaves nothing: folders it had to create are removed again."""
+    from .errors import OutputError
+
+    folder = Path(folder)
+    created = [p for p in (folder, *folder.parents) if not p.exists()]
+    try:
+        atomic_write_many({folder / ".rectgrasp-write-probe": b""})
+        os.unlink(folder / ".rectgrasp-write-probe")
+    except OutputError as exc:
+        raise OutputError(f"{key}={folder}: {exc}") from None
+    finally:
+        for p in created:                   # deepest first
+            try:
+                p.rmdir()
+            except OSError:
+                break
+    return folder
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
+def json_bytes(obj) -> bytes:
+    """``obj`` as the project's JSON files hold it: indented, keys in order, a final newline."""
+    return (json.dumps(obj, indent=2, sort_keys=False, default=str) + "\n").encode()
+
+
 def atomic_write_json(path: str | os.PathLike, obj) -> None:
-    atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=str) + "\n")
+    atomic_write_bytes(path, json_bytes(obj))
 
 
 def shorten(text: str, limit: int = 120) -> str:

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from ..errors import run_or_exit
 from .render import write_report
 
 
@@ -27,10 +28,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     cmd = " ".join(["python -m src.report", *(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))])
     try:
-        path = write_report(root, args.out, command=cmd, plots=not args.no_plots)
-    except FileNotFoundError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        path = run_or_exit(write_report, root, args.out, command=cmd, plots=not args.no_plots)
+    except SystemExit as exc:         # the error line is printed: the status is main's return value
+        return int(exc.code)
     print(f"report: {path}")
     return 0
 

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from .. import paper
-from ..utils import atomic_write_bytes, atomic_write_text, git_commit
+from ..utils import atomic_write_many, git_commit
 from . import columns as C
 from .gains import IMPROVED_PIPELINE, PAPER_ROW_PREFERENCE, compute_gains, gain_between, paper_figures
 from .plots import plot_accuracy, plot_curves
@@ -373,13 +373,12 @@ def build_report(root: Path, out: Path, command: str | None = None, plots: bool 
 def write_report(root: str | os.PathLike, out: str | os.PathLike | None = None, command: str | None = None,
                  plots: bool = True, sweep_cmd: str | None = None) -> Path:
     """Build the report of the sweep under ``root`` and write it into ``out`` (default ``root``);
-    returns the path of ``report.md``. Plots, then the CSVs, then ``report.md``, each atomically."""
+    returns the path of ``report.md``. Every file is written atomically, all of them or none."""
     root = Path(root)
     out = Path(out) if out is not None else root
     rep = build_report(root, out, command=command, plots=plots, sweep_cmd=sweep_cmd)
-    for rel, data in rep.plots.items():
-        atomic_write_bytes(out / rel, data)
-    atomic_write_text(out / "report.csv", rep.csv)
-    atomic_write_text(out / "gains.csv", rep.gains_csv)
-    atomic_write_text(out / "report.md", rep.markdown)
+    # all or none: a full disk leaves the previous report whole rather than half replaced
+    atomic_write_many({**{out / rel: data for rel, data in rep.plots.items()},
+                       out / "report.csv": rep.csv.encode(), out / "gains.csv": rep.gains_csv.encode(),
+                       out / "report.md": rep.markdown.encode()})
     return out / "report.md"
