@@ -236,6 +236,18 @@ def _optional(cfg, key: str) -> float | None:
     return None if v is None else float(v)
 
 
+def _seconds(cfg, key: str, default: float) -> float:
+    """``cfg[key]`` as a finite number of seconds >= 0 (a setting: exit 2 naming the key)."""
+    value = cfg.get(key, default)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        v = math.nan
+    if not (math.isfinite(v) and v >= 0):
+        raise PredictError(f"{key}={value!r}: must be a number of seconds >= 0")
+    return v
+
+
 def run(cfg) -> int:
     """Predict every frame of ``cfg``; returns the exit status (0, or 1 when a frame failed)."""
     import torch
@@ -246,7 +258,8 @@ def run(cfg) -> int:
     if cfg.get("rgb") is None:
         raise PredictError("pass rgb=FILE|DIR|GLOB (and depth=FILE|DIR|GLOB), rgb=watch:DIR or rgb=video:N")
     frames = open_frames(str(cfg.rgb), cfg.get("depth"), float(cfg.depth_scale), float(cfg.get("poll", 0.05)),
-                         _optional(cfg, "idle_timeout"))
+                         _optional(cfg, "idle_timeout"), _seconds(cfg, "watch_settle", 0.2),
+                         _seconds(cfg, "watch_complete_timeout", 3.0))
     out = Path(cfg.out)
     if isinstance(frames, FolderWatch) and out.resolve() in {f.resolve() for f in frames.folders()}:
         raise PredictError(f"out={out} is the watched folder: its outputs would be read as inputs; choose "

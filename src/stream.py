@@ -10,9 +10,12 @@ loop in :mod:`src.predict` reports an error and goes on with the next frame.
 * :class:`FolderWatch` (``rgb=watch:DIR|GLOB [depth=DIR|GLOB]``): the files
   already there, then each new one, paired by the same rules, polled every
   ``poll`` seconds. A pair is read once neither of its files has changed
-  (size and modification time) between two polls, so a file still being
-  written is not read half-way; a file written again later is predicted
-  again. An RGB image still without its depth when the watch ends is
+  (size and modification time) for ``settle`` seconds and both look whole
+  (a PNG's ``IEND``, a JPEG's end marker, a ``.npy``'s length); one that
+  fails to decode while it may still grow is retried when it changes, and
+  reported only after ``complete_timeout`` seconds without a change. So a
+  file still being written, even by a writer that pauses, is not read
+  half-way; a file written again later is predicted again. An RGB image still without its depth when the watch ends is
   reported. Ends after ``idle_timeout`` seconds without a new file (never
   when ``None``).
 * :class:`VideoFrames` (``rgb=video:N`` for device ``N``, or ``video:PATH|URL``
@@ -217,19 +220,62 @@ class FilePairs(Frames):
                 yield exc
 
 
+PNG_SIGNATURE, PNG_END = b"\x89PNG\r\n\x1a\n", b"\x00\x00\x00\x00IEND\xaeB`\x82"
+
+
+def looks_complete(path: Path) -> bool:
+    """Whether ``path`` holds a whole file of its format, by its structure alone (no decoding): a PNG ends
+    with its ``IEND`` chunk, a JPEG with its end-of-image marker, a ``.npy`` is as long as its header's shape
+    and dtype say. Other formats (TIFF, EXR) cannot be told so cheaply: True, and the decode decides."""
+    suffix = path.suffix.lower()
+    try:
+        size = path.stat().st_size
+        with open(path, "rb") as fh:
+            head = fh.read(16)
+            if suffix == ".png":
+                fh.seek(max(0, size - len(PNG_END)))
+                return head.startswith(PNG_SIGNATURE) and fh.read() == PNG_END
+            if suffix in (".jpg", ".jpeg"):
+                fh.seek(max(0, size - 2))
+                return head.startswith(b"\xff\xd8") and fh.read() == b"\xff\xd9"
+            if suffix == ".npy":
+                fh.seek(0)
+                fmt = np.lib.format
+                version = fmt.read_magic(fh)
+                read_header = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+                shape, _, dtype = read_header(fh)
+                return size >= fh.tell() + int(np.prod(shape, dtype=np.int64)) * dtype.itemsize
+    except (OSError, ValueError):
+        return False
+    return True
+
+
 class FolderWatch(Frames):
-    """A folder read as it fills (module docstring)."""
+    """A folder read as it fills (module docstring).
+
+    A pair is read once both of its files have kept their size and modification time for ``settle``
+    seconds and look complete (:func:`looks_complete`). A writer that pauses longer than that mid-file is
+    still not read half-way: a pair that looks incomplete, or fails to decode, is waited for until it
+    changes again, and reported as failed only once it has not changed for ``complete_timeout`` seconds
+    (or when the watch ends).
+    """
 
     def __init__(self, rgb: str, depth: str | None, depth_scale: float, poll: float = 0.05,
-                 idle_timeout: float | None = None):
+                 idle_timeout: float | None = None, settle: float = 0.2, complete_timeout: float = 3.0):
         self.rgb, self.depth = rgb, (None if depth in (None, "") else str(depth).removeprefix(WATCH))
         for spec, what in ((self.rgb, "watched RGB folder"), (self.depth, "watched depth folder")):
             if spec is not None and not _is_pattern(spec) and not Path(spec).is_dir():
                 raise PredictError(f"{what} {spec} does not exist (watch: reads a folder or a glob)")
         self.depth_scale, self.poll, self.idle_timeout = depth_scale, max(0.001, float(poll)), idle_timeout
-        self._done: dict[Path, tuple] = {}          # rgb -> signature of the pair when it was read
-        self._last: dict[Path, tuple] = {}          # rgb -> signature at the previous poll
+        if not (float(settle) >= 0 and float(complete_timeout) >= float(settle)):
+            raise PredictError(f"watch_settle={settle} and watch_complete_timeout={complete_timeout}: need "
+                               "0 <= watch_settle <= watch_complete_timeout (seconds)")
+        self.settle, self.complete_timeout = float(settle), float(complete_timeout)
+        self._done: dict[Path, tuple] = {}          # rgb -> signature of the pair when it was read (or reported)
+        self._since: dict[Path, tuple] = {}         # rgb -> (signature, when it was first seen unchanged)
+        self._failed: dict[Path, tuple] = {}        # rgb -> signature whose decode failed while still young
         self._waiting: dict[Path, str] = {}
+        self._pairs: dict[Path, Path] = {}          # rgb -> its depth, as last listed
 
     def folders(self) -> list[Path]:
         """The folders read (a glob's own folder)."""
@@ -242,42 +288,69 @@ class FolderWatch(Frames):
         except OSError:
             return None
 
-    def _ready(self) -> tuple[list[tuple[Path, Path, tuple]], tuple]:
+    def _young(self, r: Path, now: float) -> bool:
+        """Whether ``r``'s pair changed less than ``complete_timeout`` seconds ago (it may still grow)."""
+        return now - self._since[r][1] < self.complete_timeout
+
+    def _ready(self, now: float) -> tuple[list[tuple[Path, Path, tuple]], tuple]:
         rgbs = _listing(self.rgb, RGB_EXTS, "RGB", allow_empty=True)
         if self.depth is None:
             rgbs, depths = _cornell_rgbs(rgbs), None
         else:
             depths = _listing(self.depth, DEPTH_EXTS, "depth", allow_empty=True)
         pairs, self._waiting = pair_files(rgbs, depths, self.depth)
+        self._pairs = dict(pairs)
         ready, seen = [], []
         for r, d in pairs:
             sig = self._signature((r, d))
             seen.append((r, sig))
             if sig is None or self._done.get(r) == sig:
                 continue
-            if self._last.get(r) == sig:               # unchanged since the previous poll: complete
-                ready.append((r, d, sig))
-            self._last[r] = sig
+            if self._since.get(r, (None,))[0] != sig:       # new, or changed since the previous poll
+                self._since[r] = (sig, now)
+                continue
+            if now - self._since[r][1] < self.settle:
+                continue
+            young = self._young(r, now)
+            if young and (self._failed.get(r) == sig or not (looks_complete(r) and looks_complete(d))):
+                continue                                    # incomplete as it stands: wait for the rest
+            ready.append((r, d, sig))
         return ready, tuple(seen) + tuple(sorted(self._waiting))
+
+    def _read(self, r: Path, d: Path, sig: tuple, now: float, final: bool = False) -> Frame | DataError | None:
+        """The pair's frame or error; None (and retried later) when it failed while it may still grow."""
+        try:
+            frame = read_pair(r, d, self.depth_scale, max(st[1] for st in sig) / 1e9)
+        except DataError as exc:
+            if not final and self._young(r, now):
+                self._failed[r] = sig
+                return None
+            frame = exc
+        self._done[r] = sig
+        self._failed.pop(r, None)
+        return frame
 
     def __iter__(self) -> Iterator[Frame | DataError]:
         last_change, state = time.monotonic(), None
         while True:
-            ready, now_state = self._ready()
+            now = time.monotonic()
+            ready, now_state = self._ready(now)
             if now_state != state:
-                state, last_change = now_state, time.monotonic()
+                state, last_change = now_state, now
             for r, d, sig in ready:
-                self._done[r] = sig
-                arrived = max(st[1] for st in sig) / 1e9
-                try:
-                    yield read_pair(r, d, self.depth_scale, arrived)
-                except DataError as exc:
-                    yield exc
-                last_change = time.monotonic()
+                item = self._read(r, d, sig, now)
+                if item is not None:
+                    yield item
+                    last_change = time.monotonic()
             if self.idle_timeout is not None and time.monotonic() - last_change > float(self.idle_timeout):
                 self.stopped_because = f"no new frame for {float(self.idle_timeout):g} s"
                 break
             time.sleep(self.poll)
+        # the end: a pair still waited for is read as it is now (and reported if it still fails)
+        for r, (sig, _) in list(self._since.items()):
+            d = self._pairs.get(r)
+            if d is not None and self._done.get(r) != sig and self._signature((r, d)) == sig:
+                yield self._read(r, d, sig, time.monotonic(), final=True)
         for message in self._waiting.values():
             yield PredictError(f"{message} (still none when the watch ended)")
 
@@ -328,11 +401,11 @@ class VideoFrames(Frames):
 
 
 def open_frames(rgb: str, depth: str | None, depth_scale: float, poll: float = 0.05,
-                idle_timeout: float | None = None) -> Frames:
+                idle_timeout: float | None = None, settle: float = 0.2, complete_timeout: float = 3.0) -> Frames:
     """The source that ``rgb=`` names (module docstring)."""
     rgb = str(rgb)
     if rgb.startswith(WATCH):
-        return FolderWatch(rgb[len(WATCH):], depth, depth_scale, poll, idle_timeout)
+        return FolderWatch(rgb[len(WATCH):], depth, depth_scale, poll, idle_timeout, settle, complete_timeout)
     if rgb.startswith(VIDEO):
         if depth not in (None, ""):
             raise PredictError(f"rgb={rgb} reads RGB only; depth={depth} cannot be paired with video frames")

@@ -424,3 +424,59 @@ def test_video_frames_for_a_checkpoint_without_depth(files, tmp_path, capsys):
     assert "stopped: end of the video file after 3 frames (0 failed)" in err
     code, _, err = predict(capsys, ckpt=files["ckpt"], rgb=f"video:{clip}", out=tmp_path / "no")
     assert code == 2 and "needs depth" in err and "watch:" in err and not (tmp_path / "no").exists()
+
+
+def test_watch_waits_for_a_writer_that_pauses_mid_file(files, tmp_path, capfd):
+    """Issue #21 bug 4: a PNG and a .npy depth each written in two chunks 0.5 s apart. Neither is read
+    half-way (no libpng error, no failed frame): the frame is predicted once, from the whole files."""
+    import threading
+
+    d, out = tmp_path / "in", tmp_path / "out"
+    d.mkdir()
+    sc = files["scene"]
+    ok, png = cv2.imencode(".png", cv2.cvtColor(sc.rgb, cv2.COLOR_RGB2BGR))
+    png = png.tobytes()
+    npy_path = tmp_path / "whole.npy"
+    np.save(npy_path, sc.depth.astype(np.float32))
+    npy = npy_path.read_bytes()
+
+    def write_in_two(path: Path, data: bytes) -> None:
+        with open(path, "wb") as fh:
+            fh.write(data[: len(data) // 2])
+            fh.flush()
+            threading.Event().wait(0.5)
+            fh.write(data[len(data) // 2:])
+
+    writers = [threading.Thread(target=write_in_two, args=(d / "scene.png", png)),
+               threading.Thread(target=write_in_two, args=(d / "scene.npy", npy))]
+    for w in writers:
+        w.start()
+    code, stdout, err = predict(capfd, ckpt=files["ckpt"], rgb=f"watch:{d}", depth=f"watch:{d}", out=out,
+                                idle_timeout=1.5, overlay="false")
+    for w in writers:
+        w.join()
+    assert code == 0, err
+    assert "libpng" not in err and "error" not in err and "(0 failed)" in err, err
+    assert sorted(f.name for f in out.iterdir()) == ["scene_grasp.json"]
+    # the same pair written whole, predicted as files
+    (tmp_path / "whole.png").write_bytes(png)
+    code, _, err = predict(capfd, ckpt=files["ckpt"], rgb=tmp_path / "whole.png", depth=npy_path,
+                           out=tmp_path / "ref", overlay="false")
+    assert code == 0, err
+    ref = json.loads((tmp_path / "ref" / "whole_grasp.json").read_text())["grasp"]
+    assert json.loads((out / "scene_grasp.json").read_text())["grasp"] == ref
+
+
+def test_looks_complete_by_structure(files, tmp_path):
+    from src.stream import looks_complete
+
+    ok, png = cv2.imencode(".png", files["scene"].rgb)
+    np.save(tmp_path / "a.npy", np.zeros((7, 5), np.float32))
+    whole = {"a.png": png.tobytes(), "a.npy": (tmp_path / "a.npy").read_bytes()}
+    for name, data in whole.items():
+        (tmp_path / name).write_bytes(data)
+        assert looks_complete(tmp_path / name), name
+        (tmp_path / name).write_bytes(data[:-1])
+        assert not looks_complete(tmp_path / name), name
+    (tmp_path / "b.tiff").write_bytes(b"II*\x00")                    # no cheap test: the decode decides
+    assert looks_complete(tmp_path / "b.tiff")

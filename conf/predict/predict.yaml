@@ -41,6 +41,11 @@ depth_region: 0.5    # a rectangle's depth: median over the central depth_region
 max_frames: null
 idle_timeout: null
 poll: 0.05
+# watch: a pair is read once unchanged for watch_settle seconds and whole (a PNG's IEND, a JPEG's end marker,
+# a .npy's length); one that fails to decode is retried as it changes, and reported after
+# watch_complete_timeout seconds without a change
+watch_settle: 0.2
+watch_complete_timeout: 3.0
 
 # no run folder, no .hydra/ or log file: the outputs are only those in `out`
 hydra:
