@@ -1,4 +1,4 @@
-"""Training callbacks: the per-epoch history and the TensorBoard image grid."""
+"""Training callbacks: the per-epoch history and line, the stop on a non-finite loss, and the TensorBoard image grid."""
 
 from __future__ import annotations
 
@@ -10,6 +10,8 @@ import lightning as L
 import numpy as np
 import torch
 
+from .data.datamodule import listing
+from .errors import TrainingDiverged
 from .grasp import GT_COLOUR, draw_detections, draw_heatmap, draw_rectangles, grasps_to_corners
 
 log = logging.getLogger(__name__)
@@ -58,6 +60,39 @@ class MetricsHistory(L.Callback):
         known = {r["epoch"] for r in self.history}
         rows = [dict(r) for r in state_dict.get("history", []) if r["epoch"] not in known]
         self.history = sorted(self.history + rows, key=lambda r: r["epoch"])
+
+
+class StopOnNonFinite(L.Callback):
+    """Stops a training whose loss goes NaN or infinite at the first such batch, raising
+    :class:`~src.errors.TrainingDiverged` with the batch's samples named (and which of them carry non-finite
+    inputs); the run then records ``status: diverged``, never ``completed``.
+
+    Lightning's own check (``EarlyStopping(check_finite=True)``) looks at a monitored metric once an epoch
+    and then ends the run as if it had finished; ``detect_anomaly`` slows every step. This check costs one
+    ``isfinite`` a batch and stops at once, before any checkpoint of the poisoned weights is written.
+    """
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx):
+        loss = outputs.get("loss") if isinstance(outputs, dict) else outputs
+        if loss is None or bool(torch.isfinite(loss.detach()).all()):
+            return
+        names, bad = [], []
+        images = batch.get("image") if isinstance(batch, dict) else None
+        store = getattr(getattr(trainer, "datamodule", None), "stores", {}).get("train")
+        inputs = batch.get("x", batch.get("features")) if isinstance(batch, dict) else None
+        if images is not None:
+            idx = [int(i) for i in torch.as_tensor(images).reshape(-1)]
+            names = [str(store.names[i]) if store is not None else f"#{i}" for i in idx]
+            if isinstance(inputs, torch.Tensor) and len(inputs) == len(names):
+                finite = torch.isfinite(inputs.detach().float().reshape(len(names), -1)).all(dim=1)
+                bad = [n for n, ok in zip(names, finite.tolist()) if not ok]
+        where = f"epoch {trainer.current_epoch + 1}, batch {batch_idx + 1}"
+        samples = f"; the batch's samples: {listing(sorted(set(names)))}" if names else ""
+        inputs_text = (f"; {len(bad)} of them carry non-finite input values: {listing(bad)} (check their depth "
+                       "and labels: python -m src.data.prepare)" if bad else
+                       "; every input in it is finite, so the optimisation itself diverged: lower optimizer.lr")
+        raise TrainingDiverged(f"training diverged: train/loss is {float(loss.detach().float())} at {where}"
+                               f"{samples}{inputs_text}. No checkpoint of this epoch was written")
 
 
 class EpochLine(L.Callback):

@@ -28,6 +28,11 @@ class CheckpointError(RectgraspError, ValueError):
     """A checkpoint that is missing, unreadable or not a rectgrasp one; the message names the file."""
 
 
+class TrainingDiverged(RectgraspError):
+    """The training loss went non-finite; the message names the batch's samples. The run records
+    ``status: diverged`` (never ``completed``)."""
+
+
 class OutputError(RectgraspError, OSError):
     """An output that cannot be written (read-only folder, a path that is a file or a folder, a full disk);
     the message names the path. Nothing half-written is left (:func:`src.utils.atomic_write_many`)."""

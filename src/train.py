@@ -39,7 +39,7 @@ from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from . import runlock
-from .errors import USER_ERRORS, ConfigError, positive_int
+from .errors import USER_ERRORS, ConfigError, TrainingDiverged, positive_int
 from .runlock import RANK_VARIABLES, launcher_rank  # noqa: F401  (RANK_VARIABLES: the DDP tests read it here)
 from .record import RECORD_NAME, attempt_record_name, essentials, rank_record_name, write_record
 from .utils import git_commit, quiet_console
@@ -375,8 +375,8 @@ def _train_locked(cfg: DictConfig, run_dir: Path) -> dict[str, Any]:
             interrupted = RunInterrupted(record["error"], caught.get("signum"), run_dir / RECORD_NAME)
             raise interrupted from None
         except Exception as exc:
-            record.update(status="failed", error=f"{type(exc).__name__}: {exc}",
-                          traceback=traceback.format_exc())
+            record.update(status="diverged" if isinstance(exc, TrainingDiverged) else "failed",
+                          error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
             raise
         finally:
             record["wall_time_s"] = round(time.time() - started, 3)

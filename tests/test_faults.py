@@ -436,3 +436,44 @@ def test_a_bad_thread_count_is_one_line_naming_the_key(value, tmp_path):
     with pytest.raises(ConfigError, match="threads="):
         train(compose_cfg(tiny_overrides(tmp_path / "data") + [f"threads={value}"], tmp_path / "run"))
     assert positive_int(2, "threads") == 2 and positive_int("3", "threads") == 3
+
+
+def test_a_diverging_training_stops_as_diverged_naming_its_samples(synth_root, tmp_path):
+    """Issue #21 bug 1's last line of defence: a loss that goes non-finite (here: lr 1e30) stops the run
+    at that batch with status ``diverged`` and the batch's samples named, never ``completed``, and no
+    checkpoint of the poisoned weights."""
+    from src.errors import TrainingDiverged
+    from src.train import train
+
+    extra = ["model=dense", "backbone=unet", "backbone.channels=8"]     # (the regressor's tanh head saturates)
+    run = tmp_path / "run"
+    cfg = compose_cfg(tiny_overrides(synth_root) + extra + ["optimizer.lr=1e30", "trainer.max_epochs=3",
+                                                             "data.batches_per_epoch=4"], run)
+    with pytest.raises(TrainingDiverged) as info:
+        train(cfg)
+    message = str(info.value)
+    assert message.startswith("training diverged: train/loss is ") and " at epoch " in message
+    assert "the batch's samples: pcd01" in message and "lower optimizer.lr" in message
+    rec = _record(run)
+    assert rec["status"] == "diverged" and rec["error"].startswith("TrainingDiverged: training diverged")
+    assert not (run / "checkpoints" / "best.ckpt").exists()
+
+
+def test_the_divergence_message_names_the_samples_with_non_finite_inputs():
+    from types import SimpleNamespace
+
+    from src.callbacks import StopOnNonFinite
+    from src.errors import TrainingDiverged
+
+    x = torch.zeros(3, 3, 4, 4)
+    x[1, 2, 0, 0] = float("inf")
+    trainer = SimpleNamespace(current_epoch=4, datamodule=SimpleNamespace(
+        stores={"train": SimpleNamespace(names=["pcd0100", "pcd0101", "pcd0102", "pcd0103"])}))
+    batch = {"x": x, "image": torch.tensor([3, 1, 3])}
+    StopOnNonFinite().on_train_batch_end(trainer, None, {"loss": torch.tensor(0.5)}, batch, 6)   # finite: nothing
+    with pytest.raises(TrainingDiverged) as info:
+        StopOnNonFinite().on_train_batch_end(trainer, None, {"loss": torch.tensor(float("nan"))}, batch, 6)
+    assert str(info.value) == (
+        "training diverged: train/loss is nan at epoch 5, batch 7; the batch's samples: pcd0101, pcd0103; "
+        "1 of them carry non-finite input values: pcd0101 (check their depth and labels: python -m "
+        "src.data.prepare). No checkpoint of this epoch was written")

@@ -17,6 +17,8 @@ last_checkpoint:         # checkpoints/last.ckpt every epoch (Lightning 2.6 refr
   save_on_train_epoch_end: true
   auto_insert_metric_name: false
   enable_version_counter: false
+stop_on_non_finite:      # a NaN/inf training loss stops the run at that batch: status diverged, its samples named
+  _target_: src.callbacks.StopOnNonFinite
 epoch_line:              # one log line per epoch (scalars and wall time): train.log and the console, bar or not
   _target_: src.callbacks.EpochLine
 history:                 # every epoch's scalars, for metrics.json and the report's curves

@@ -344,7 +344,7 @@ class CachedTrainBatches(Dataset):
         targets = [train_targets(self.grasps[a][b], d[4], self.input_size, self.max_gts)
                    for a, b, d in zip(i, k, draws)]
         return {"features": feats, "grasp": torch.stack([t["grasp"] for t in targets]),
-                "gts": torch.stack([t["gts"] for t in targets])}
+                "gts": torch.stack([t["gts"] for t in targets]), "image": torch.from_numpy(i)}
 
 
 class CachedEvalViews(Dataset):

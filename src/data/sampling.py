@@ -132,7 +132,7 @@ class TrainViews(Dataset):
         i, k, angle, z, u = draw
         s = self.store
         x, corners, _ = self.view.make(s.rgb[i], s.depth[i], s.positives[i], s.centers[i], angle, z)
-        return {"x": torch.from_numpy(x),
+        return {"x": torch.from_numpy(x), "image": i,    # which training image (named when a run diverges)
                 **train_targets(corners_to_grasps(corners), u, self.view.input_size, self.max_gts)}
 
 

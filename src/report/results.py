@@ -64,7 +64,7 @@ class Job:
     num: int | None
     overrides: dict[str, str]
     settings: dict[str, Any]
-    status: str                      # completed | failed | interrupted | missing
+    status: str                      # completed | failed | diverged | interrupted | missing
     error: str | None = None
     metrics: dict[str, float] = field(default_factory=dict)
     history: list[dict] = field(default_factory=list)
@@ -278,7 +278,7 @@ class Row:
     @property
     def status(self) -> str:
         ok = len(self.ok_jobs)
-        failed = sum(j.status in ("failed", "interrupted") for j in self.jobs)
+        failed = sum(j.status in ("failed", "diverged", "interrupted") for j in self.jobs)
         missing = sum(j.status == "missing" for j in self.jobs)
         s = f"{ok}/{len(self.jobs)} ok"
         if failed:
