@@ -1,4 +1,4 @@
-# The frozen-backbone feature cache (README "The feature cache"): cache=auto | on | off.
+# The frozen-backbone feature cache (docs/tools.md, "The feature cache"): cache=auto | on | off.
 mode: auto         # auto: where it applies (frozen backbone, discrete augmentation) | on: error where it cannot | off
 dir: outputs/cache
 dtype: float16     # float16 | float32 (exactly the online pipeline's features)

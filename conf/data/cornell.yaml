@@ -1,4 +1,4 @@
-# The Cornell Grasp Dataset (see README "Getting the Cornell data set"); src.train builds the data module
+# The Cornell Grasp Dataset (see docs/data.md, "Getting the Cornell data set"); src.train builds the data module
 # from this node (_target_), adding the augmentation, depth placement, seed and eval settings.
 _target_: src.data.datamodule.GraspDataModule
 source: cornell

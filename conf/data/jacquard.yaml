@@ -1,5 +1,5 @@
 # The Jacquard Grasp Dataset (Depierre et al., IROS 2018): 54k simulated 1024 x 1024 views of 11k objects.
-# See README "Jacquard". data.root (or $JACQUARD_ROOT) is the folder holding the Jacquard_Dataset_N/ parts,
+# See docs/data.md, "Jacquard". data.root (or $JACQUARD_ROOT) is the folder holding the Jacquard_Dataset_N/ parts,
 # the <hash>/ object folders themselves, or the published Samples/ subset: all are found by *_grasps.txt.
 defaults:
   - cornell

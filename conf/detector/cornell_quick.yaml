@@ -1,5 +1,5 @@
 # @package _global_
-# The quick tier on real Cornell (README "Results on real Cornell"): a U-Net from scratch (0.84M
+# The quick tier on real Cornell (docs/results.md, "Real Cornell"): a U-Net from scratch (0.84M
 # parameters, width 32, a strided stem: every level at half the 112-px input's resolution, 1.77 GFLOP
 # a training view) predicting grasp maps, every training image in 8 rotations (45-degree steps) with
 # black borders (as the rotated crops themselves have), BCE on quality and masked MSE on angle and width,

@@ -1,5 +1,5 @@
 # @package _global_
-# The real-data benchmark (README "Results on real Cornell"): every detector recipe of both families,
+# The real-data benchmark (docs/results.md, "Real Cornell"): every detector recipe of both families,
 # label-free (image-centre crop, 224 px: the whole of a 224 crop, the centre of a 640 x 480 frame), under
 # the field's protocol: 5-fold cross-validation split image-wise and object-wise (z.txt). The report pools
 # the folds (mean +- std) and puts each row's label-free top-1 / top-5 beside its GT-centred score, both

@@ -12,7 +12,7 @@
 #   data.crop_center gt: the literature's protocol, so that this row stands beside the paper's;
 #     experiment=crop_protocol gives both pipelines with the label-free image-centred crop.
 # Measured against the other changes of the multi-grasp issue, on the synthetic set (2 seeds, label-free,
-# Lite0 4x4, 8 rotations, 6 epochs; README "Many grasps"):
+# Lite0 4x4, 8 rotations, 6 epochs; docs/families.md, "Many grasps, no labels"):
 #   python -m src.train -m experiment=grasp_assignment augmentation=rotate trainer.max_epochs=6 seed=0,1
 #   angle sincos2 - sincos: +10.1 +- 4.8 pp (random assignment), +7.3 +- 0.8 pp (nearest)
 #   model.assign nearest - random: -0.6 +- 2.4 pp (sincos2; +4.5 pp when the same checkpoints are scored

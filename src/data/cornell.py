@@ -89,7 +89,7 @@ def discover(root: str | os.PathLike) -> list[CornellSample]:
     if not root.is_dir():
         raise FileNotFoundError(
             f"Cornell root {str(root)!r} is not a folder. Point data.root (or $CORNELL_ROOT) at the "
-            f"folder that holds the 01/ .. 10/ folders; see README 'Getting the Cornell data set'")
+            f"folder that holds the 01/ .. 10/ folders; see docs/data.md, 'Getting the Cornell data set'")
     found: dict[int, CornellSample] = {}
     for path in root.rglob("pcd*cpos.txt"):
         m = _POS_RE.match(path.name)

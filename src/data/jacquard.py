@@ -135,7 +135,7 @@ def discover(root: str | os.PathLike) -> list[JacquardSample]:
     if not root.is_dir():
         raise FileNotFoundError(
             f"Jacquard root {str(root)!r} is not a folder. Point data.root (or $JACQUARD_ROOT) at the folder "
-            f"that holds the Jacquard_Dataset_N/ parts, the object folders, or Samples/; see README 'Jacquard'")
+            f"that holds the Jacquard_Dataset_N/ parts, the object folders, or Samples/; see docs/data.md, 'Jacquard'")
     found: dict[tuple[str, int], JacquardSample] = {}
     for path in root.rglob("*_grasps.txt"):
         m = _GRASPS_RE.match(path.name)

@@ -8,7 +8,7 @@ import platform
 
 #: oneDNN's ISA caps (``ONEDNN_MAX_CPU_ISA``) below native bf16: a CPU capped there runs bf16 emulated.
 #: Setting ``ONEDNN_MAX_CPU_ISA=AVX2 ATEN_CPU_CAPABILITY=avx2`` makes an AVX-512 / AMX machine behave like
-#: an AVX2-only one, for measuring what such a CPU gets (see README "Speed").
+#: an AVX2-only one, for measuring what such a CPU gets (docs/results.md, "Where a training step goes").
 ISA_CAPS_WITHOUT_BF16 = frozenset({"SSE41", "AVX", "AVX2", "AVX2_VNNI", "AVX2_VNNI_2", "AVX512_CORE",
                                    "AVX512_CORE_VNNI"})
 
