@@ -282,3 +282,60 @@ def test_no_data_pixels_get_no_quality_and_export_does_the_same():
     ok = torch.isfinite(grasps[..., 0])
     assert ok.any() and (grasps[..., 0][ok] >= 12).all()
     torch.testing.assert_close(exported, b, atol=1e-5, rtol=1e-5)
+
+
+def test_unflip_puts_a_mirrored_views_maps_back_by_hand():
+    """The maps of a grasp rasterised in the mirrored view, put back by ``unflip``, are the maps of the
+    grasp itself: a left-right mirror sends (x, y, θ) to (S - 1 - x, y, -θ), an up-down one to
+    (x, S - 1 - y, -θ), and both at once to (S - 1 - x, S - 1 - y, θ)."""
+    from src.maps import rasterise
+    from src.models.dense import unflip
+
+    s = 32
+    g = torch.tensor([[[10.0, 14.0, math.radians(25.0), 12.0, 6.0]]])
+
+    def maps(gr):
+        t = rasterise(gr, s, 1.0)
+        return torch.stack([t["quality"], t["cos2"], t["sin2"], t["width"]], 1)
+
+    x, y, th, w, h = g[0, 0].tolist()
+    mirrored = {(-1,): (s - 1 - x, y, -th), (-2,): (x, s - 1 - y, -th), (-2, -1): (s - 1 - x, s - 1 - y, th)}
+    ref = maps(g)
+    assert ref[:, 0].sum() > 20 and ref[:, 2].abs().max() > 0.5      # a real rectangle, a real sin 2θ
+    for dims, (mx, my, mth) in mirrored.items():
+        back = unflip(maps(torch.tensor([[[mx, my, mth, w, h]]])), dims)
+        torch.testing.assert_close(back, ref, atol=1e-5, rtol=0)
+
+
+def test_flip_tta_averages_by_hand_and_export_does_the_same():
+    """A mirror-equivariant network (a 1x1 convolution) sees no difference between θ and -θ: with
+    ``decode.tta=flip`` quality, cos 2θ and width are its own and sin 2θ averages to 0; with ``flip2``
+    sin 2θ is (s - s - s) / 3 = -s / 3. Export's network gives the same maps; training ignores tta."""
+    from src.models.dense import DenseGraspModule, flip_averaged
+
+    torch.manual_seed(0)
+    conv = torch.nn.Conv2d(3, 4, 1)
+    x = torch.rand(2, 3, 16, 16)
+    with torch.no_grad():
+        plain = conv(x)
+        one, two = flip_averaged(conv, x, ((-1,),)), flip_averaged(conv, x, ((-1,), (-2,)))
+    for out in (one, two):
+        torch.testing.assert_close(out[:, [0, 1, 3]], plain[:, [0, 1, 3]], atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(one[:, 2], torch.zeros_like(one[:, 2]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(two[:, 2], -plain[:, 2] / 3, atol=1e-6, rtol=1e-6)
+
+    kw = dict(backbone="unet", channels=4, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
+                                                         "depth": "none"}, backbone_autocast="off")
+    model = DenseGraspModule(**kw, decode={"tta": "flip"}).eval()
+    v = torch.rand(1, 3, 32, 32) * 2 - 1
+    with torch.no_grad():
+        net = model.net
+        expect = (net(v) + torch.cat([net(v.flip(-1)).flip(-1)[:, :2], -net(v.flip(-1)).flip(-1)[:, 2:3],
+                                      net(v.flip(-1)).flip(-1)[:, 3:]], 1)) / 2
+        torch.testing.assert_close(model(v), expect, atol=1e-5, rtol=1e-5)
+        exported, _ = model.export_parts()
+        torch.testing.assert_close(exported(v), expect, atol=1e-5, rtol=1e-5)
+        model.train()
+        torch.testing.assert_close(model(v), net(v), atol=1e-5, rtol=1e-5)
+    with pytest.raises(Exception, match="unknown model.decode.tta 'rot'"):
+        DenseGraspModule(**kw, decode={"tta": "rot"})

@@ -21,6 +21,8 @@ decode:
   threshold: 0.1         # peaks below this quality are dropped (the best pixel is always kept)
   jaw_rule: data         # data: h = (the training labels' median h / w) * w | ratio: h = jaw_value * w (GG-CNN: 0.5) | fixed: h = jaw_value px
   jaw_value: 0.5         # for ratio and fixed (and data's value before fitting)
+  mask_no_data: false    # true: no grasp quality where the view holds no data (every channel -1: black borders)
+  tta: none              # none | flip: average with the mirrored view (quality, angle, width) | flip2: and the up-down mirror
 topk: [5]
 iou_threshold: 0.25
 angle_threshold: 30.0

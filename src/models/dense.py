@@ -42,7 +42,9 @@ log = logging.getLogger(__name__)
 QUALITY_LOSSES = ("bce", "mse", "smooth_l1")
 MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
 DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "data",
-                   "jaw_value": 0.5, "mask_no_data": False}
+                   "jaw_value": 0.5, "mask_no_data": False, "tta": "none"}
+#: test-time flips (``decode.tta``): the view and its mirror images, whose maps are flipped back and averaged
+TTA_FLIPS = {"none": (), "flip": ((-1,),), "flip2": ((-1,), (-2,))}
 #: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
 DENSE_JAW_RULES = (*JAW_RULES, "data")
 
@@ -90,8 +92,9 @@ class DenseGraspModule(GraspModel):
         ``decode.mask_no_data`` no quality where the view holds no data (:func:`no_data_pixels`)."""
         if self.channels_last and x.dim() == 4:
             x = x.contiguous(memory_format=torch.channels_last)
+        tta = () if self.training else TTA_FLIPS[self.hparams.decode.get("tta", "none")]
         with self.autocast_context(x.device):
-            out = self.net(x)
+            out = flip_averaged(self.net, x, tta)
         out = out.float().contiguous()
         if self.hparams.decode.get("mask_no_data", False):
             out = mask_no_data(out, x, self.hparams.quality_loss)
@@ -170,9 +173,44 @@ class DenseGraspModule(GraspModel):
     # -------------------------------------------------------------- export
     def export_parts(self) -> tuple[nn.Module, nn.Module]:
         net = copy.deepcopy(self.net).eval().float().to(memory_format=torch.contiguous_format)
+        if TTA_FLIPS[self.hparams.decode.get("tta", "none")]:
+            net = _FlipAveraged(net, TTA_FLIPS[self.hparams.decode["tta"]])
         if self.hparams.decode.get("mask_no_data", False):
             net = _MaskNoData(net, self.hparams.quality_loss)
         return net, _Decode(self.hparams.quality_loss, _decode_args(self.hparams.decode, float(self.jaw_ratio)))
+
+
+def unflip(raw: torch.Tensor, dims: tuple[int, ...]) -> torch.Tensor:
+    """The raw maps of a view mirrored along ``dims`` (-1: left-right, -2: up-down), put back in the
+    view's frame: every map flipped back, and sin 2θ negated, since either mirror turns θ into -θ
+    (cos 2θ is even in θ; a mirror along both axes is a half turn and keeps θ)."""
+    out = raw.flip(dims)
+    if len(dims) % 2:
+        out = torch.cat([out[:, :2], -out[:, 2:3], out[:, 3:]], 1)
+    return out
+
+
+def flip_averaged(net: nn.Module, x: torch.Tensor, flips: tuple = ()) -> torch.Tensor:
+    """``net(x)``, averaged with its outputs on ``x`` mirrored along each of ``flips`` (put back by
+    :func:`unflip`): test-time augmentation. Quality is averaged as logits, the angle as its
+    (cos 2θ, sin 2θ) vector, the width as a number."""
+    out = net(x)
+    if not flips:
+        return out
+    for dims in flips:
+        out = out + unflip(net(x.flip(dims)), dims)
+    return out / (1 + len(flips))
+
+
+class _FlipAveraged(nn.Module):
+    """The network under :func:`flip_averaged` (what ``forward`` does with ``decode.tta``, for export)."""
+
+    def __init__(self, net: nn.Module, flips: tuple):
+        super().__init__()
+        self.net, self.flips = net, tuple(flips)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return flip_averaged(self.net, x, self.flips)      # traced by export, so Python's loop is fine
 
 
 def no_data_pixels(x: torch.Tensor) -> torch.Tensor:
@@ -213,6 +251,8 @@ def checked_decode(decode: dict) -> dict:
                           f"{', '.join(DENSE_JAW_RULES)}")
     if int(decode["peaks"]) < 1:
         raise ConfigError(f"model.decode.peaks must be >= 1, got {decode['peaks']}")
+    if decode.get("tta", "none") not in TTA_FLIPS:
+        raise ConfigError(f"unknown model.decode.tta {decode['tta']!r}; choose one of {', '.join(TTA_FLIPS)}")
     return decode
 
 
