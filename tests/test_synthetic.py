@@ -193,7 +193,9 @@ def test_statistics_as_documented():
     st = S.compute_stats(300, 0)
     assert st["objects"] < st["images"] and 2.5 < st["views_per_object"]["mean"] < 4.5
     pos = st["positives_per_image"]
-    assert 4.0 <= pos["mean"] <= 6.0 and pos["min"] >= S.POSITIVES_RANGE[0] and pos["max"] <= S.POSITIVES_RANGE[1]
+    # generator version 2 labels every grasp mode (issue #19): at least a real Cornell count (mean 5.8, min 2),
+    # more where an object's parts need more slots to be covered; it was 1 + Poisson(4), mean about 5
+    assert 7.0 <= pos["mean"] <= 11.0 and pos["min"] >= 2 and pos["max"] <= S.POSITIVES_RANGE[1]
     assert 2.5 <= st["negatives_per_image"]["mean"] <= 3.7
     assert abs(st["camouflaged_object_share"] - 1 / S.CAMOUFLAGE_BLOCK) < 0.03
     assert abs(st["camouflaged_image_share"] - 1 / S.CAMOUFLAGE_BLOCK) < 0.08
@@ -397,6 +399,42 @@ def test_bad_parameters_are_refused(tmp_path):
         S.generate(tmp_path / "x", images=0)
     with pytest.raises(ValueError):
         S.generate(tmp_path / "x", images=1, seed=-1)
+
+
+def test_every_grasp_mode_is_labelled_as_cornells_annotators_do():
+    """Issue #19: each site's slots (its length, arc or angle range cut by the cover spacing) each hold a
+    label, in the object frame; the count is never below the slots; jaw / opening follows the measured
+    Cornell median (0.595)."""
+    import math
+
+    from src.data.synthetic.plan import slots
+    from src.grasp import corners_to_grasps, invert, transform_points
+
+    ratios = []
+    for image_id in range(100, 160):
+        plan = S.plan_image(image_id, 0)
+        geo = plan.geometry
+        obj = corners_to_grasps(transform_points(plan.pos, invert(plan.matrix)))     # object frame
+        ratios += list(obj[:, 4] / obj[:, 3])
+        assert len(obj) >= sum(slots(site) for site in geo.sites)
+        for site in geo.sites:
+            n = slots(site)
+            if site.kind == "line":
+                p, q = np.asarray(site.p), np.asarray(site.q)
+                length = float(np.linalg.norm(q - p))
+                t = (obj[:, :2] - p) @ (q - p) / max(length, 1e-9) ** 2        # 0..1 along the site
+                r = obj[:, :2] - p
+                off = np.abs((q - p)[0] * r[:, 1] - (q - p)[1] * r[:, 0]) / max(length, 1e-9)
+                on = (off <= 2.0) & (np.abs(np.cos(obj[:, 2] - site.theta)) > math.cos(math.radians(20)))
+            elif site.kind == "rim":
+                d = obj[:, :2] - np.asarray(site.p)
+                t = (np.mod(np.arctan2(d[:, 1], d[:, 0]) - site.lo, 2 * math.pi)) / (site.hi - site.lo)
+                on = np.abs(np.hypot(d[:, 0], d[:, 1]) - site.r) <= 1.5
+            else:
+                continue                # a disc's labels share its centre; their angles are checked by slot count
+            for k in range(n):
+                assert (on & (t >= k / n - 1e-6) & (t <= (k + 1) / n + 1e-6)).any(), (image_id, site.kind, k, n)
+    assert 0.5 <= float(np.median(ratios)) <= 0.7
 
 
 def test_label_ceiling_bounds_and_split_ids():

@@ -1,15 +1,15 @@
 """What the synthetic labels allow: ``python -m src.data.synthetic.ceiling [--images N] [--seed S]``.
 
-The generator labels each image with a *random sample* of its object's valid
-grasps (``1 + Poisson(4)`` positives, each at a random place on a random
-graspable part, :func:`.plan._labels`), as a human labeller marks a few of the
-many grasps an object has. The rectangle metric then counts a prediction as
+The generator labels every graspable mode of each image's object, as Cornell's
+annotators do (:func:`.plan._labels`: each part cut into slots along its extent,
+one jittered label in each, more repeating a slot up to a real Cornell count),
+but the labels are still a finite sample of the grasps an object has. The rectangle metric then counts a prediction as
 correct only when it matches one of *those* rectangles, so even a detector
 that knew every valid grasp could miss. This module measures that bound on the
 validation images, with the generator's own geometry:
 
 * **a random valid grasp**: one fresh draw from the object's grasp sites, scored
-  against the image's labels;
+  against the image's labels (and its expected score, over all ``candidates`` draws);
 * **the label-aware oracle, top-1**: among ``candidates`` fresh valid grasps,
   the one that matches the most of ``label_sets`` fresh label draws (the best a
   detector can do knowing the object's geometry and the labelling process but
@@ -59,7 +59,8 @@ def image_ceiling(image_id: int, seed: int = 0, candidates: int = 150, label_set
         j = int(gain.argmax())
         chosen.append(j)
         covered |= hits[j]
-    return {"random_valid": float(on_actual[0]), "oracle_top1": float(on_actual[best]),
+    return {"random_valid": float(on_actual[0]), "random_valid_expected": float(on_actual.mean()),
+            "oracle_top1": float(on_actual[best]),
             "oracle_top1_expected": float(hits[best].mean()), f"oracle_top{k}": float(on_actual[chosen].any()),
             f"oracle_top{k}_expected": float(covered.mean())}
 
@@ -91,7 +92,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     r = ceiling(ids, a.seed, a.candidates, a.label_sets, a.k)
     print(f"synthetic set (seed {a.seed}, {a.images} images): the {len(ids)} validation images "
           f"{ids[0]:04d}..{ids[-1]:04d} (sequential split)")
-    print(f"  a random valid grasp scores             {r['random_valid']:.3f}")
+    print(f"  a random valid grasp scores             {r['random_valid']:.3f}  (expected over draws: "
+          f"{r['random_valid_expected']:.3f})")
     print(f"  the label-aware oracle, top-1, scores   {r['oracle_top1']:.3f}  (expected over label draws: "
           f"{r['oracle_top1_expected']:.3f})")
     print(f"  the label-aware oracle, top-{a.k}, scores   {r[f'oracle_top{a.k}']:.3f}  (expected: "

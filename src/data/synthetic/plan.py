@@ -1,8 +1,9 @@
 """One image without its pixels: the object's pose, the table, the light and the grasp labels.
 
 Labels are computed analytically in the object frame and mapped to the image
-with :mod:`src.grasp`: positives across the graspable parts of the object's
-:class:`~.shapes.Site` list, with an opening a little wider than the part;
+with :mod:`src.grasp`: positives covering every graspable part of the object's
+:class:`~.shapes.Site` list, with an opening a little wider than the part, laid
+out and jittered as measured on real Cornell labels (:func:`_labels`);
 negatives that would collide (opening narrower than the part, closing along a
 long axis, :class:`~.shapes.NegSite`) or miss (off the object).
 """
@@ -23,17 +24,48 @@ from .textures import TEXTURE_P, TEXTURES
 
 _NEG_COUNTS = np.array([1, 2, 3, 4, 5])
 _NEG_P = np.array([0.10, 0.20, 0.35, 0.20, 0.15])                # mean 3.1 negatives per image
-POSITIVES_RANGE = (1, 15)          # 1 + Poisson(4), clipped: mean about 5
 _MIN_CONTRAST = 90.0               # RGB distance between a visible object and its table
 
+# The labeller, as measured on real Cornell with `python -m src.data.synthetic.labelstats <root>` on 637 real
+# scenes (224 crops of a public Faster-RCNN-style preprocessing; the project's README names the set):
+#: positives per image: count -> images (mean 5.8, median 5, 2 to 25)
+CORNELL_POSITIVES = {2: 37, 3: 96, 4: 143, 5: 97, 6: 86, 7: 47, 8: 37, 9: 21, 10: 22, 11: 12, 12: 5, 13: 8,
+                     14: 10, 15: 3, 16: 4, 17: 1, 18: 1, 19: 1, 20: 4, 23: 1, 25: 1}
+_COUNT_VALUES = np.array(list(CORNELL_POSITIVES))
+_COUNT_P = np.array(list(CORNELL_POSITIVES.values()), dtype=float) / sum(CORNELL_POSITIVES.values())
+POSITIVES_RANGE = (1, 40)          # every grasp mode covered (below), at least a Cornell count
+#: jaw / opening: median 0.595 (10th and 90th percentiles 0.37 and 1.06): a log-normal about the median
+JAW_RATIO_MEDIAN, JAW_RATIO_LOG_STD = 0.595, 0.41
+#: the angle's spread within one position: 5.6 degrees measured, of which the set's 10-degree angle classes
+#: (a uniform +-5 degrees) make 2.9: the labeller's own is about 4.8
+ANGLE_JITTER = math.radians(4.8)
+#: one label per this much of a site's extent (object-frame px: a line's length, a rim's arc), so that any
+#: valid grasp on the site overlaps a label (the mode coverage Cornell's annotators give a part)
+COVER_SPACING = 24.0
+#: one label per this much of a disc site's angle range
+COVER_ANGLE = math.radians(50.0)
 
-def _positive(site: Site, rng: np.random.Generator) -> np.ndarray:
-    """One positive grasp ``(x, y, theta, w, h)`` in the object frame."""
-    jaw = rng.uniform(10, 28)
+
+def slots(site: Site) -> int:
+    """How many labels cover ``site``: its extent over :data:`COVER_SPACING` (or its angle range over
+    :data:`COVER_ANGLE`), at least one."""
+    if site.kind == "line":
+        extent = math.hypot(site.q[0] - site.p[0], site.q[1] - site.p[1]) / COVER_SPACING
+    elif site.kind == "rim":
+        extent = site.r * (site.hi - site.lo) / COVER_SPACING
+    else:
+        extent = (site.hi - site.lo) / COVER_ANGLE
+    return max(1, int(math.ceil(extent - 1e-9)))
+
+
+def _positive(site: Site, rng: np.random.Generator, u: float | None = None) -> np.ndarray:
+    """One positive grasp ``(x, y, theta, w, h)`` in the object frame; ``u`` in [0, 1) places it along the
+    site (a line's length, a rim's arc, a disc's angle range), uniformly when None."""
+    u = rng.uniform() if u is None else float(u)
     margin = rng.uniform(*site.margin)
     if site.kind == "line":
         p, q = np.asarray(site.p), np.asarray(site.q)
-        c = p + rng.uniform() * (q - p)
+        c = p + u * (q - p)
         # jitter across the part (along the closing direction), as a human labeller would
         c = c + np.clip(rng.normal(0, 0.8), -1.5, 1.5) * np.array([math.cos(site.theta), math.sin(site.theta)])
         width = site.width
@@ -42,15 +74,16 @@ def _positive(site: Site, rng: np.random.Generator) -> np.ndarray:
         theta = site.theta
     elif site.kind == "disc":
         c = np.asarray(site.p) + np.clip(rng.normal(0, 1.0, 2), -2, 2)
-        theta, width = rng.uniform(site.lo, site.hi), site.width
+        theta, width = site.lo + u * (site.hi - site.lo), site.width
     else:  # rim
-        phi = rng.uniform(site.lo, site.hi)
+        phi = site.lo + u * (site.hi - site.lo)
         radius = site.r + np.clip(rng.normal(0, 0.5), -1, 1)
         c = np.asarray(site.p) + radius * np.array([math.cos(phi), math.sin(phi)])
         theta, width = phi, site.width
-        jaw = rng.uniform(8, 20)
-    theta += rng.normal(0, 0.05)
-    return np.array([c[0], c[1], wrap_angle(theta), width + margin, jaw])
+    theta += rng.normal(0, ANGLE_JITTER)
+    opening = width + margin
+    jaw = float(np.clip(opening * JAW_RATIO_MEDIAN * math.exp(rng.normal(0, JAW_RATIO_LOG_STD)), 6.0, 60.0))
+    return np.array([c[0], c[1], wrap_angle(theta), opening, jaw])
 
 
 def _negative(geo: Geometry, rng: np.random.Generator) -> np.ndarray:
@@ -74,10 +107,16 @@ def _negative(geo: Geometry, rng: np.random.Generator) -> np.ndarray:
 
 
 def _labels(geo: Geometry, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    weights = np.array([s.weight for s in geo.sites], dtype=float)
-    n_pos = int(np.clip(1 + rng.poisson(4.0), *POSITIVES_RANGE))
-    pos = [_positive(geo.sites[int(rng.choice(len(geo.sites), p=weights / weights.sum()))], rng)
-           for _ in range(n_pos)]
+    """Positives as Cornell's annotators give them: every graspable mode labelled (each site cut into
+    :func:`slots` along its extent, one jittered label placed in each), and at least as many labels as a
+    real image's count drawn from :data:`CORNELL_POSITIVES`: the extra ones repeat a random slot, with a
+    labeller's jitter, as Cornell's overlapping rectangles do. Then the negatives."""
+    cells = [(s, k, slots(s)) for s in geo.sites for k in range(slots(s))]
+    n_pos = int(np.clip(max(len(cells), int(rng.choice(_COUNT_VALUES, p=_COUNT_P))), *POSITIVES_RANGE))
+    weights = np.array([s.weight / n for s, _, n in cells], dtype=float)
+    chosen = list(range(min(len(cells), n_pos)))
+    chosen += [int(i) for i in rng.choice(len(cells), size=n_pos - len(chosen), p=weights / weights.sum())]
+    pos = [_positive(cells[i][0], rng, (cells[i][1] + rng.uniform()) / cells[i][2]) for i in chosen]
     n_neg = int(rng.choice(_NEG_COUNTS, p=_NEG_P))
     neg = [_negative(geo, rng) for _ in range(n_neg)]
     return np.array(pos), np.array(neg)

@@ -15,7 +15,7 @@ from .plan import Plan, plan_image
 from .writers import (GENERATOR, JACQUARD_CROP, JACQUARD_SIZE, JAW_FACTORS, STEREO_NOISE, jacquard_folder,
                       jacquard_matrix, object_hash)
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2      # 2: labels cover every grasp mode, laid out as Cornell's (plan._labels)
 METADATA = "synthetic.json"
 
 
