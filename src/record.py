@@ -44,6 +44,8 @@ def _float(v):
 #: name in ``metrics.json`` -> (dotted path in the composed config, type)
 SETTINGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "experiment": ("experiment_name", _str),
+    "detector": ("detector_name", _str),
+    "source": ("data.source", _str),
     "family": ("model.family", _str),
     "backbone": ("backbone.name", _str),
     "pretrained": ("backbone.pretrained", _bool),

@@ -1,0 +1,62 @@
+"""src.data.synthetic.calibrate: the synthetic set's ranking of recipes against real Cornell's (issue #19),
+from run folders; ranks and Spearman's correlation checked by hand."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+
+def test_ranks_and_spearman_by_hand():
+    from src.data.synthetic.calibrate import ranks, spearman
+
+    assert ranks([0.2, 0.9, 0.5]).tolist() == [3.0, 1.0, 2.0]
+    assert ranks([0.5, 0.9, 0.5]).tolist() == [2.5, 1.0, 2.5]           # a tie shares its mean rank
+    assert spearman([1, 2, 3], [10, 20, 30]) == pytest.approx(1.0)
+    assert spearman([1, 2, 3], [30, 20, 10]) == pytest.approx(-1.0)
+    # ranks (3, 2, 1, 4) against (1, 2, 3, 4): 1 - 6 * (4 + 0 + 4 + 0) / (4 * 15) = 0.2
+    assert spearman([0.2, 0.3, 0.4, 0.1], [0.4, 0.3, 0.2, 0.1]) == pytest.approx(0.2)
+    assert math.isnan(spearman([1, 2], [1, 2]))
+
+
+def _job(folder, detector: str, acc: float, status: str = "completed"):
+    folder.mkdir(parents=True)
+    (folder / ".hydra").mkdir()
+    (folder / ".hydra" / "config.yaml").write_text(f"detector_name: {detector}\nseed: 0\n")
+    (folder / ".hydra" / "overrides.yaml").write_text("[]\n")
+    (folder / "metrics.json").write_text(json.dumps({"status": status, "metrics": {"val/acc_last5": acc}}))
+
+
+def test_calibrate_pairs_recipes_averages_runs_and_checks_the_targets(tmp_path, capsys):
+    from src.data.synthetic.calibrate import main
+
+    syn, real = tmp_path / "syn", tmp_path / "real"
+    _job(syn / "0", "unet", 0.60)
+    _job(syn / "1", "cornell_quick", 0.70)
+    _job(syn / "2", "regressor", 0.10)
+    _job(syn / "3", "only_here", 0.5)
+    _job(real / "0", "cornell_quick", 0.80)
+    _job(real / "1", "cornell_quick", 0.84)            # two folds: mean 0.82
+    _job(real / "2", "unet", 0.67)
+    _job(real / "3", "regressor", 0.0)
+    _job(real / "4", "regressor", 0.9, status="failed")  # not counted
+    assert main(["--synthetic", str(syn), "--real", str(real)]) == 0
+    out = capsys.readouterr().out
+    assert "| cornell_quick | 0.700 (1 runs) | 0.820 (2 runs) | -12.0 | 1 | 1 |" in out
+    assert "| unet | 0.600 (1 runs) | 0.670 (1 runs) | -7.0 | 2 | 2 |" in out
+    assert "| regressor | 0.100 (1 runs) | 0.000 (1 runs) | +10.0 | 3 | 3 |" in out
+    assert "Spearman's rank correlation: 1.000; same ranking: yes; every recipe within 10 points: no" in out
+    assert "Not paired (only on the synthetic side): only_here" in out
+
+
+def test_calibrate_needs_two_shared_recipes(tmp_path, capsys):
+    from src.data.synthetic.calibrate import main
+
+    _job(tmp_path / "syn" / "0", "unet", 0.6)
+    _job(tmp_path / "real" / "0", "unet", 0.6)
+    with pytest.raises(SystemExit) as info:
+        main(["--synthetic", str(tmp_path / "syn"), "--real", str(tmp_path / "real")])
+    assert info.value.code == 2
+    assert "calibration needs at least two recipes" in capsys.readouterr().err
