@@ -149,7 +149,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
     import torch
 
     from .models.speed import cpu_bf16_supported
-    from .train import _attach_cache, build_datamodule, build_module, threads_per_job
+    from .build import attach_cache, build_datamodule, build_module, threads_per_job
 
     root = os.path.abspath(args.data_root)
     base = ["data=cornell", f"data.root={root}", "augmentation=rotate_zoom", "depth=blue",
@@ -177,7 +177,7 @@ def cmd_speed(args: argparse.Namespace) -> None:
                                         f"cache.dir={tmp}"])
             dm = build_datamodule(cfg_b)
             dm.build_source()
-            _attach_cache(cfg_b, model, dm)
+            attach_cache(cfg_b, model, dm)
             t0 = time.perf_counter()
             dm.setup("fit")
             build_s = time.perf_counter() - t0

@@ -88,7 +88,7 @@ def measure_recipe(overrides: list[str], steps: int) -> dict:
     """The step's parts for one recipe, on its own data module and model (see the module docstring)."""
     import torch
 
-    from .train import build_datamodule, build_module
+    from .build import build_datamodule, build_module
 
     cfg = compose_train(overrides)
     model = build_module(cfg).train()

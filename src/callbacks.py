@@ -62,6 +62,17 @@ class MetricsHistory(L.Callback):
         self.history = sorted(self.history + rows, key=lambda r: r["epoch"])
 
 
+class TrainingStarted(L.Callback):
+    """Marks ``progress.training`` once training starts (a resumed checkpoint restored): from then on the
+    folder's record is this run's (:class:`src.record.RunRecord`)."""
+
+    def __init__(self, progress):
+        self.progress = progress
+
+    def on_train_start(self, trainer, pl_module):
+        self.progress.training = True
+
+
 class StopOnNonFinite(L.Callback):
     """Stops a training whose loss goes NaN or infinite at the first such batch, raising
     :class:`~src.errors.TrainingDiverged` with the batch's samples named (and which of them carry non-finite

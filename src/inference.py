@@ -34,7 +34,7 @@ import torch
 
 from .data.centers import Center
 from .data.view import View
-from .errors import CheckpointError, DataError, RectgraspError
+from .errors import CheckpointError, ConfigError, DataError, RectgraspError
 from .grasp import grasps_to_corners, invert, transform_grasps
 from .models import family_class
 from .models.family import GraspModel
@@ -256,3 +256,69 @@ def forward_latency_ms(detector: Detector, runs: int = 10) -> dict[str, float]:
         times.append((time.perf_counter() - t) * 1000)
     return {"batch1_forward_median": round(float(np.median(times)), 3), "batch1_forward_min": round(min(times), 3),
             "runs": len(times), "threads": torch.get_num_threads()}
+
+
+# --------------------------------------------------------------------------
+# Resuming a training: the checkpoint checked before any data work
+# --------------------------------------------------------------------------
+
+@dataclass
+class ResumePoint:
+    """The checkpoint a run resumes from: its path, the config key that named it, its contents."""
+
+    path: str
+    key: str
+    ckpt: dict = field(repr=False)
+
+    def check_model(self, model) -> None:
+        """The configured model has every weight of the checkpoint, in the same shapes; else a user error
+        saying so, rather than Lightning's state-dict traceback halfway through the restore."""
+        mine = {k: tuple(v.shape) for k, v in model.state_dict().items()}
+        theirs = {k: tuple(getattr(v, "shape", ())) for k, v in self.ckpt["state_dict"].items()}
+        diffs = ([f"{k} is {theirs[k]} there, {mine[k]} here" for k in mine if k in theirs and mine[k] != theirs[k]]
+                 + [f"{k} only here" for k in mine if k not in theirs]
+                 + [f"{k} only there" for k in theirs if k not in mine])
+        if diffs:
+            more = f" and {len(diffs) - 3} more" if len(diffs) > 3 else ""
+            raise CheckpointError(f"{self.key}: checkpoint {self.path} does not fit the configured model "
+                                  f"({'; '.join(diffs[:3])}{more}); resume with the settings it was trained with")
+
+
+def resume_point(ckpt_path: str | None, resume: bool, run_dir: Path, family: str, backbone: str,
+                 max_epochs: int | None) -> ResumePoint | None:
+    """The checkpoint a training resumes from: ``ckpt_path`` (as the user gave it), or with ``resume`` the run
+    folder's ``checkpoints/last.ckpt``; None for a fresh run. Checked as predict checks one
+    (:func:`inspect_checkpoint`), against the configured ``family`` and ``backbone``, and against
+    ``max_epochs`` (something left to train); before any data work, so that a wrong file costs no data set
+    decoding. Every refusal names the key that chose the file."""
+    if ckpt_path:
+        key, p = f"ckpt_path={ckpt_path}", Path(ckpt_path).expanduser().absolute()
+        if not p.is_file():
+            raise ConfigError(f"{key}: no such checkpoint file")
+    elif resume:
+        key, p = "resume=true", Path(run_dir) / "checkpoints" / "last.ckpt"
+        if not p.is_file():
+            raise ConfigError(
+                f"resume=true but {p} does not exist; pass hydra.run.dir=<the run folder to resume> "
+                f"or ckpt_path=<checkpoint>")
+    else:
+        return None
+    try:
+        ckpt = inspect_checkpoint(p)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{key}: {exc}") from None
+    hp = ckpt["hyper_parameters"]
+    theirs = (family_class(hp.get("family")).family, str(hp.get("backbone")))
+    ours = (str(family), str(backbone))
+    if theirs != ours:
+        raise CheckpointError(
+            f"{key}: checkpoint {p} is a {theirs[0]} model with backbone {theirs[1]}, but this run is configured "
+            f"as a {ours[0]} model with backbone {ours[1]}; resume with the settings it was trained with "
+            f"(model={theirs[0]} backbone={theirs[1]}) or start a new run without {key.split('=')[0]}")
+    loop = (ckpt.get("loops") or {}).get("fit_loop") or {}
+    done = int(ckpt.get("epoch", 0)) + bool((loop.get("epoch_loop.batch_progress") or {}).get("is_last_batch"))
+    if max_epochs is not None and done >= int(max_epochs):
+        # Lightning would restore it, train nothing and leave a record without metrics in place of the run's
+        raise ConfigError(f"{key}: checkpoint {p} has trained {done} epoch(s) and trainer.max_epochs={max_epochs}, "
+                          f"so nothing is left to train; set trainer.max_epochs above {done} to train on")
+    return ResumePoint(str(p), key, ckpt)

@@ -74,7 +74,7 @@ def test_progress_bar_setting():
 
     from src.callbacks import epoch_line
     from src.errors import ConfigError
-    from src.train import progress_bar
+    from src.build import progress_bar
 
     callbacks: list = []
     assert progress_bar(True, callbacks) is True and [type(c) for c in callbacks] == [TQDMProgressBar]

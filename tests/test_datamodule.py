@@ -36,7 +36,7 @@ def same_rectangle(a, b, atol):
 
 @pytest.fixture(scope="module")
 def paper_augmentation():
-    from src.train import build_augmentation
+    from src.build import build_augmentation
 
     aug = build_augmentation(compose_cfg(["augmentation=rotate_zoom"]))
     assert len(aug.variants) == 48

@@ -83,6 +83,7 @@ def test_only_rank_zero_writes_the_record(outcome, tmp_path, monkeypatch):
     launcher's environment (before any Trainer) or from the Trainer; what went wrong in it goes to
     ``metrics.rank<N>.json``. Rank 0 writes ``metrics.json`` as a single process does."""
     import src.train as T
+    from src.runlock import RANK_VARIABLES
 
     def fake_fit(cfg, run_dir, progress):
         progress.training = True
@@ -94,7 +95,7 @@ def test_only_rank_zero_writes_the_record(outcome, tmp_path, monkeypatch):
 
     monkeypatch.setattr(T, "_fit", fake_fit)
     for rank_env in ({"LOCAL_RANK": "1"}, {"NODE_RANK": "2"}, {}):
-        for name in T.RANK_VARIABLES:
+        for name in RANK_VARIABLES:
             monkeypatch.delenv(name, raising=False)
         for name, value in rank_env.items():
             monkeypatch.setenv(name, value)

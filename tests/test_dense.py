@@ -20,7 +20,7 @@ DENSE = ["model=dense", "backbone=ggcnn", "depth=only1", "data.input_size=48", "
 def test_family_is_chosen_by_configuration_alone():
     from src.models.dense import DenseGraspModule
     from src.models.module import GraspModule
-    from src.train import build_module
+    from src.build import build_module
 
     regressor = build_module(compose_cfg(["backbone=alexnet", "backbone.pretrained=false"]))
     dense = build_module(compose_cfg(["model=dense", "backbone=grconvnet", "depth=rgbd4"]))

@@ -154,7 +154,7 @@ def test_the_run_records_its_label_free_score(trained, synth_root, tmp_path):
     from src.evaluate import evaluate
     from src.grasp import corners_to_grasps, transform_points
     from src.metrics import fixed_grasp_floor
-    from src.train import build_datamodule
+    from src.build import build_datamodule
 
     run, record = trained
     other = record["other_protocol"]

@@ -106,6 +106,7 @@ def test_sigterm_before_fitting_is_recorded_and_handlers_are_restored(where, syn
     """SIGTERM during data set-up (before Lightning has a handler of its own) is an interrupted run; in a
     resumed run's folder it goes beside the earlier record, which stays byte for byte."""
     import src.train as T
+    from src.record import STOP_SIGNALS
 
     run_dir = tmp_path / "run"
     overrides = tiny_overrides(synth_root)
@@ -122,10 +123,10 @@ def test_sigterm_before_fitting_is_recorded_and_handlers_are_restored(where, syn
         raise AssertionError("SIGTERM did not stop the run")
 
     monkeypatch.setattr(T, "build_datamodule", build_then_terminated)
-    handlers = {s: signal.getsignal(s) for s in T.STOP_SIGNALS}
+    handlers = {s: signal.getsignal(s) for s in STOP_SIGNALS}
     with pytest.raises(T.RunInterrupted) as info:
         T.train(compose_cfg(overrides, run_dir))
-    assert {s: signal.getsignal(s) for s in T.STOP_SIGNALS} == handlers
+    assert {s: signal.getsignal(s) for s in STOP_SIGNALS} == handlers
     assert info.value.signum == signal.SIGTERM and info.value.exit_status == 143
     rec = json.loads(info.value.record.read_text())
     assert rec["status"] == "interrupted" and rec["error"] == "interrupted by SIGTERM"

@@ -238,7 +238,7 @@ def _is_primitive_tree(v):
 
 
 def test_hyperparameters_are_primitives(full_run):
-    from src.train import build_module
+    from src.build import build_module
 
     _, _, cfg = full_run
     m = build_module(cfg)

@@ -47,7 +47,7 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
     from src.data.view import DEPTH_PLACEMENTS, View
     from src.models.backbones import BackboneError, list_backbones
     from src.models.dense_nets import list_dense_nets
-    from src.train import build_augmentation, build_callbacks, build_datamodule, build_module
+    from src.build import build_augmentation, build_callbacks, build_datamodule, build_module
 
     overrides = [f"{group}={option}", "backbone.pretrained=false"]
     if group != "backbone":
@@ -142,7 +142,7 @@ def test_paper_defaults():
 
 @pytest.fixture(scope="module")
 def three_batches(synth_root):
-    from src.train import build_datamodule
+    from src.build import build_datamodule
 
     cfg = compose_cfg(tiny_overrides(synth_root) + ["data.batch_size=4", "data.batches_per_epoch=3"])
     dm = build_datamodule(cfg)
@@ -152,7 +152,7 @@ def three_batches(synth_root):
 
 @pytest.mark.parametrize("backbone", ["alexnet", "vgg19_bn", "resnet50"])
 def test_few_steps_decrease_the_loss(backbone, synth_root, three_batches):
-    from src.train import build_module
+    from src.build import build_module
 
     cfg = compose_cfg(tiny_overrides(synth_root) + [f"backbone={backbone}", "backbone.pretrained=false",
                                                     "data.batch_size=4", "data.batches_per_epoch=3"])
@@ -366,7 +366,8 @@ def test_resume_continues_the_epoch_count(synth_root, tmp_path):
 def test_frozen_backbone_and_batchnorm_statistics(bn, synth_root, tmp_path):
     import lightning as L
 
-    from src.train import build_module, train
+    from src.build import build_module
+    from src.train import train
 
     cfg = compose_cfg(tiny_overrides(synth_root) + ["backbone=resnet18", f"backbone.bn={bn}"], tmp_path / "run")
     rec = train(cfg)
@@ -415,14 +416,15 @@ def test_short_training_learns(synth_root, tmp_path):
     """
     import lightning as L
 
-    from src.train import _attach_cache, build_datamodule, build_module, train
+    from src.build import attach_cache, build_datamodule, build_module
+    from src.train import train
 
     cfg = compose_cfg(tiny_overrides(synth_root) + LEARN + [f"cache.dir={tmp_path / 'cache'}"], tmp_path / "run")
     # the untrained model, scored the same way (and building the feature cache the run then reuses)
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     model, dm = build_module(cfg), build_datamodule(cfg)
     dm.build_source()
-    _attach_cache(cfg, model, dm)
+    attach_cache(cfg, model, dm)
     dm.setup("validate")
     trainer = L.Trainer(logger=False, enable_progress_bar=False, enable_model_summary=False, accelerator="cpu",
                         enable_checkpointing=False)
