@@ -478,3 +478,39 @@ def test_the_divergence_message_names_the_samples_with_non_finite_inputs():
         "training diverged: train/loss is nan at epoch 5, batch 7; the batch's samples: pcd0101, pcd0103; "
         "1 of them carry non-finite input values: pcd0101 (check their depth and labels: python -m "
         "src.data.prepare). No checkpoint of this epoch was written")
+
+
+def test_labels_centred_far_outside_the_image_are_dropped_and_counted(synth_root, tmp_path, caplog):
+    """Issue #21: a typo'd coordinate (1e30, 4e9) is not a grasp; with crop_center=gt it would put the crop at
+    8e28. A rectangle centred beyond half the image's size outside it is dropped, per file and in the
+    summary; one just past the edge (an object cut by the frame) is kept."""
+    from src.data import cornell
+    from src.data.datamodule import GraspDataModule
+
+    assert cornell.png_size(sorted(cornell.discover(synth_root), key=lambda s: s.pos.name)[0].rgb) == (640, 480)
+    assert cornell.png_size(tmp_path) is None
+    near_edge = "630 100\n660 100\n660 110\n630 110\n"          # centre (645, 105): 5 px past the right edge
+    far = "1e30 0\n1e30 10\n1.00001e30 10\n1.00001e30 0\n" + "4e9 5\n4e9 15\n4.0001e9 15\n4.0001e9 5\n"
+    label = tmp_path / "pcd0100cpos.txt"
+    label.write_text(near_edge + far + "100 100\n140 100\n140 120\n100 120\n")
+    r = cornell.read_rectangles(label, (640, 480))
+    assert (len(r.corners), r.dropped_outside, r.dropped_nan, r.dropped_degenerate) == (2, 2, 0, 0)
+    assert len(cornell.read_rectangles(label).corners) == 4          # no image size given: no range check
+
+    samples = sorted(cornell.discover(synth_root), key=lambda s: s.pos.name)
+    rel = samples[3].pos.relative_to(synth_root).as_posix()
+    root = variant_set(synth_root, tmp_path / "set",
+                       write={rel: (samples[3].pos.read_text().rstrip("\n") + "\n" + far).encode()})
+    dm = GraspDataModule(root=str(root), input_size=64, crop_size=300, batch_size=8, batches_per_epoch=2, seed=0,
+                         crop_center="gt")
+    with caplog.at_level(logging.INFO, logger="src.data.datamodule"):
+        dm.setup("fit")
+    name = samples[3].pos.name.replace("cpos.txt", "")
+    assert f"2 rectangle(s) centred outside the image were dropped, in 1 sample(s): {name} (2)" in caplog.text
+    centres = np.concatenate([np.asarray(s.centers) for s in dm.stores.values()])
+    assert np.abs(centres).max() < 1000                                # no crop centred at 8e28
+    from src.data.prepare import prepare
+
+    report = prepare(root, progress=False)
+    assert report.other_dropped == 2 and report.other_files == [str(root / rel)]
+    assert f"degenerate or off-image rectangles dropped: 2 (in 1 file: {root / rel})" in report.summary()

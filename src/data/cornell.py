@@ -120,6 +120,24 @@ class Rectangles:
     corners: np.ndarray
     dropped_nan: int
     dropped_degenerate: int = 0
+    dropped_outside: int = 0        # centres beyond the image and its margin (OUTSIDE_MARGIN)
+
+
+#: how far outside the image a rectangle's centre may lie and still be kept, as a fraction of the image's
+#: size (a grasp on an object cut by the frame's edge); farther, the label is a typo (1e30, 4e9) and dropped
+OUTSIDE_MARGIN = 0.5
+
+
+def png_size(path: str | os.PathLike) -> tuple[int, int] | None:
+    """``(width, height)`` from a PNG's header (no decoding), or None for a file that is not a PNG."""
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(24)
+    except OSError:
+        return None
+    if len(head) < 24 or not head.startswith(b"\x89PNG\r\n\x1a\n") or head[12:16] != b"IHDR":
+        return None
+    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
 #: a coordinate as Cornell writes one: an optional sign, ASCII digits with an optional fraction and
@@ -141,12 +159,14 @@ def proper_rectangles(corners: np.ndarray) -> np.ndarray:
     return ((turns > 0).all(1) | (turns < 0).all(1)) & (area >= MIN_RECTANGLE_AREA)
 
 
-def read_rectangles(path: str | os.PathLike) -> Rectangles:
+def read_rectangles(path: str | os.PathLike, image_size: tuple[int, int] | None = None) -> Rectangles:
     """Parse a ``pcdNNNNc{pos,neg}.txt`` file.
 
     Blank lines, trailing or repeated whitespace and a UTF-8 byte-order mark are
     tolerated. A rectangle with any NaN coordinate is dropped and counted
-    (logged once per file), and so is a degenerate one (:func:`proper_rectangles`).
+    (logged once per file), and so is a degenerate one (:func:`proper_rectangles`)
+    and, given the image's ``(width, height)``, one whose centre lies farther outside
+    the image than :data:`OUTSIDE_MARGIN` of its size.
     A line count that is not a multiple of four, or a token that is not a plain
     decimal number (``inf``, ``3_0_0`` and non-ASCII digits are not), raises
     :class:`CornellFormatError` naming the file and line.
@@ -179,12 +199,23 @@ def read_rectangles(path: str | os.PathLike) -> Rectangles:
     finite = np.isfinite(corners).all(axis=(1, 2))
     with np.errstate(invalid="ignore", over="ignore"):
         proper = finite & proper_rectangles(np.nan_to_num(corners))
+    inside = proper.copy()
+    if image_size is not None:
+        w, h = image_size
+        with np.errstate(invalid="ignore", over="ignore"):
+            c = np.nan_to_num(corners).mean(axis=1)
+            inside &= ((c[:, 0] >= -OUTSIDE_MARGIN * w) & (c[:, 0] <= (1 + OUTSIDE_MARGIN) * w)
+                       & (c[:, 1] >= -OUTSIDE_MARGIN * h) & (c[:, 1] <= (1 + OUTSIDE_MARGIN) * h))
     dropped, degenerate = int((~finite).sum()), int((finite & ~proper).sum())
+    outside = int((proper & ~inside).sum())
     if dropped:
         log.info("%s: dropped %d rectangle(s) with NaN coordinates", path, dropped)
     if degenerate:
         log.warning("%s: dropped %d degenerate rectangle(s) (no area, or corners that cross)", path, degenerate)
-    return Rectangles(corners[proper], dropped, degenerate)
+    if outside:
+        log.warning("%s: dropped %d rectangle(s) centred outside the %dx%d image (beyond %d %% of its size)",
+                    path, outside, image_size[0], image_size[1], round(100 * OUTSIDE_MARGIN))
+    return Rectangles(corners[inside], dropped, degenerate, outside)
 
 
 def write_rectangles(path: str | os.PathLike, corners: np.ndarray) -> None:

@@ -129,10 +129,9 @@ class GraspDataModule(L.LightningDataModule):
         if empty:
             log.warning("%d of %d samples have no positive rectangle and are excluded: %s",
                         len(empty), n_all, listing(empty))
-        dropped = [(src.names[i], n) for i in range(n_all) if (n := self._dropped(src, i))]
-        if dropped:
-            log.info("%d rectangle(s) with NaN coordinates were dropped, in %d sample(s): %s",
-                     sum(n for _, n in dropped), len(dropped), listing([f"{a} ({n})" for a, n in dropped]))
+        for reason, dropped in self._dropped_by_reason(src, n_all).items():
+            log.info("%d rectangle(s) %s were dropped, in %d sample(s): %s", sum(n for _, n in dropped), reason,
+                     len(dropped), listing([f"{a} ({n})" for a, n in dropped]))
         usable = [i for i in range(n_all) if counts[i] > 0]
         if self.max_images:
             usable = usable[: int(self.max_images)]
@@ -156,9 +155,18 @@ class GraspDataModule(L.LightningDataModule):
             self._build_caches()
 
     @staticmethod
-    def _dropped(src: GraspSource, i: int) -> int:
-        fn = getattr(src, "dropped_nan", None)
-        return int(fn(i)) if fn is not None else 0
+    def _dropped_by_reason(src: GraspSource, n: int) -> dict[str, list[tuple[str, int]]]:
+        """reason -> [(sample, rectangles dropped)], for the sources that count them (``dropped_counts``, or
+        only ``dropped_nan``)."""
+        counts = getattr(src, "dropped_counts", None)
+        nan = getattr(src, "dropped_nan", None)
+        out: dict[str, list[tuple[str, int]]] = {}
+        for i in range(n):
+            by = counts(i) if counts is not None else {"with NaN coordinates": nan(i) if nan is not None else 0}
+            for reason, k in by.items():
+                if k:
+                    out.setdefault(reason, []).append((src.names[i], int(k)))
+        return out
 
     # ------------------------------------------------------------- samplers
     def train_draws(self) -> EpochDraws:

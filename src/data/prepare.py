@@ -55,6 +55,7 @@ class SampleResult:
     tiff: str | None = None             # "written", "present", or None when the depth failed
     positives: int | None = None        # None when the positive file failed
     nan_dropped: dict[str, int] = field(default_factory=dict)   # label file -> NaN rectangles dropped
+    other_dropped: dict[str, int] = field(default_factory=dict)  # label file -> degenerate or off-image ones
     failures: list[Failure] = field(default_factory=list)
 
 
@@ -68,6 +69,8 @@ class PrepareReport:
     tiffs_present: int = 0
     nan_dropped: int = 0                                     # NaN rectangles dropped, all files
     nan_files: list[str] = field(default_factory=list)       # label files that had some
+    other_dropped: int = 0                                   # degenerate or off-image rectangles dropped
+    other_files: list[str] = field(default_factory=list)
     no_positives: list[int] = field(default_factory=list)    # ids of samples with no positive rectangle
     failures: list[Failure] = field(default_factory=list)
 
@@ -90,6 +93,10 @@ class PrepareReport:
             if n:
                 self.nan_dropped += n
                 self.nan_files.append(path)
+        for path, n in result.other_dropped.items():
+            if n:
+                self.other_dropped += n
+                self.other_files.append(path)
         self.failures.extend(result.failures)
 
     def summary(self) -> str:
@@ -101,6 +108,8 @@ class PrepareReport:
             f"  depth tiffs already present: {self.tiffs_present}",
             f"  NaN rectangles dropped:      {self.nan_dropped} (in {len(self.nan_files)} file"
             f"{'' if len(self.nan_files) == 1 else 's'})",
+            f"  degenerate or off-image rectangles dropped: {self.other_dropped} (in {len(self.other_files)} file"
+            f"{'' if len(self.other_files) == 1 else 's'}{': ' + ', '.join(self.other_files[:MAX_LISTED_IDS]) if self.other_files else ''})",
         ]
         ids = [f"pcd{i:04d}" for i in self.no_positives]
         listed = ", ".join(ids[:MAX_LISTED_IDS])
@@ -136,11 +145,12 @@ def process_sample(sample: CornellSample, overwrite: bool = False) -> SampleResu
 
     for path, is_pos in ((sample.pos, True), (sample.neg, False)):
         try:
-            rects = cornell.read_rectangles(path)
+            rects = cornell.read_rectangles(path, cornell.png_size(sample.rgb))
         except Exception as exc:  # noqa: BLE001 - one bad file must not stop the others
             fail(path, exc)
             continue
         result.nan_dropped[str(path)] = rects.dropped_nan
+        result.other_dropped[str(path)] = rects.dropped_degenerate + rects.dropped_outside
         if is_pos:
             result.positives = len(rects.corners)
 

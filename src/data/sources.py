@@ -148,7 +148,7 @@ class CornellSource(GraspSource):
 
     def _rectangles(self, i: int) -> cornell.Rectangles:
         if i not in self._rects:
-            self._rects[i] = cornell.read_rectangles(self.samples[i].pos)
+            self._rects[i] = cornell.read_rectangles(self.samples[i].pos, cornell.png_size(self.samples[i].rgb))
         return self._rects[i]
 
     def load_rgb(self, i):
@@ -162,6 +162,12 @@ class CornellSource(GraspSource):
 
     def dropped_nan(self, i) -> int:
         return self._rectangles(i).dropped_nan
+
+    def dropped_counts(self, i) -> dict[str, int]:
+        """The rectangles of sample ``i`` dropped on reading, by reason (the data summary counts them)."""
+        r = self._rectangles(i)
+        return {"with NaN coordinates": r.dropped_nan, "degenerate (no area, or corners that cross)":
+                r.dropped_degenerate, "centred outside the image": r.dropped_outside}
 
     def object_id(self, i):
         return self._objects.get(self.samples[i].id)
