@@ -12,7 +12,8 @@ import pytest
 
 from src.data import jacquard as J
 from src.data import synthetic as S
-from src.data.sources import JacquardSource, SourceError, build_source
+from src.data.registry import build_source
+from src.data.sources import JacquardSource, SourceError
 from src.data.splits import make_split
 from src.grasp import corners_to_grasps, transform_points
 

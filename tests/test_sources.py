@@ -12,8 +12,8 @@ import cv2
 import numpy as np
 import pytest
 
-from src.data.sources import (CornellSource, GraspSource, JacquardSource, SourceError, build_source,
-                              list_sources, resolve_source)
+from src.data.registry import build_source, list_sources, resolve_source
+from src.data.sources import CornellSource, GraspSource, JacquardSource, SourceError
 
 REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = REPO / "examples"

@@ -26,7 +26,8 @@ from torch.utils.data import DataLoader
 from ..errors import ConfigError
 from . import cache as C
 from .sampling import DrawBatches, EpochDraws, EvalViews, TrainViews, plain_view_grasps, view_grasps
-from .sources import GraspSource, build_source
+from .registry import build_source
+from .sources import GraspSource
 from .splits import make_split
 from .store import ImageStore, load_store
 from .transforms import Augmentation, make_augmentation

@@ -8,17 +8,16 @@ caches, sweeps, reports, evaluation and prediction) talks only to this
 interface.
 
 ``data.source`` is either a registered name (``cornell``, ``jacquard``,
-``synthetic``, ``synthetic_jacquard``; see :func:`list_sources`; register one
-with :func:`register_source`) or the dotted import path of a
+``synthetic``, ``synthetic_jacquard``; see :func:`src.data.registry.list_sources`;
+register one with :func:`register_source`) or the dotted import path of a
 :class:`GraspSource` subclass, ``package.module.ClassName``, so a data set can
 live outside ``src/`` (see ``examples/my_lab_dataset.py``).
-The source is built as ``cls(root, **data.source_options)``.
+The source is built as ``cls(root, **data.source_options)`` by
+:func:`src.data.registry.build_source`.
 """
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import logging
 from typing import Hashable
 
@@ -30,12 +29,9 @@ from ..utils import Registry
 
 log = logging.getLogger(__name__)
 
-_SOURCES: Registry = Registry("data source")
-
-# built-in source modules that register themselves; they import this module, so they are loaded on the
-# registry's first use rather than at import time
-_BUILTIN_PLUGINS = (".synthetic.source",)    # synthetic, synthetic_jacquard
-_PLUGINS_LOADED = False
+#: registered name -> GraspSource subclass (looked up by :mod:`src.data.registry`, which imports every
+#: module that registers one)
+SOURCES: Registry = Registry("data source")
 
 
 class SourceError(ConfigError):
@@ -44,70 +40,7 @@ class SourceError(ConfigError):
 
 def register_source(name: str):
     """Decorator: make a :class:`GraspSource` subclass available as ``data.source=<name>``."""
-    return _SOURCES.register(name)
-
-
-def _load_plugins() -> None:
-    global _PLUGINS_LOADED
-    if _PLUGINS_LOADED:
-        return
-    _PLUGINS_LOADED = True
-    for module in _BUILTIN_PLUGINS:
-        importlib.import_module(module, __package__)
-
-
-def list_sources() -> list[str]:
-    _load_plugins()
-    return _SOURCES.names()
-
-
-def resolve_source(name: str) -> type["GraspSource"]:
-    """The class behind ``data.source``: a registered name or a dotted ``package.module.ClassName``."""
-    _load_plugins()
-    name = str(name)
-    if name in _SOURCES:
-        return _SOURCES[name]
-    if "." not in name.strip("."):
-        raise SourceError(
-            f"unknown data.source {name!r}; registered sources: {', '.join(list_sources())}, "
-            f"or give the import path of a GraspSource subclass, e.g. data.source=mypackage.mymodule.MySource")
-    module_name, _, attr = name.rpartition(".")
-    try:
-        module = importlib.import_module(module_name)
-    except ImportError as exc:
-        missing = getattr(exc, "name", None)
-        if missing and (module_name == missing or module_name.startswith(missing + ".")):
-            raise SourceError(
-                f"data.source={name}: cannot import module {module_name!r} ({exc}). Its folder must be on "
-                f"the Python path: run from the folder that holds it, or add it to $PYTHONPATH. "
-                f"Registered sources: {', '.join(list_sources())}") from exc
-        raise SourceError(f"data.source={name}: importing module {module_name!r} failed: {exc}") from exc
-    if not hasattr(module, attr):
-        found = sorted(k for k, v in vars(module).items()
-                       if inspect.isclass(v) and issubclass(v, GraspSource) and v is not GraspSource)
-        raise SourceError(
-            f"data.source={name}: module {module_name!r} ({getattr(module, '__file__', '?')}) has no "
-            f"{attr!r}" + (f"; its GraspSource classes: {', '.join(found)}" if found else ""))
-    cls = getattr(module, attr)
-    if not (inspect.isclass(cls) and issubclass(cls, GraspSource)):
-        raise SourceError(
-            f"data.source={name}: {attr!r} is not a subclass of src.data.sources.GraspSource "
-            f"(got {cls!r}); a data set class must subclass it (see examples/my_lab_dataset.py)")
-    return cls
-
-
-def build_source(name: str, root, **options) -> "GraspSource":
-    """``resolve_source(name)(root, **options)``; options a class does not take are refused by name."""
-    cls = resolve_source(name)
-    try:
-        inspect.signature(cls).bind(root, **options)
-    except TypeError as exc:
-        raise SourceError(
-            f"data.source={name}: {cls.__name__} does not accept data.source_options "
-            f"{sorted(options)}: {exc}") from None
-    except ValueError:      # no signature to check (a builtin): let the call itself decide
-        pass
-    return cls(root, **options)
+    return SOURCES.register(name)
 
 
 class GraspSource:

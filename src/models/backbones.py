@@ -28,34 +28,17 @@ import os
 import torch
 from torch import nn
 
-from ..errors import ConfigError
-from ..utils import Registry
-
-POOLS = ("native", "spatial", "global")
-
-#: backbone name -> builder ``fn(pretrained, pool, pool_size) -> (module, feature size)``
-_REGISTRY: Registry = Registry("backbone")
-
-
-class BackboneError(ConfigError):
-    """A backbone that cannot be built as configured (unknown name, missing weights)."""
-
-
-def register_backbone(name: str):
-    """Decorator: make a builder available as ``backbone=<name>``."""
-    return _REGISTRY.register(name)
-
+from . import efficientnet_lite  # noqa: F401  (registers efficientnet_lite0)
+from .backbone_api import REGISTRY, POOLS, BackboneError, pooled, register_backbone  # noqa: F401  (the public API)
 
 def list_backbones() -> list[str]:
-    _load_plugins()
-    return _REGISTRY.names()
+    return REGISTRY.names()
 
 
 def build_backbone(name: str, pretrained: bool = False, pool: str = "native",
                    pool_size: int = 4, in_channels: int = 3) -> tuple[nn.Module, int]:
     """Build a registered backbone. ``in_channels=4`` widens its first convolution (RGB-D)."""
-    _load_plugins()
-    builder = _REGISTRY.get_or_raise(name, BackboneError)
+    builder = REGISTRY.get_or_raise(name, BackboneError)
     if pool not in POOLS:
         raise BackboneError(f"unknown backbone.pool {pool!r}; choose one of {', '.join(POOLS)}")
     if pool == "spatial" and int(pool_size) < 1:
@@ -64,21 +47,6 @@ def build_backbone(name: str, pretrained: bool = False, pool: str = "native",
     if in_channels != 3:
         widen_first_conv(module, in_channels)
     return module, dim
-
-
-def pooled(trunk: nn.Module, channels: int, native: int | None, pool: str, pool_size: int,
-           post: nn.Module | None = None) -> tuple[nn.Module, int]:
-    """Trunk -> pooling -> (post) -> flatten, and the resulting feature size.
-
-    ``native`` is the model's own pooled grid side (6 for AlexNet, 7 for VGG),
-    or ``None`` when the model pools globally.
-    """
-    side = {"native": native, "spatial": pool_size, "global": None}[pool]
-    layers = [trunk, nn.AdaptiveAvgPool2d(side or 1)]
-    if post is not None:
-        layers.append(post)
-    layers.append(nn.Flatten(1))
-    return nn.Sequential(*layers), channels * (side or 1) ** 2
 
 
 def widen_first_conv(module: nn.Module, in_channels: int) -> None:
@@ -180,15 +148,3 @@ def convnext_tiny(pretrained: bool, pool: str, pool_size: int):
     m = _torchvision("convnext_tiny", pretrained)
     # the classifier is LayerNorm2d -> Flatten -> Linear: keep its norm, drop the Linear
     return pooled(m.features, 768, None, pool, pool_size, post=m.classifier[0])
-
-
-_PLUGINS_LOADED = False
-
-
-def _load_plugins() -> None:
-    """Import backbone modules that register themselves (kept out of import time)."""
-    global _PLUGINS_LOADED
-    if _PLUGINS_LOADED:
-        return
-    _PLUGINS_LOADED = True
-    from . import efficientnet_lite  # noqa: F401  (registers efficientnet_lite0)

@@ -32,7 +32,7 @@ import os
 import torch
 from torch import nn
 
-from .backbones import BackboneError, pooled, register_backbone
+from .backbone_api import BackboneError, pooled, register_backbone
 
 MODEL_NAME = "efficientnet-lite0"
 CHANNELS = 1280                 # channels of the last (head) convolution
