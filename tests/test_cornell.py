@@ -476,3 +476,33 @@ def test_object_ids_malformed_line_names_file_and_line(tmp_path, bad):
     with pytest.raises(CornellFormatError) as err:
         read_object_ids(tmp_path)
     assert f"{path}:3" in str(err.value)
+
+
+@pytest.mark.parametrize("kind, words", [
+    ("uint8", "holds uint8 integers, not float metres"),
+    ("uint16", "holds uint16 integers, not float metres"),
+    ("millimetres", "median depth 700, beyond 20 m, so it is not in metres"),
+    ("png", "is a PNG (its first bytes are"),
+])
+def test_depth_tiffs_in_other_units_or_formats_are_refused_by_name(kind, words, tmp_path):
+    """Issue #21: a depth that would be read as metres and be wrong is one clear error naming the file."""
+    import cv2
+
+    from src.data import cornell
+
+    path = tmp_path / "pcd0100d.tiff"
+    metres = np.full((48, 64), 0.7, np.float32)
+    if kind == "uint8":
+        cv2.imwrite(str(path), (metres * 100).astype(np.uint8))
+    elif kind == "uint16":
+        cv2.imwrite(str(path), (metres * 1000).astype(np.uint16))
+    elif kind == "millimetres":
+        cornell.write_depth_tiff(path, metres * 1000)
+    else:
+        ok, buf = cv2.imencode(".png", (metres * 1000).astype(np.uint16))
+        path.write_bytes(buf.tobytes())
+    with pytest.raises(cornell.CornellFormatError) as info:
+        cornell.read_depth_tiff(path)
+    assert str(info.value).startswith(f"depth image {path}") and words in str(info.value)
+    cornell.write_depth_tiff(path, metres)
+    assert cornell.read_depth_tiff(path) == pytest.approx(metres)          # float metres: read as they are

@@ -240,15 +240,41 @@ def load_rgb(path: str | os.PathLike) -> np.ndarray:
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
+#: the first bytes of a TIFF file (little- and big-endian)
+TIFF_MAGIC = (b"II*\x00", b"MM\x00*")
+
+
 def read_depth_tiff(path: str | os.PathLike) -> np.ndarray:
-    """A float depth image in metres (``H x W`` float32)."""
+    """A float depth image in metres (``H x W`` float32).
+
+    Refused, naming the file: a file that is not a TIFF (a PNG named ``.tiff``), integer pixels (uint8 cannot
+    hold metres; uint16 is millimetres or raw sensor units), and float depth in millimetres (a median valid
+    depth beyond :data:`MAX_DEPTH_M`): each would be read as metres and silently wrong."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"depth image {path} is missing")
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    if magic not in TIFF_MAGIC:
+        kind = "a PNG" if magic == b"\x89PNG" else "not a TIFF"
+        raise CornellFormatError(f"depth image {path} is {kind} (its first bytes are {magic!r}); a Cornell "
+                                 f"pcdNNNNd.tiff is a float32 TIFF in metres (python -m src.data.prepare writes "
+                                 f"them from the point clouds)")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None or img.ndim != 2:
         raise CornellFormatError(f"depth image {path} cannot be decoded as a single-channel float tiff")
-    return img.astype(np.float32)
+    if not np.issubdtype(img.dtype, np.floating):
+        raise CornellFormatError(f"depth image {path} holds {img.dtype} integers, not float metres; a Cornell "
+                                 f"pcdNNNNd.tiff is float32 metres: convert it (millimetres / 1000), or let "
+                                 f"python -m src.data.prepare write it from the point cloud")
+    depth = img.astype(np.float32)
+    with np.errstate(invalid="ignore"):
+        valid = depth[np.isfinite(depth) & (depth > 0)]
+    if valid.size and float(np.median(valid)) > MAX_DEPTH_M:
+        raise CornellFormatError(f"depth image {path}: median depth {float(np.median(valid)):.4g}, beyond "
+                                 f"{MAX_DEPTH_M:g} m, so it is not in metres (millimetres?); store metres "
+                                 f"(divide by 1000)")
+    return depth
 
 
 def write_depth_tiff(path: str | os.PathLike, depth: np.ndarray) -> None:
