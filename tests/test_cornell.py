@@ -6,6 +6,8 @@ import logging
 import math
 
 import cv2
+import re
+
 import numpy as np
 import pytest
 
@@ -506,3 +508,22 @@ def test_depth_tiffs_in_other_units_or_formats_are_refused_by_name(kind, words, 
     assert str(info.value).startswith(f"depth image {path}") and words in str(info.value)
     cornell.write_depth_tiff(path, metres)
     assert cornell.read_depth_tiff(path) == pytest.approx(metres)          # float metres: read as they are
+
+
+@pytest.mark.parametrize("change, words", [
+    (("POINTS 3", "POINTS 6"), "the header says POINTS 6 but the file has 3 point rows (truncated)"),
+    (("POINTS 3", "POINTS 2"), "the header says POINTS 2 but the file has 3 point rows (extra rows)"),
+    (("WIDTH 3", "WIDTH 4"), "the header says WIDTH 4 x HEIGHT 1 but POINTS 3"),
+    (("POINTS 3", "POINTS three"), "POINTS must be one whole number"),
+])
+def test_pcd_header_counts_that_disagree_with_the_rows_are_refused(change, words, tmp_path):
+    """Issue #21: a cloud cut short is not read as a frame with half its pixels inpainted."""
+    from src.data import cornell
+
+    text = pcd_text([(x, y, z, i) for x, y, z, i, *_ in POINTS[:3]])
+    assert change[0] in text
+    path = write_text(tmp_path / "pcd0100.txt", text.replace(change[0], change[1]))
+    with pytest.raises(cornell.CornellFormatError, match=re.escape(words)):
+        cornell.read_pcd_depth(path)
+    write_text(path, text)
+    assert cornell.read_pcd_depth(path).shape == IMAGE_SHAPE             # the consistent cloud reads

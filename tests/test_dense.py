@@ -89,7 +89,7 @@ def test_dense_training_records_and_checkpoints(dense_run):
     assert ck["hyper_parameters"]["family"] == "dense" and any(k.startswith("net.") for k in ck["state_dict"])
     # jaw_rule=data: the median jaw / opening ratio of the training labels (a ratio: any view scale or turn
     # keeps it), computed here from the label files of the 28 training images
-    from src.data.sources import build_source
+    from src.data.registry import build_source
     from src.grasp import corners_to_grasps
     src = build_source("cornell", record["data"]["root"])
     g = np.concatenate([corners_to_grasps(src.positives(i)) for i in range(record["data"]["images"]["train"])])

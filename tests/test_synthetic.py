@@ -12,7 +12,8 @@ import pytest
 
 from src.data import synthetic as S
 from src.data.cornell import IMAGE_SHAPE, discover, load_depth, read_object_ids, read_rectangles
-from src.data.sources import CornellSource, JacquardSource, SourceError, build_source
+from src.data.registry import build_source
+from src.data.sources import CornellSource, JacquardSource, SourceError
 from src.data.synthetic import dataset as synthetic_dataset
 
 N = 20  # ids 100..119: two point-cloud-only samples (100, 110)

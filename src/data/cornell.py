@@ -306,6 +306,7 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
     if not path.is_file():
         raise FileNotFoundError(f"point cloud {path} is missing (and no pcdNNNNd.tiff beside it)")
     fields: list[str] = []
+    sizes: dict[str, int] = {}
     try:
         with open(path, "r") as fh:
             text = fh.read()
@@ -323,6 +324,11 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
             continue
         if tokens[0] == "FIELDS":
             fields = tokens[1:]
+        if tokens[0] in ("WIDTH", "HEIGHT", "POINTS"):
+            if len(tokens) != 2 or not tokens[1].isdigit():
+                raise CornellFormatError(f"{path}:{line_no}: {tokens[0]} must be one whole number, found "
+                                         f"{' '.join(tokens[1:])!r}")
+            sizes[tokens[0]] = int(tokens[1])
         if tokens[0] == "DATA":
             if len(tokens) < 2 or tokens[1] != "ascii":
                 raise CornellFormatError(f"{path}:{line_no}: only 'DATA ascii' point clouds are supported")
@@ -335,6 +341,16 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
     ncols = len(fields) if fields else 5
     body = text[pos:]
     n_rows = sum(1 for ln in body.splitlines() if ln.strip())
+    # the header's own counts: a cloud cut short (a copy that stopped half-way) would otherwise be read as a
+    # frame half of whose pixels are holes, and silently inpainted
+    if "POINTS" in sizes and sizes["POINTS"] != n_rows:
+        raise CornellFormatError(f"{path}: the header says POINTS {sizes['POINTS']} but the file has {n_rows} "
+                                 f"point rows ({'truncated' if n_rows < sizes['POINTS'] else 'extra rows'}); "
+                                 f"copy the point cloud again")
+    if "WIDTH" in sizes and "HEIGHT" in sizes and "POINTS" in sizes and \
+            sizes["WIDTH"] * sizes["HEIGHT"] != sizes["POINTS"]:
+        raise CornellFormatError(f"{path}: the header says WIDTH {sizes['WIDTH']} x HEIGHT {sizes['HEIGHT']} "
+                                 f"but POINTS {sizes['POINTS']}; the header is inconsistent")
     depth = np.zeros(shape, dtype=np.float32)
     if n_rows:
         try:
