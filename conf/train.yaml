@@ -22,6 +22,7 @@ run_dir: null      # the job's folder; src.train sets it (Hydra's run or sweep s
 experiment_name: null   # set by conf/experiment/*; groups jobs in the report
 detector_name: null     # set by conf/detector/*: the recipe's name (the record's `detector`; src.data.synthetic.calibrate pairs runs by it)
 seed: 0
+skip_completed: true  # in a multirun, a job whose folder holds a completed record of the same settings is skipped
 threads: null      # torch threads per job; null: all cores, shared out among parallel joblib jobs
 # Eq. 6: x, y, w, h divided by the input size and sin/cos mapped to (v + 1) / 2
 output_norm: true

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import contextlib
 import gc
+import json
 import logging
 import os
 import signal
@@ -30,6 +31,8 @@ import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
+
+from omegaconf import OmegaConf
 
 from .errors import TrainingDiverged
 from .utils import atomic_write_many, git_commit, json_bytes
@@ -93,8 +96,6 @@ SETTING_PATHS: dict[str, str] = {name: path for name, (path, _) in SETTINGS.item
 
 def essentials(cfg) -> dict[str, Any]:
     """The settings of :data:`SETTINGS` read from a composed config (None where a key is absent)."""
-    from omegaconf import OmegaConf
-
     out = {}
     for name, (path, cast) in SETTINGS.items():
         out[name] = cast(OmegaConf.select(cfg, path, default=None))
@@ -108,6 +109,21 @@ def write_record(run_dir: str | os.PathLike, record: dict[str, Any], name: str =
     path = Path(run_dir) / name
     atomic_write_many({**(also or {}), path: json_bytes(record)})
     return path
+
+
+def completed_record(run_dir: str | os.PathLike, cfg) -> dict[str, Any] | None:
+    """The record in ``run_dir`` when it is a ``completed`` run of the same settings as ``cfg`` (the
+    :data:`SETTINGS` and the data root): what a rerun of a killed sweep skips. None otherwise."""
+    try:
+        record = json.loads((Path(run_dir) / RECORD_NAME).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(record, dict) or record.get("status") != "completed":
+        return None
+    mine = json.loads(json.dumps(essentials(cfg), default=str))
+    root = OmegaConf.select(cfg, "data.root", default=None)
+    same_root = root is None or Path(str((record.get("data") or {}).get("root", ""))).resolve() == Path(str(root)).resolve()
+    return record if record.get("config") == mine and same_root else None
 
 
 def rank_record_name(rank: int) -> str:

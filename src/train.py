@@ -30,7 +30,7 @@ from .build import (attach_cache, build_callbacks, build_datamodule, build_logge
 from .callbacks import MetricsHistory, TrainingStarted
 from .errors import USER_ERRORS, ConfigError
 from .inference import resume_point
-from .record import Progress, RunInterrupted, RunRecord
+from .record import Progress, RunInterrupted, RunRecord, completed_record
 from .scoring import fit_result
 from .utils import quiet_console
 
@@ -44,6 +44,11 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     :class:`~src.record.RunInterrupted` (a KeyboardInterrupt) after recording an interrupted run."""
     run_dir = run_dir_of(cfg)
     with runlock.hold(run_dir):
+        done = completed_record(run_dir, cfg) if is_multirun() and cfg.get("skip_completed", True) else None
+        if done is not None:        # a rerun of a killed sweep: this job finished before
+            log.info("job already completed in %s with these settings: skipped (skip_completed=false retrains "
+                     "it)", run_dir)
+            return done
         run = RunRecord(cfg, run_dir, rank=runlock.launcher_rank())
         with run as progress:
             progress.result = _fit(cfg, run_dir, progress)

@@ -340,6 +340,25 @@ def test_a_sweep_with_a_failed_job_exits_1_after_the_report(failed_sweep):
                                                f"(report: {sweep / 'report.md'})")
 
 
+def test_a_rerun_sweep_skips_its_completed_jobs(failed_sweep, synth_root, tmp_path):
+    """Issue #21 item 6: the rerun of a sweep (here into a copy of one whose job 1 failed) skips the job whose
+    record says completed with the same settings, and runs the other again."""
+    sweep = tmp_path / "sweep"
+    shutil.copytree(failed_sweep[3], sweep)
+    jobs = sorted(p for p in sweep.iterdir() if (p / "metrics.json").is_file())
+    before = [(j / "metrics.json").read_bytes() for j in jobs]
+    proc = _popen(tiny_overrides(synth_root) + ["data.batch_size=8,0", "hydra.callbacks.report.plots=false",
+                                                f"hydra.sweep.dir={sweep}"], multirun=True)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 1, stderr[-3000:]
+    assert f"job already completed in {jobs[0]} with these settings: skipped" in stdout + stderr
+    assert (jobs[0] / "metrics.json").read_bytes() == before[0]              # not retrained
+    # the failed one ran again (and failed before training, so its attempt is recorded beside the record)
+    attempts = list(jobs[1].glob("metrics.attempt-*.json"))
+    assert len(attempts) == 1 and json.loads(attempts[0].read_text())["status"] == "failed"
+    assert "1 of 2 jobs failed" in stderr.strip().splitlines()[-1]
+
+
 @pytest.mark.parametrize("switch, exits", [([], True), (["hydra.callbacks.report.exit_nonzero=false"], False)])
 def test_the_switch_keeps_exit_status_0(switch, exits, tmp_path):
     """The callback as ``conf/hydra/default.yaml`` makes it, at the end of a sweep with a failed job."""
