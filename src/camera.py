@@ -159,11 +159,22 @@ def _matrix(value, what: str) -> np.ndarray:
     return k
 
 
-def _size(fields: Mapping, *keys) -> int | None:
+def _size(fields: Mapping, source: str, *keys) -> int | None:
     for key in keys:
-        if fields.get(key) is not None:
-            return int(fields[key])
+        value = fields.get(key)
+        if value is not None:
+            if (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+                    or value != int(value)):
+                raise CameraError(f"camera {key} in {source} must be a whole number of pixels, got {value!r}")
+            return int(value)
     return None
+
+
+def _number(fields: Mapping, key: str, source: str) -> float:
+    value = fields[key]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CameraError(f"camera {key} in {source} must be a number, got {value!r}")
+    return float(value)
 
 
 def camera_from_fields(fields: Mapping, source: str) -> Camera:
@@ -178,17 +189,23 @@ def camera_from_fields(fields: Mapping, source: str) -> Camera:
     elif isinstance(fields.get("camera_matrix"), Mapping):
         k = _matrix(fields["camera_matrix"].get("data"), f"camera_matrix.data in {source}")
     elif all(fields.get(k) is not None for k in INTRINSICS):
-        k = np.array([[fields["fx"], 0, fields["cx"]], [0, fields["fy"], fields["cy"]], [0, 0, 1]], np.float64)
+        fx, fy, cx, cy = (_number(fields, name, source) for name in ("fx", "fy", "cx", "cy"))
+        k = np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1]], np.float64)
     else:
         raise CameraError(f"camera file {source} has no intrinsics: give K (9 numbers, row-major, as ROS "
                           f"camera_info), camera_matrix.data, or fx, fy, cx, cy")
     dist = fields.get("D", fields.get("d"))
     if dist is None and isinstance(fields.get("distortion_coefficients"), Mapping):
         dist = fields["distortion_coefficients"].get("data")
-    if dist is not None and np.any(np.asarray(dist, dtype=np.float64) != 0):
+    try:
+        distorted = dist is not None and bool(np.any(np.asarray(dist, dtype=np.float64) != 0))
+    except (TypeError, ValueError):
+        raise CameraError(f"distortion coefficients in {source} must be numbers, got {dist!r}") from None
+    if distorted:
         log.warning("%s: the distortion coefficients are ignored; the images are taken as rectified", source)
     return Camera(float(k[0, 0]), float(k[1, 1]), float(k[0, 2]), float(k[1, 2]),
-                  _size(fields, "width", "image_width"), _size(fields, "height", "image_height"), source)
+                  _size(fields, source, "width", "image_width"), _size(fields, source, "height", "image_height"),
+                  source)
 
 
 def load_camera(path: str | Path) -> Camera:
