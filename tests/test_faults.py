@@ -533,3 +533,30 @@ def test_labels_centred_far_outside_the_image_are_dropped_and_counted(synth_root
     report = prepare(root, progress=False)
     assert report.other_dropped == 2 and report.other_files == [str(root / rel)]
     assert f"degenerate or off-image rectangles dropped: 2 (in 1 file: {root / rel})" in report.summary()
+
+
+def test_a_sweep_killed_before_some_jobs_counts_them_as_failed(tmp_path, capsys):
+    """Issue #21 item 6: after a kill -9 only 2 of a 3-job sweep's folders exist; the report and the exit
+    status count the planned 3 (Hydra's basic sweeper: 3 seeds x 1), not the 2 found."""
+    from src.report.callback import exit_if_jobs_failed
+    from src.report.results import planned_jobs
+
+    sweep = tmp_path / "sweep"
+    for n in (0, 1):
+        job = sweep / f"{n}_seed={n + 1}"
+        (job / ".hydra").mkdir(parents=True)
+        (job / ".hydra" / "overrides.yaml").write_text(f"- seed={n + 1}\n")
+        (job / "metrics.json").write_text(json.dumps({"status": "completed", "metrics": {"val/acc": 0.5}}))
+    (sweep / "multirun.yaml").write_text(
+        "hydra:\n  sweeper:\n    _target_: hydra._internal.core_plugins.basic_sweeper.BasicSweeper\n"
+        "    params:\n      data.fold: 0,1\n  overrides:\n    task:\n    - seed=1,2,3\n    - data.fold=0\n"
+        "    - lr=1e-3\n")
+    assert planned_jobs(sweep) == 3                  # the command line's data.fold=0 replaces the params' 0,1
+    with pytest.raises(SystemExit) as info:
+        exit_if_jobs_failed(sweep)
+    assert info.value.code == 1
+    assert capsys.readouterr().err.strip() == f"1 of 3 jobs failed (1 never started); sweep folder: {sweep}"
+    from src.report.render import write_report
+
+    report = write_report(sweep, plots=False).read_text()
+    assert "3 planned, 1 never started" in report

@@ -12,7 +12,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import OmegaConf
 
 from .render import write_report
-from .results import find_jobs, sweep_command
+from .results import find_jobs, planned_jobs, sweep_command
 
 log = logging.getLogger(__name__)
 
@@ -63,12 +63,15 @@ def exit_if_jobs_failed(sweep_dir: Path, report: Path | None = None) -> None:
         log.error("could not count the sweep's failed jobs in %s: %s: %s", sweep_dir, type(exc).__name__, exc)
         return
     failed = [j for j in jobs if not j.ok]
-    if not failed:
+    planned = planned_jobs(sweep_dir)
+    never = max(0, planned - len(jobs)) if planned is not None else 0     # killed before they started
+    if not failed and not never:
         return
     for j in failed:
         log.error("job %s %s: %s", j.path.name, j.status, j.error)
-    line = (f"{len(failed)} of {len(jobs)} jobs failed; sweep folder: {sweep_dir}"
-            + (f" (report: {report})" if report is not None else ""))
+    total = max(planned or 0, len(jobs))
+    line = (f"{len(failed) + never} of {total} jobs failed" + (f" ({never} never started)" if never else "")
+            + f"; sweep folder: {sweep_dir}" + (f" (report: {report})" if report is not None else ""))
     log.error("%s", line)
     print(line, file=sys.stderr, flush=True)
     raise SystemExit(1)

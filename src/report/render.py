@@ -19,7 +19,7 @@ from ..utils import atomic_write_many, git_commit
 from . import columns as C
 from .gains import IMPROVED_PIPELINE, PAPER_ROW_PREFERENCE, compute_gains, gain_between, paper_figures
 from .plots import plot_accuracy, plot_curves
-from .results import Group, Job, Row, build_groups, find_jobs, matches, sweep_commands
+from .results import Group, Job, Row, build_groups, find_jobs, matches, planned_jobs, sweep_commands
 from .text import (CROP_LABELS, crop_label, data_description, duration, is_synthetic, job_link, md_table, num, pct,
                    pts)
 
@@ -290,7 +290,10 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
     if mtimes:
         L.append(f"* **Jobs finished:** {_stamp(min(mtimes))} to {_stamp(max(mtimes))}")
     L.append(f"* **Git commit:** `{commit}`")
-    L.append(f"* **Jobs:** {len(jobs)} ({len(jobs) - n_failed} completed, {n_failed} failed or without result)")
+    planned = planned_jobs(root)
+    never = max(0, planned - len(jobs)) if planned is not None else 0
+    L.append(f"* **Jobs:** {len(jobs)} ({len(jobs) - n_failed} completed, {n_failed} failed or without result)"
+             + (f"; {planned} planned, {never} never started (the sweep was stopped before them)" if never else ""))
     L += [f"* **Data:** {line}" for line in data_description(jobs)]
     if is_synthetic(jobs):
         L += ["", "> **Synthetic data.** These numbers come from generated scenes, not from the Cornell Grasp "

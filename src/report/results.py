@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
 from ..record import RECORD_NAME, SETTING_PATHS, SETTINGS
@@ -219,6 +220,31 @@ def find_jobs(root: Path) -> list[Job]:
     jobs = [load_job(d) for d in found]
     jobs.sort(key=lambda j: (str(j.path.parent), j.num if j.num is not None else 1 << 30, j.path.name))
     return jobs
+
+
+BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
+
+
+def planned_jobs(sweep_dir: Path) -> int | None:
+    """How many jobs the sweep in ``sweep_dir`` planned, from its ``multirun.yaml``: for Hydra's basic
+    sweeper, the product of the choices of its sweep overrides (``hydra.sweeper.params``, then the command
+    line's, which win on the same key). None for another sweeper (Optuna plans as it goes) or without the
+    file."""
+    try:
+        cfg = yaml_load(Path(sweep_dir) / "multirun.yaml") or {}
+        hydra_cfg = cfg.get("hydra", {})
+        if (hydra_cfg.get("sweeper") or {}).get("_target_") != BASIC_SWEEPER:
+            return None
+        by_key = {str(k): f"{k}={v}" for k, v in ((hydra_cfg["sweeper"].get("params")) or {}).items()}
+        for o in (hydra_cfg.get("overrides") or {}).get("task") or []:
+            by_key[str(o).split("=", 1)[0]] = str(o)
+        n = 1
+        for override in OverridesParser.create().parse_overrides(list(by_key.values())):
+            if override.is_sweep_override():
+                n *= len(list(override.sweep_string_iterator()))
+        return n
+    except Exception:  # noqa: BLE001 - an unreadable plan: the report counts the jobs it finds
+        return None
 
 
 def sweep_command(hydra_overrides: Sequence[str], task_overrides: Sequence[str]) -> str:
