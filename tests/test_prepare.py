@@ -267,3 +267,22 @@ def test_summary_truncates_long_id_lists():
     assert "    RGB image /data/01/pcd0100r.png is bad\n" in text + "\n"
     assert "    /data/01/pcd0101.txt: disk error" in text
     assert report.exit_code == 1 and PrepareReport(root="/data").exit_code == 0
+
+
+def test_z_txt_is_checked_and_summarised(tmp_path):
+    """Issue #21: training reads z.txt whatever the split, so prepare checks it: a malformed line is a named
+    failure; the summary counts the images it names and lists the samples it misses."""
+    root = tmp_path / "cornell"
+    samples = build(root, corrupt_png=False)
+    ids = sorted(samples)
+    report = prepare(root, progress=False)
+    assert report.z_images == 0 and "z.txt object ids:            none (object-wise splits need one)" in report.summary()
+    (root / "z.txt").write_text("".join(f"{i} {i % 7} mug white\n" for i in ids[:-1]))
+    report = prepare(root, progress=False)
+    assert report.z_images == len(ids) - 1 and report.z_missing == [ids[-1]]
+    assert f"{len(ids) - 1} images; 1 sample(s) it does not name: pcd{ids[-1]:04d}" in report.summary()
+    (root / "z.txt").write_text(f"{ids[0]} 3 mug white\nnot a line\n")
+    report = prepare(root, progress=False)
+    bad = [f for f in report.failures if f.path == str(root / "z.txt")]
+    assert len(bad) == 1 and "z.txt:2: expected 'image_id object_id description background'" in bad[0].line()
+    assert report.exit_code == 1

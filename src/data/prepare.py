@@ -73,6 +73,8 @@ class PrepareReport:
     other_files: list[str] = field(default_factory=list)
     no_positives: list[int] = field(default_factory=list)    # ids of samples with no positive rectangle
     failures: list[Failure] = field(default_factory=list)
+    z_images: int = 0                                        # images z.txt gives an object id
+    z_missing: list[int] = field(default_factory=list)       # samples z.txt does not name (when it exists)
 
     @property
     def ok(self) -> bool:
@@ -116,6 +118,12 @@ class PrepareReport:
         if len(ids) > MAX_LISTED_IDS:
             listed += f", ... ({len(ids) - MAX_LISTED_IDS} more)"
         lines.append(f"  samples without positives:   {len(ids)}" + (f": {listed}" if ids else ""))
+        z = "none (object-wise splits need one)" if not self.z_images else f"{self.z_images} images"
+        if self.z_missing:
+            z += (f"; {len(self.z_missing)} sample(s) it does not name: "
+                  + ", ".join(f"pcd{i:04d}" for i in self.z_missing[:MAX_LISTED_IDS])
+                  + (f", ... ({len(self.z_missing) - MAX_LISTED_IDS} more)" if len(self.z_missing) > MAX_LISTED_IDS else ""))
+        lines.append(f"  z.txt object ids:            {z}")
         lines.append(f"  files that failed:           {len(self.failures)}")
         lines.extend(f"    {f.line()}" for f in self.failures)
         return "\n".join(lines)
@@ -265,6 +273,15 @@ def prepare(root: str | os.PathLike, overwrite: bool = False, workers: int = 1,
                     raise
     for sample in samples:  # report in id order whatever order the workers finished in
         report.add(results[sample.id])
+    # z.txt (image -> object, for object-wise splits): the source reads it at every training, whatever the split
+    try:
+        objects = cornell.read_object_ids(root)
+    except Exception as exc:  # noqa: BLE001 - a bad z.txt is a failure of the report, not a crash
+        z = next(iter(sorted(Path(root).rglob("z.txt"))), Path(root) / "z.txt")
+        report.failures.append(Failure(str(z), _message(exc)))
+    else:
+        report.z_images = len(objects)
+        report.z_missing = [s.id for s in samples if objects and s.id not in objects]
     return report
 
 
