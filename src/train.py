@@ -32,7 +32,7 @@ from .errors import USER_ERRORS, ConfigError
 from .inference import resume_point
 from .record import Progress, RunInterrupted, RunRecord, completed_record
 from .scoring import fit_result
-from .utils import quiet_console
+from .utils import quiet_console, writable_folder
 
 log = logging.getLogger("src.train")
 
@@ -84,6 +84,9 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
     callbacks.append(TrainingStarted(progress))
     progress.history = history.history
     best_ckpt = next((c for c in callbacks if isinstance(c, ModelCheckpoint) and c.monitor), None)
+    for c in callbacks:     # an unwritable checkpoint folder is one error now, not "best.ckpt does not exist" later
+        if isinstance(c, ModelCheckpoint) and c.dirpath:
+            writable_folder(c.dirpath, "checkpoint folder (callbacks.checkpoint.dirpath)")
     loggers = build_loggers(cfg)
     tensorboard = next((lg for lg in loggers if isinstance(lg, TensorBoardLogger)), None)
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)

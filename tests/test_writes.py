@@ -162,3 +162,20 @@ def test_report_into_a_file_is_one_error(tmp_path):
     p = _cli("src.report", [str(tmp_path / "sweep"), "--out", str(tmp_path / "plain"), "--no-plots"], tmp_path)
     _one_error(p, tmp_path / "plain" / "report", "a part of the path is a file, not a folder")
     assert (tmp_path / "plain").read_text() == "x"
+
+
+def test_an_unwritable_checkpoint_folder_is_one_error_before_training(synth_root, tmp_path):
+    """Issue #21: it ended in a misleading "best.ckpt does not exist" after the whole training."""
+    from conftest import compose_cfg, tiny_overrides
+    from src.errors import OutputError
+    from src.train import train
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "checkpoints").write_text("a file where the checkpoint folder goes")
+    with pytest.raises(OutputError) as info:
+        train(compose_cfg(tiny_overrides(synth_root), run))
+    message = str(info.value)
+    assert message.startswith(f"checkpoint folder (callbacks.checkpoint.dirpath)={run / 'checkpoints'}: cannot write")
+    assert json.loads((run / "metrics.json").read_text())["status"] == "failed"
+    assert "epochs" not in json.loads((run / "metrics.json").read_text())          # it never trained
