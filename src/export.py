@@ -92,8 +92,24 @@ class ExportedGrasp(nn.Module):
         return torch.stack([torch.stack([ia, ib, -(ia * tx + ib * ty)]),
                             torch.stack([ic, id_, -(ic * tx + id_ * ty)])])
 
+    def check_inputs(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> None:
+        """Inputs the exported model would read wrongly raise, naming the input: a float RGB in 0-1 would
+        be min-max scaled like 0-255 RGB and give another grasp without a word."""
+        if rgb.dim() != 3 or rgb.shape[2] != 3:
+            raise ValueError("rgb must be an H x W x 3 tensor (RGB, uint8)")
+        if rgb.dtype != torch.uint8:
+            raise ValueError("rgb must be uint8, 0-255 (a float image in 0-1: multiply by 255, round, and "
+                             "convert to uint8)")
+        if depth.dim() != 2 or depth.shape[0] != rgb.shape[0] or depth.shape[1] != rgb.shape[1]:
+            raise ValueError("depth must be an H x W tensor of the rgb's size, in metres")
+        if not depth.is_floating_point():
+            raise ValueError("depth must be float metres (integer millimetres: divide by 1000)")
+        if center.numel() != 2:
+            raise ValueError("center must hold two numbers, x and y in image pixels")
+
     def preprocess(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
         """The network input ``1 x C x S x S`` in [-1, 1], as :meth:`src.data.view.View.make`."""
+        self.check_inputs(rgb, depth, center)
         h = rgb.shape[0]
         w = rgb.shape[1]
         d = depth.to(torch.float32)

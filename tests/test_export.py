@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -175,3 +176,29 @@ def test_dense_onnx_export_matches_the_python_decoding(tmp_path):
         assert np.array_equal(np.isnan(grasps).any(1), ~found) and scores[0] > scores[1]
         for g, want in zip(grasps[found].astype(np.float64), ref[found]):
             close(g, want)
+
+
+def test_the_scripted_model_refuses_inputs_it_would_read_wrongly():
+    """Issue #21: a float RGB in 0-1 was min-max scaled like 0-255 RGB and gave another grasp silently. The
+    scripted model raises, naming the input; uint8 RGB and float depth still pass."""
+    import io as _io
+
+    from src.export import build_export
+
+    model = random_model("alexnet", 64)
+    buf = _io.BytesIO()
+    torch.jit.save(torch.jit.script(build_export(model)), buf)
+    buf.seek(0)
+    m = torch.jit.load(buf)
+    rgb, dep = next(frames((103,)))
+    rgb, dep, c = torch.from_numpy(rgb), torch.from_numpy(dep), torch.tensor([300.0, 200.0])
+    grasps, _ = m(rgb, dep, c)
+    assert torch.isfinite(grasps).all()
+    bad = [((rgb.float() / 255, dep, c), "rgb must be uint8, 0-255"),
+           ((rgb[..., :2], dep, c), "rgb must be an H x W x 3 tensor"),
+           ((rgb, dep[:-1], c), "depth must be an H x W tensor of the rgb's size"),
+           ((rgb, (dep * 1000).to(torch.int32), c), "depth must be float metres"),
+           ((rgb, dep, torch.tensor([1.0, 2.0, 3.0])), "center must hold two numbers")]
+    for args, words in bad:
+        with pytest.raises(Exception, match=re.escape(words)):
+            m(*args)
