@@ -25,7 +25,7 @@ mapping back to image pixels through the inverse view (traced from
 ``grid_sample`` and ``cv2.warpAffine`` (fixed-point, 1/32 px) differ slightly
 at pixel level, so the exported model matches the Python pipeline to about
 1e-2 in the raw head outputs and well within 1 px / 1 degree in the rectangle
-(``tests/test_export.py``). The TorchScript file also carries
+(``tests/integration/test_export.py``). The TorchScript file also carries
 ``rectgrasp.json`` (preprocessing, hyper-parameters, conventions), readable with
 ``torch.jit.load(path, _extra_files={"rectgrasp.json": ""})``.
 """

@@ -2,7 +2,7 @@
 #   python -m src.train trainer=ddp                                  # every GPU of this machine
 #   python -m src.train trainer=ddp trainer.num_nodes=2 hydra/launcher=slurm ...   # nodes (Slurm sets the ranks)
 #   python -m src.train trainer=ddp trainer.accelerator=cpu trainer.devices=2 trainer.precision=32-true \
-#       trainer.sync_batchnorm=false                                 # CPU processes (tests/test_ddp.py)
+#       trainer.sync_batchnorm=false                                 # CPU processes (tests/integration/test_ddp.py)
 # Each process draws its share of the epoch (Lightning wraps the epoch sampler in a distributed one);
 # the rectangle metric sums its counts across processes (torchmetrics, dist_reduce_fx="sum"); rank 0
 # alone writes the run's record. GPUs, nodes and bf16-mixed are untested (no GPU was lent).

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import CONF_DIR, cli_env, default_signals
+from helpers import CONF_DIR, cli_env, default_signals
 
 SIZE, CROP = 64, 300
 # the hand-placed grasp, in view pixels: (x, y, theta, w, h)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, cli_env, run_cli, tiny_overrides
+from helpers import REPO, cli_env, run_cli, tiny_overrides
 
 HOLDER = """
 import sys, time

@@ -17,7 +17,7 @@ from src.data import cache as C
 from src.data.transforms import make_augmentation
 from src.train import train
 
-CONF = str(Path(__file__).resolve().parents[1] / "conf")
+CONF = str(Path(__file__).resolve().parents[2] / "conf")
 
 
 def _cfg(root, run_dir, cache_dir, *overrides):

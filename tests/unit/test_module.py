@@ -11,7 +11,7 @@ import pytest
 import torch
 from torch import nn
 
-from conftest import REPO, cli_env
+from helpers import REPO, cli_env
 from src.models.backbones import BackboneError, build_backbone, list_backbones, pooled
 from src.models.head import ACTIVATIONS, GraspHead
 from src.models.module import GraspModule

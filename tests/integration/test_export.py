@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import REPO, cli_env
+from helpers import REPO, cli_env
 from test_predict import make_checkpoint
 
 # grid_sample vs cv2.warpAffine (fixed-point) differ by at most one RGB level at some pixels

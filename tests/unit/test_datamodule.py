@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import compose_cfg, variant_set
+from helpers import compose_cfg, variant_set
 from src.data import transforms as T
 from src.data.view import DEPTH_PLACEMENTS, View, minmax_channels
 from src.data.datamodule import DataConfigError, GraspDataModule

@@ -11,7 +11,7 @@ from hydra import compose, initialize_config_dir
 from src import paper
 from src.record import SETTING_PATHS
 
-CONF = Path(__file__).resolve().parents[1] / "conf"
+CONF = Path(__file__).resolve().parents[2] / "conf"
 
 SEEDS = 5
 #: experiment -> jobs its sweep launches

@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from conftest import REPO
+from helpers import REPO
 
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 

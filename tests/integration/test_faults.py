@@ -23,7 +23,7 @@ import torch
 
 from src.data import cache as C
 
-from conftest import REPO, cli_env, compose_cfg, default_signals, tiny_overrides, train_cli, variant_set
+from helpers import REPO, cli_env, compose_cfg, default_signals, tiny_overrides, train_cli, variant_set
 
 #: the ``trainer.max_epochs`` of a run that must still be training when the signal comes
 FOREVER = "trainer.max_epochs=1000"

@@ -17,7 +17,7 @@ from src.data.sources import JacquardSource, SourceError
 from src.data.splits import make_split
 from src.grasp import corners_to_grasps, transform_points
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 R3 = math.sqrt(3.0)
 
 

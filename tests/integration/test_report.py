@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import run_cli, tiny_overrides
+from helpers import run_cli, tiny_overrides
 from src import report as R
 from src.report import render
 from src.report.__main__ import main

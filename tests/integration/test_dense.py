@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import CONF_DIR, compose_cfg, tiny_overrides
+from helpers import CONF_DIR, compose_cfg, tiny_overrides
 
 DENSE = ["model=dense", "backbone=ggcnn", "depth=only1", "data.input_size=48", "augmentation=rotate",
          "data.batch_size=8", "data.batches_per_epoch=3", "trainer.max_epochs=2", "optimizer.lr=3e-3"]

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from conftest import (CONF_DIR, REPO, cli_env, compose_cfg, event_tags, run_cli, tiny_overrides, train_cli,
+from helpers import (CONF_DIR, REPO, cli_env, compose_cfg, event_tags, run_cli, tiny_overrides, train_cli,
                       variant_set)
 
 GROUPS = ("backbone", "data", "augmentation", "depth", "model", "trainer", "logger", "callbacks", "cache",

@@ -10,7 +10,7 @@ from collections import Counter
 
 import pytest
 
-from conftest import REPO, cli_env, tiny_overrides, train_cli
+from helpers import REPO, cli_env, tiny_overrides, train_cli
 
 HYDRA_PREFIX = re.compile(r"^\[\d{4}-\d\d-\d\d [\d:,.]+\]\[[^\]]*\]\[[A-Z]+\] - ")   # [time][logger][LEVEL] -
 BARE_LEVEL = re.compile(r"^(DEBUG|INFO|WARNING|ERROR|CRITICAL): ")                   # logging's default format

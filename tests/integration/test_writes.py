@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO, cli_env
+from helpers import REPO, cli_env
 from test_predict import make_checkpoint
 
 
@@ -166,7 +166,7 @@ def test_report_into_a_file_is_one_error(tmp_path):
 
 def test_an_unwritable_checkpoint_folder_is_one_error_before_training(synth_root, tmp_path):
     """Issue #21: it ended in a misleading "best.ckpt does not exist" after the whole training."""
-    from conftest import compose_cfg, tiny_overrides
+    from helpers import compose_cfg, tiny_overrides
     from src.errors import OutputError
     from src.train import train
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from conftest import CONF_DIR, cli_env, compose_cfg, tiny_overrides
+from helpers import CONF_DIR, cli_env, compose_cfg, tiny_overrides
 
 # enough training for a non-zero val/acc on the 16 validation images (about 25 s on 2 cores)
 TRAIN = ["data.val_fraction=0.5", "data.batch_size=16", "data.batches_per_epoch=15", "data.val_batch_size=16",

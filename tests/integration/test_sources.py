@@ -15,7 +15,7 @@ import pytest
 from src.data.registry import build_source, list_sources, resolve_source
 from src.data.sources import CornellSource, GraspSource, JacquardSource, SourceError
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 EXAMPLES = REPO / "examples"
 
 

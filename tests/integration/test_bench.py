@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from conftest import tiny_overrides
+from helpers import tiny_overrides
 from src.bench_step import flops_per_view, measure_recipe
 
 

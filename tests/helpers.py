@@ -1,0 +1,128 @@
+"""Helpers the tests share (``from helpers import ...``; ``pythonpath`` in ``pyproject.toml`` puts this folder on
+the path): the repository's paths, the tiny synthetic set's size, config composition, CLI runs, variant sets,
+TensorBoard tags. The fixtures built on them live in ``conftest.py``."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+from typing import Iterable, Sequence
+
+REPO = Path(__file__).resolve().parents[1]
+
+CONF_DIR = REPO / "conf"
+
+#: images in the session's synthetic set (ids 100..131; 100, 110, 120, 130 are point-cloud-only)
+N_IMAGES = 32
+
+SYNTH_SEED = 0
+
+
+
+def tiny_overrides(root: os.PathLike | str) -> list[str]:
+    """Overrides for a seconds-long CPU run on the tiny set (append to change any)."""
+    return [
+        "backbone=alexnet", "backbone.pretrained=false",
+        "data=cornell", f"data.root={root}",
+        "data.input_size=64", "data.crop_size=300", "data.batch_size=8", "data.batches_per_epoch=2",
+        "data.crop_center=gt",   # the thresholds of the learning tests were measured with the GT-centred crop
+        "data.val_batch_size=16", "data.decode_workers=2",
+        "trainer.max_epochs=1", "trainer.enable_progress_bar=false", "trainer.accelerator=cpu",
+        "logger=none", "callbacks.image_grid.every_n_epochs=0", "cache=off",
+    ]
+
+
+def compose_cfg(overrides: Sequence[str] = (), run_dir: os.PathLike | str | None = None):
+    """``conf/train.yaml`` composed with ``overrides`` (Hydra's compose API), ``run_dir`` set."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import open_dict
+
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="train", overrides=list(overrides))
+    if run_dir is not None:
+        with open_dict(cfg):
+            cfg.run_dir = str(run_dir)
+    return cfg
+
+
+def cli_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("HYDRA_FULL_ERROR", None)        # it would force a traceback on every error
+    env["PYTHONPATH"] = str(REPO) + os.pathsep + env.get("PYTHONPATH", "")
+    return env
+
+
+def default_signals() -> None:
+    """``preexec_fn`` for a child that is sent SIGINT or SIGTERM: their default dispositions. A shell
+    starts background jobs with SIGINT ignored, an ignored signal stays ignored across ``exec``, and
+    Python then installs no KeyboardInterrupt handler, so a suite run as ``pytest &`` would see the
+    child ignore the test's Ctrl-C."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_DFL)
+
+
+def train_cli(args: Iterable[str], multirun: bool = False) -> list[str]:
+    return [sys.executable, "-m", "src.train", *(["-m"] if multirun else []), *args]
+
+
+def run_cli(args: Iterable[str], timeout: float = 240, multirun: bool = False) -> subprocess.CompletedProcess:
+    """``python -m src.train [args]`` in the repository, output captured."""
+    return subprocess.run(train_cli(args, multirun), cwd=REPO, env=cli_env(), capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def variant_set(src: Path, dst: Path, skip: Sequence[str] = (), write: dict[str, bytes] | None = None) -> Path:
+    """A copy of the set at ``dst`` made of symlinks, without the files named in ``skip``
+    (paths relative to the root) and with the files in ``write`` replaced by real files."""
+    write = dict(write or {})
+    for p in sorted(src.rglob("*")):
+        rel = p.relative_to(src).as_posix()
+        if p.is_dir() or rel in skip:
+            continue
+        out = dst / rel
+        out.parent.mkdir(parents=True, exist_ok=True)
+        if rel in write:
+            out.write_bytes(write.pop(rel))
+        else:
+            out.symlink_to(p)
+    for rel, data in write.items():   # new files
+        (dst / rel).parent.mkdir(parents=True, exist_ok=True)
+        (dst / rel).write_bytes(data)
+    return dst
+
+
+def event_tags(run_dir: Path) -> tuple[dict[str, list], list[str]]:
+    """Scalars (tag -> [(step, value)]) and image tags of every TensorBoard event file under ``run_dir``."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    files = sorted(run_dir.rglob("events.out.tfevents.*"))
+    scalars: dict[str, list] = {}
+    images: list[str] = []
+    for f in files:
+        acc = EventAccumulator(str(f), size_guidance={"scalars": 0, "images": 0})
+        acc.Reload()
+        tags = acc.Tags()
+        for t in tags.get("scalars", []):
+            scalars.setdefault(t, []).extend((e.step, e.value) for e in acc.Scalars(t))
+        images.extend(tags.get("images", []))
+    return scalars, images
+
+
+def rmtree(path: Path) -> None:
+    shutil.rmtree(path, ignore_errors=True)
+
+
+def full_run_overrides(root: os.PathLike | str, cache_dir: os.PathLike | str) -> list[str]:
+    """The session's reference run: the default pipeline (rotate_zoom, feature cache, TensorBoard,
+    image grid, a test part), tiny."""
+    return tiny_overrides(root) + [
+        "augmentation=rotate_zoom", "cache=auto", f"cache.dir={cache_dir}",
+        "logger=tensorboard", "callbacks.image_grid.every_n_epochs=1", "callbacks.image_grid.n=4",
+        "data.test_fraction=0.125", "trainer.max_epochs=2",
+    ]
+
