@@ -120,6 +120,9 @@ def record(det: Detection, frame: Frame, ckpt, view, settings: Settings) -> dict
         "score": rects[0]["score"],
         "grasps": rects,
         "conventions": CONVENTIONS,
+        # a grasp centred off the image (an image far smaller than the checkpoint's crop: the view is mostly
+        # border) is reported, not hidden
+        "grasp_inside_image": bool(0 <= det.grasp[0] < w and 0 <= det.grasp[1] < h),
     }
     if settings.camera is not None:
         t = time.perf_counter()
@@ -164,6 +167,13 @@ def predict_frame(detector: Detector, ckpt, frame: Frame, out: Path, settings: S
         raise PredictError(f"{frame.rgb_source}: {exc}") from None
     det.latency_ms = {"read": frame.read_ms, **det.latency_ms}
     rec = record(det, frame, ckpt, detector.view, settings)
+    if not rec["grasp_inside_image"]:
+        h, w = frame.rgb.shape[:2]
+        print(f"warning: {frame.rgb_source}: the grasp's centre ({det.grasp[0]:.1f}, {det.grasp[1]:.1f}) lies "
+              f"outside the {w}x{h} image" + (f" (the checkpoint's crop is {detector.view.crop_size:g} px, so "
+                                             f"its view of this image is mostly border)"
+                                             if min(w, h) < detector.view.crop_size / 2 else ""),
+              file=sys.stderr, flush=True)
     json_path, png_path = out / f"{frame.name}_grasp.json", out / f"{frame.name}_grasp.png"
     written = [json_path] + ([png_path] if settings.overlay else [])
     inputs = {p.resolve() for p in frame.inputs}

@@ -480,3 +480,23 @@ def test_looks_complete_by_structure(files, tmp_path):
         assert not looks_complete(tmp_path / name), name
     (tmp_path / "b.tiff").write_bytes(b"II*\x00")                    # no cheap test: the decode decides
     assert looks_complete(tmp_path / "b.tiff")
+
+
+def test_a_grasp_off_a_tiny_image_is_flagged_and_warned(files, tmp_path, capsys):
+    """Issue #21: an 8 x 8 image gave a grasp outside the image without a word. The view grasp (16, 48) of
+    the 64-px view of a 300-px crop centred on (4, 4) lies at x = 4 - 150 + 16 * 300 / 64 = -71 px."""
+    d = tmp_path / "in"
+    d.mkdir()
+    cv2.imwrite(str(d / "tiny.png"), np.full((8, 8, 3), 128, np.uint8))
+    np.save(d / "tiny.npy", np.full((8, 8), 0.7, np.float32))
+    code, _, err = predict(capsys, ckpt=files["ckpt"], rgb=d / "tiny.png", depth=d / "tiny.npy", out=tmp_path / "o",
+                           crop_center="image")
+    assert code == 0, err
+    rec = json.loads((tmp_path / "o" / "tiny_grasp.json").read_text())
+    assert rec["grasp"]["x"] == pytest.approx(4 - CROP / 2 + VIEW_GRASP[0] * CROP / SIZE, abs=1e-3)
+    assert rec["grasp_inside_image"] is False
+    assert (f"warning: {d / 'tiny.png'}: the grasp's centre (-71.0, " in err
+            and "lies outside the 8x8 image (the checkpoint's crop is 300 px" in err)
+    code, _, err = predict(capsys, ckpt=files["ckpt"], rgb=files["rgb"], depth=files["tiff"], out=tmp_path / "p")
+    assert code == 0 and "warning" not in err
+    assert json.loads(next((tmp_path / "p").glob("*.json")).read_text())["grasp_inside_image"] is True
