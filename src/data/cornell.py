@@ -294,8 +294,8 @@ def _numbers(line: str) -> bool:
     return True
 
 
-def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
-    """Depth image (metres, float32) from a Cornell PCD v0.7 ASCII point cloud.
+def pcd_raw_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
+    """Depth image (metres, float32) from a Cornell PCD v0.7 ASCII point cloud, holes (0) not yet filled.
 
     Each point row ``x y z rgb index`` lands on pixel ``(index // W, index % W)``
     with depth ``|(x, y, z)| / 1000`` (the cloud is in millimetres; the
@@ -373,9 +373,15 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
                 f"{path}: {int((~inside).sum())} point index(es) fall outside a {shape[1]}x{shape[0]} image")
         dist = np.sqrt((pts[:, :3] ** 2).sum(1)) / 1000.0
         depth[index // shape[1], index % shape[1]] = dist
+    return depth
+
+
+def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
+    """:func:`pcd_raw_depth` with its holes (pixels no point reaches) inpainted."""
+    depth = pcd_raw_depth(path, shape)
     holes = depth_holes(depth)
     if holes.all():
-        raise CornellFormatError(f"point cloud {path} has no valid point")
+        raise CornellFormatError(f"point cloud {Path(path)} has no valid point")
     return inpaint_depth(depth, holes)
 
 
@@ -426,18 +432,21 @@ def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
 
 
 def load_depth(sample: CornellSample) -> np.ndarray:
-    """Depth in metres: the ``d.tiff`` when present, else computed from the point cloud.
+    """Depth in metres: the ``d.tiff`` when present, else computed from the point cloud (:func:`load_depth_holes`)."""
+    return load_depth_holes(sample)[0]
 
-    Non-finite, non-positive or implausibly far (:data:`MAX_DEPTH_M`) pixels of a tiff are holes and are
-    inpainted too.
-    """
+
+def load_depth_holes(sample: CornellSample) -> tuple[np.ndarray, int]:
+    """Depth in metres with its holes inpainted, and how many pixels were holes: non-finite, non-positive or
+    implausibly far (:data:`MAX_DEPTH_M`) pixels of the ``d.tiff``, or those no point of the cloud reaches."""
     if sample.depth_tiff.is_file():
-        depth = read_depth_tiff(sample.depth_tiff)
-        holes = depth_holes(depth)
-        if holes.all():
-            raise CornellFormatError(f"depth image {sample.depth_tiff} has no valid pixel (finite, positive, at most {MAX_DEPTH_M:g} m)")
-        return inpaint_depth(depth, holes) if holes.any() else depth
-    return read_pcd_depth(sample.cloud)
+        depth, where = read_depth_tiff(sample.depth_tiff), f"depth image {sample.depth_tiff}"
+    else:
+        depth, where = pcd_raw_depth(sample.cloud), f"point cloud {sample.cloud}"
+    holes = depth_holes(depth)
+    if holes.all():
+        raise CornellFormatError(f"{where} has no valid pixel (finite, positive, at most {MAX_DEPTH_M:g} m)")
+    return (inpaint_depth(depth, holes) if holes.any() else depth), int(holes.sum())
 
 
 # --------------------------------------------------------------------------

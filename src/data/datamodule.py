@@ -148,6 +148,15 @@ class GraspDataModule(L.LightningDataModule):
             self.sample_indices[part] = idx
             if len(idx):
                 self.stores[part] = load_store(src, idx, self.view, self.decode_workers, self.in_memory)
+        holes = getattr(src, "hole_pixels", {})
+        with_holes = [(src.names[i], h, n) for i, (h, n) in sorted(holes.items()) if h]
+        if with_holes:
+            # non-finite, non-positive or beyond 20 m depth pixels (and pixels no cloud point reaches) are holes,
+            # inpainted: never a value in a batch
+            log.info("depth: %d hole pixel(s) inpainted (%.2f %% of those images' pixels) in %d of %d decoded "
+                     "image(s): %s", sum(h for _, h, _ in with_holes),
+                     100 * sum(h for _, h, _ in with_holes) / sum(n for _, _, n in with_holes), len(with_holes),
+                     len(holes), listing([f"{a} ({h})" for a, h, _ in with_holes]))
         log.info("data %s: %d train / %d val / %d test images (split=%s%s)", self.root,
                  len(split.train), len(split.val), len(split.test), self.split,
                  f", fold {self.fold}/{self.folds}" if self.folds > 1 else "")

@@ -78,6 +78,7 @@ class CornellSource(GraspSource):
         self.names = [s.name for s in self.samples]
         self._objects = cornell.read_object_ids(root)
         self._rects: dict[int, cornell.Rectangles] = {}
+        self.hole_pixels: dict[int, tuple[int, int]] = {}     # sample -> (hole pixels, pixels) of its depth
 
     def _rectangles(self, i: int) -> cornell.Rectangles:
         if i not in self._rects:
@@ -88,7 +89,9 @@ class CornellSource(GraspSource):
         return cornell.load_rgb(self.samples[i].rgb)
 
     def load_depth(self, i):
-        return cornell.load_depth(self.samples[i])
+        depth, holes = cornell.load_depth_holes(self.samples[i])
+        self.hole_pixels[i] = (holes, depth.size)      # the data summary counts them
+        return depth
 
     def positives(self, i):
         return self._rectangles(i).corners

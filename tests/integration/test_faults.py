@@ -17,6 +17,7 @@ import subprocess
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -560,3 +561,26 @@ def test_a_sweep_killed_before_some_jobs_counts_them_as_failed(tmp_path, capsys)
 
     report = write_report(sweep, plots=False).read_text()
     assert "3 planned, 1 never started" in report
+
+
+def test_depth_holes_are_counted_in_the_data_summary(synth_root, tmp_path, caplog):
+    """Issue #21 item 1: out-of-range and non-finite depth pixels are holes, inpainted and counted."""
+    from src.data import cornell
+    from src.data.datamodule import GraspDataModule
+
+    samples = sorted(cornell.discover(synth_root), key=lambda s: s.pos.name)
+    s = samples[5]
+    depth = cornell.read_depth_tiff(s.depth_tiff)
+    depth[240, 320], depth[0, 0], depth[1, 1] = 7e4, np.nan, -1.0     # too far, not finite, not positive
+    ok, buf = cv2.imencode(".tiff", depth)
+    rel = s.depth_tiff.relative_to(synth_root).as_posix()
+    root = variant_set(synth_root, tmp_path / "set", write={rel: buf.tobytes()})
+    before = int(cornell.depth_holes(cornell.read_depth_tiff(s.depth_tiff)).sum())
+    dm = GraspDataModule(root=str(root), input_size=64, crop_size=300, batch_size=8, batches_per_epoch=2, seed=0)
+    with caplog.at_level(logging.INFO, logger="src.data.datamodule"):
+        dm.setup("fit")
+    name = s.pos.name.replace("cpos.txt", "")
+    assert f"{name} ({before + 3})" in caplog.text and "hole pixel(s) inpainted" in caplog.text
+    for store in dm.stores.values():
+        for i in range(len(store)):
+            assert np.isfinite(np.asarray(store.depth[i], dtype=np.float32)).all()
