@@ -67,3 +67,14 @@ def test_the_docs_build_strictly(tmp_path):
                        env={**os.environ, "NO_MKDOCS_2_WARNING": "1"})
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     assert (tmp_path / "site" / "results" / "index.html").is_file()
+
+
+def test_every_test_the_reliability_page_names_exists():
+    """docs/reliability.md lists each guarantee with its test: every file and test function named is real."""
+    text = (REPO / "docs" / "reliability.md").read_text()
+    cited = re.findall(r"Tested: `(tests/[\w/]+\.py)`(?:: ([^.]*))?\.", text)
+    assert len(cited) >= 15
+    for path, names in cited:
+        source = (REPO / path).read_text()
+        for name in re.findall(r"`(test_\w+)`", names or ""):
+            assert f"def {name}(" in source, f"docs/reliability.md cites {path}::{name}, which does not exist"
