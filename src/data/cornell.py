@@ -31,7 +31,8 @@ import cv2
 import numpy as np
 
 from ..utils import atomic_write_bytes
-from ..errors import DataError
+from .io import (MAX_DEPTH_M, TIFF_MAGIC, DataFormatError, depth_holes, inpaint_depth, load_rgb,  # noqa: F401
+                 png_size, read_depth_tiff, write_depth_tiff)  # (the readers' image and depth I/O, from io)
 
 log = logging.getLogger(__name__)
 
@@ -39,7 +40,7 @@ IMAGE_SHAPE = (480, 640)  # rows, cols of every Cornell image
 _POS_RE = re.compile(r"^pcd(\d{4})cpos\.txt$")
 
 
-class CornellFormatError(DataError):
+class CornellFormatError(DataFormatError):
     """A Cornell file that cannot be read; the message names the file (and line)."""
 
 
@@ -128,16 +129,6 @@ class Rectangles:
 OUTSIDE_MARGIN = 0.5
 
 
-def png_size(path: str | os.PathLike) -> tuple[int, int] | None:
-    """``(width, height)`` from a PNG's header (no decoding), or None for a file that is not a PNG."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(24)
-    except OSError:
-        return None
-    if len(head) < 24 or not head.startswith(b"\x89PNG\r\n\x1a\n") or head[12:16] != b"IHDR":
-        return None
-    return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
 #: a coordinate as Cornell writes one: an optional sign, ASCII digits with an optional fraction and
@@ -229,61 +220,12 @@ def write_rectangles(path: str | os.PathLike, corners: np.ndarray) -> None:
 # Images
 # --------------------------------------------------------------------------
 
-def load_rgb(path: str | os.PathLike) -> np.ndarray:
-    """An RGB image as ``H x W x 3`` uint8; a missing or unreadable file names itself."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"RGB image {path} does not exist")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise CornellFormatError(f"RGB image {path} cannot be decoded (corrupt or not an image)")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
 
 
-#: the first bytes of a TIFF file (little- and big-endian)
-TIFF_MAGIC = (b"II*\x00", b"MM\x00*")
 
 
-def read_depth_tiff(path: str | os.PathLike) -> np.ndarray:
-    """A float depth image in metres (``H x W`` float32).
-
-    Refused, naming the file: a file that is not a TIFF (a PNG named ``.tiff``), integer pixels (uint8 cannot
-    hold metres; uint16 is millimetres or raw sensor units), and float depth in millimetres (a median valid
-    depth beyond :data:`MAX_DEPTH_M`): each would be read as metres and silently wrong."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"depth image {path} is missing")
-    with open(path, "rb") as fh:
-        magic = fh.read(4)
-    if magic not in TIFF_MAGIC:
-        kind = "a PNG" if magic == b"\x89PNG" else "not a TIFF"
-        raise CornellFormatError(f"depth image {path} is {kind} (its first bytes are {magic!r}); a Cornell "
-                                 f"pcdNNNNd.tiff is a float32 TIFF in metres (python -m src.data.prepare writes "
-                                 f"them from the point clouds)")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None or img.ndim != 2:
-        raise CornellFormatError(f"depth image {path} cannot be decoded as a single-channel float tiff")
-    if not np.issubdtype(img.dtype, np.floating):
-        raise CornellFormatError(f"depth image {path} holds {img.dtype} integers, not float metres; a Cornell "
-                                 f"pcdNNNNd.tiff is float32 metres: convert it (millimetres / 1000), or let "
-                                 f"python -m src.data.prepare write it from the point cloud")
-    depth = img.astype(np.float32)
-    with np.errstate(invalid="ignore"):
-        valid = depth[np.isfinite(depth) & (depth > 0)]
-    if valid.size and float(np.median(valid)) > MAX_DEPTH_M:
-        raise CornellFormatError(f"depth image {path}: median depth {float(np.median(valid)):.4g}, beyond "
-                                 f"{MAX_DEPTH_M:g} m, so it is not in metres (millimetres?); store metres "
-                                 f"(divide by 1000)")
-    return depth
 
 
-def write_depth_tiff(path: str | os.PathLike, depth: np.ndarray) -> None:
-    """Write a float32 depth tiff atomically (temporary file, then rename)."""
-    path = Path(path)
-    ok, buf = cv2.imencode(".tiff", np.ascontiguousarray(depth, dtype=np.float32))
-    if not ok:
-        raise OSError(f"could not encode depth for {path}")
-    atomic_write_bytes(path, buf.tobytes())
 
 
 def _numbers(line: str) -> bool:
@@ -398,37 +340,10 @@ def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, inde
     atomic_write_bytes(path, (header + rows).encode())
 
 
-#: the farthest depth (metres) a tabletop RGB-D camera reports; beyond it a pixel is a hole. It also keeps
-#: every depth inside float16's range (65504), in which the data module stores decoded depth: one 7e4 pixel
-#: (or a uint16 tiff's 65535 "no reading" read as metres) would otherwise become inf and poison training
-MAX_DEPTH_M = 20.0
 
 
-def depth_holes(depth: np.ndarray) -> np.ndarray:
-    """Pixels without a usable depth: NaN, inf, zero or negative, or farther than :data:`MAX_DEPTH_M`."""
-    with np.errstate(invalid="ignore"):
-        return ~np.isfinite(depth) | (depth <= 0) | (depth > MAX_DEPTH_M)
 
 
-def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
-    """Fill ``holes`` in a depth image with OpenCV's Navier-Stokes inpainting.
-
-    Depth is scaled to [0, 1] for inpainting and back, so the fill is
-    independent of units. An image with no valid pixel cannot be filled and
-    raises :class:`ValueError`.
-    """
-    depth = np.where(holes, 0.0, depth).astype(np.float32)
-    if not holes.any():
-        return depth
-    valid = depth[~holes]
-    if valid.size == 0:
-        raise ValueError("depth image has no valid pixel to inpaint from")
-    scale = float(valid.max()) or 1.0
-    # a 1-pixel border keeps the inpainting from treating the image edge as a hole edge
-    pad = cv2.copyMakeBorder(depth / scale, 1, 1, 1, 1, cv2.BORDER_DEFAULT)
-    mask = cv2.copyMakeBorder(holes.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
-    filled = cv2.inpaint(pad, mask, 1, cv2.INPAINT_NS)[1:-1, 1:-1]
-    return np.where(holes, filled * scale, depth).astype(np.float32)
 
 
 def load_depth(sample: CornellSample) -> np.ndarray:

@@ -52,7 +52,7 @@ import numpy as np
 
 from ..grasp import grasps_to_corners, scaling, wrap_angle
 from ..utils import atomic_write_bytes
-from .cornell import CornellFormatError, depth_holes, inpaint_depth, read_depth_tiff
+from .io import DataFormatError, depth_holes, inpaint_depth, read_depth_tiff
 
 log = logging.getLogger(__name__)
 
@@ -68,11 +68,11 @@ JACQUARD_THETA_SIGN = 1
 _GRASPS_RE = re.compile(r"^(\d+)_(.+)_grasps\.txt$")
 
 
-class JacquardFormatError(CornellFormatError):
+class JacquardFormatError(DataFormatError):
     """A Jacquard file that cannot be read; the message names the file (and line).
 
-    A subclass of :class:`~src.data.cornell.CornellFormatError` so that every
-    place that reports a data-format error to the user handles it too.
+    A :class:`~src.data.io.DataFormatError`, the one base of the data-format errors, so that every place
+    that reports one to the user handles it too.
     """
 
 

@@ -27,6 +27,7 @@ from tqdm import tqdm
 
 from . import cornell
 from .cornell import CornellSample
+from .io import DataFormatError
 
 log = logging.getLogger(__name__)
 
@@ -135,7 +136,7 @@ class PrepareReport:
 
 def _message(exc: BaseException) -> str:
     """An exception as one line; the type is added when the message alone is not self-explanatory."""
-    if isinstance(exc, (cornell.CornellFormatError, FileNotFoundError)):
+    if isinstance(exc, (DataFormatError, FileNotFoundError)):
         text = str(exc)
     elif isinstance(exc, OSError):
         text = f"{exc.strerror or exc}" + (f" ({exc.filename})" if exc.filename else "")
@@ -335,7 +336,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         report = prepare(args.root, overwrite=args.overwrite, workers=args.workers,
                          progress=not args.no_progress, quiet_opencv=not args.verbose)
-    except (OSError, cornell.CornellFormatError) as exc:  # a bad ROOT (missing, empty, duplicated)
+    except (OSError, DataFormatError) as exc:  # a bad ROOT (missing, empty, duplicated)
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from ..errors import DataError
-from .cornell import inpaint_depth, load_rgb
+from .io import inpaint_depth, load_rgb
 
 RGB_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 DEPTH_EXTS = (".tiff", ".tif", ".png", ".npy", ".exr")

@@ -11,6 +11,7 @@ import re
 import numpy as np
 import pytest
 
+from src.data.io import DataFormatError
 from src.data.cornell import (IMAGE_SHAPE, CornellFormatError, CornellSample, depth_holes, discover, inpaint_depth,
                               MAX_DEPTH_M, load_depth, load_rgb, read_depth_tiff, read_object_ids, read_pcd_depth,
                               read_rectangles, write_depth_tiff, write_pcd)
@@ -421,7 +422,7 @@ def test_load_depth_all_holes_tiff(tmp_path):
 
 def test_unreadable_tiff_names_file(tmp_path):
     path = write_text(tmp_path / "pcd0100d.tiff", "not a tiff")
-    with pytest.raises(CornellFormatError, match="pcd0100d.tiff"):
+    with pytest.raises(DataFormatError, match="pcd0100d.tiff"):
         read_depth_tiff(path)
 
 
@@ -443,7 +444,7 @@ def test_load_rgb_missing_names_file(tmp_path):
 def test_load_rgb_corrupt_names_file(tmp_path):
     path = tmp_path / "pcd0100r.png"
     path.write_bytes(b"\x89PNG\r\n\x1a\n" + b"garbage" * 10)
-    with pytest.raises(CornellFormatError, match="pcd0100r.png"):
+    with pytest.raises(DataFormatError, match="pcd0100r.png"):
         load_rgb(path)
 
 
@@ -503,7 +504,7 @@ def test_depth_tiffs_in_other_units_or_formats_are_refused_by_name(kind, words, 
     else:
         ok, buf = cv2.imencode(".png", (metres * 1000).astype(np.uint16))
         path.write_bytes(buf.tobytes())
-    with pytest.raises(cornell.CornellFormatError) as info:
+    with pytest.raises(cornell.DataFormatError) as info:
         cornell.read_depth_tiff(path)
     assert str(info.value).startswith(f"depth image {path}") and words in str(info.value)
     cornell.write_depth_tiff(path, metres)
