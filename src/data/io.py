@@ -31,15 +31,22 @@ def png_size(path: str | os.PathLike) -> tuple[int, int] | None:
     return int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
 
 
-def load_rgb(path: str | os.PathLike) -> np.ndarray:
-    """An RGB image as ``H x W x 3`` uint8; a missing or unreadable file names itself."""
+def read_image(path: str | os.PathLike, flags: int, what: str, missing: str = "does not exist",
+               error: type[DataFormatError] | None = None) -> np.ndarray:
+    """``cv2.imread(path, flags)``; a missing file is a :class:`FileNotFoundError` and an undecodable one an
+    ``error`` (:class:`DataFormatError`), each naming ``what`` and the file."""
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"RGB image {path} does not exist")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        raise FileNotFoundError(f"{what} {path} {missing}")
+    img = cv2.imread(str(path), flags)
     if img is None:
-        raise DataFormatError(f"RGB image {path} cannot be decoded (corrupt or not an image)")
-    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        raise (error or DataFormatError)(f"{what} {path} cannot be decoded (corrupt or not an image)")
+    return img
+
+
+def load_rgb(path: str | os.PathLike) -> np.ndarray:
+    """An RGB image as ``H x W x 3`` uint8; a missing or unreadable file names itself."""
+    return cv2.cvtColor(read_image(path, cv2.IMREAD_COLOR, "RGB image"), cv2.COLOR_BGR2RGB)
 
 
 #: the first bytes of a TIFF file (little- and big-endian)

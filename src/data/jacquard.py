@@ -52,7 +52,7 @@ import numpy as np
 
 from ..grasp import grasps_to_corners, scaling, wrap_angle
 from ..utils import atomic_write_bytes
-from .io import DataFormatError, depth_holes, inpaint_depth, read_depth_tiff
+from .io import DataFormatError, depth_holes, inpaint_depth, read_depth_tiff, read_image
 
 log = logging.getLogger(__name__)
 
@@ -257,10 +257,4 @@ def load_depth(path: str | os.PathLike) -> np.ndarray:
 
 def load_mask(path: str | os.PathLike) -> np.ndarray:
     """The object mask as a bool ``H x W`` array."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"mask image {path} is missing")
-    m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if m is None:
-        raise JacquardFormatError(f"mask image {path} cannot be decoded (corrupt or not an image)")
-    return m > 0
+    return read_image(path, cv2.IMREAD_GRAYSCALE, "mask image", "is missing", JacquardFormatError) > 0
