@@ -4,10 +4,12 @@ TensorBoard tags. The fixtures built on them live in ``conftest.py``."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Iterable, Sequence
 
@@ -125,4 +127,23 @@ def full_run_overrides(root: os.PathLike | str, cache_dir: os.PathLike | str) ->
         "logger=tensorboard", "callbacks.image_grid.every_n_epochs=1", "callbacks.image_grid.n=4",
         "data.test_fraction=0.125", "trainer.max_epochs=2",
     ]
+
+
+def record_of(run_dir: Path) -> dict:
+    return json.loads((run_dir / "metrics.json").read_text())
+
+
+def popen_train(args, multirun: bool = False) -> subprocess.Popen:
+    return subprocess.Popen(train_cli(args, multirun), cwd=REPO, env=cli_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=default_signals)
+
+
+def wait_for(path: Path, proc: subprocess.Popen, timeout: float = 180) -> None:
+    deadline = time.time() + timeout
+    while not path.exists():
+        if proc.poll() is not None:
+            raise AssertionError(f"exited ({proc.returncode}) before {path} appeared: {proc.stderr.read()[-3000:]}")
+        if time.time() > deadline:
+            raise AssertionError(f"{path} did not appear in {timeout} s")
+        time.sleep(0.2)
 

@@ -116,7 +116,7 @@ def test_failed_job_is_listed_and_the_sweep_completes(synth_root, tmp_path):
     sweep_dir = tmp_path / "multirun"
     res = run_cli(["experiment=paper", *_sweep_args(synth_root, sweep_dir, "data.crop_size=300,0", "seed=0")],
                   multirun=True, timeout=240)
-    # every job ran and the report is written; then the failure sets the exit status (tests/test_faults.py)
+    # every job ran and the report is written; then the failure sets the exit status (tests/integration/test_sweep_faults.py)
     assert res.returncode == 1, res.stderr[-3000:]
     assert res.stderr.strip().splitlines()[-1].startswith("1 of 2 jobs failed")
     statuses = sorted(r["status"] for r in _metrics(sweep_dir))
