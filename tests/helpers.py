@@ -147,3 +147,11 @@ def wait_for(path: Path, proc: subprocess.Popen, timeout: float = 180) -> None:
             raise AssertionError(f"{path} did not appear in {timeout} s")
         time.sleep(0.2)
 
+
+def rgb_only_root(synth_root, dst):
+    """The tiny set without any depth file (no d.tiff, no point cloud)."""
+    skip = [p.relative_to(synth_root).as_posix() for p in synth_root.rglob("*")
+            if p.name.endswith("d.tiff") or (p.suffix == ".txt" and p.stem.startswith("pcd")
+                                              and p.stem[3:].isdigit())]
+    assert skip, "the tiny set has depth files to leave out"
+    return variant_set(synth_root, dst, skip=skip)

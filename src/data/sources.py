@@ -111,7 +111,8 @@ class CornellSource(GraspSource):
     def files(self, i):
         s = self.samples[i]
         depth = s.depth_tiff if s.depth_tiff.is_file() else s.cloud
-        return [s.pos, s.rgb, depth]
+        # an RGB-only root (crops with depth in a colour channel) has no depth file: it is not part of the key
+        return [s.pos, s.rgb] + ([depth] if depth.is_file() else [])
 
 
 @register_source("jacquard")

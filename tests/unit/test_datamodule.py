@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import compose_cfg, variant_set
+from helpers import compose_cfg, rgb_only_root, variant_set
 from src.data import transforms as T
 from src.data.view import DEPTH_PLACEMENTS, View, minmax_channels
 from src.data.datamodule import DataConfigError, GraspDataModule
@@ -358,17 +358,8 @@ def test_constant_baseline_is_the_mean_target_scored_on_the_val_loader(tiny_dm, 
 # RGB-only roots (crops that carry depth in a colour channel, and no depth file)
 # --------------------------------------------------------------------------
 
-def _rgb_only_root(synth_root, dst):
-    """The tiny set without any depth file (no d.tiff, no point cloud)."""
-    skip = [p.relative_to(synth_root).as_posix() for p in synth_root.rglob("*")
-            if p.name.endswith("d.tiff") or (p.suffix == ".txt" and p.stem.startswith("pcd")
-                                              and p.stem[3:].isdigit())]
-    assert skip, "the tiny set has depth files to leave out"
-    return variant_set(synth_root, dst, skip=skip)
-
-
 def test_rgb_only_root_loads_with_a_placement_that_uses_no_depth(synth_root, tmp_path):
-    root = _rgb_only_root(synth_root, tmp_path / "rgb")
+    root = rgb_only_root(synth_root, tmp_path / "rgb")
     dm = GraspDataModule(root=str(root), input_size=INPUT, crop_size=CROP, crop_center="image", depth="none",
                          val_fraction=0.1)
     dm.setup()
@@ -385,7 +376,7 @@ def test_rgb_only_root_loads_with_a_placement_that_uses_no_depth(synth_root, tmp
 
 @pytest.mark.parametrize("depth, center", [("blue", "image"), ("none", "depth")])
 def test_rgb_only_root_names_the_missing_depth_file_when_the_view_needs_depth(synth_root, tmp_path, depth, center):
-    root = _rgb_only_root(synth_root, tmp_path / "rgb")
+    root = rgb_only_root(synth_root, tmp_path / "rgb")
     dm = GraspDataModule(root=str(root), input_size=INPUT, crop_size=CROP, crop_center=center, depth=depth)
     with pytest.raises(FileNotFoundError, match=r"point cloud .*pcd0\d{3}\.txt is missing"):
         dm.setup()
