@@ -27,6 +27,9 @@ import time
 from pathlib import Path
 from typing import Any
 
+from hydra.experimental.callback import Callback
+from omegaconf import OmegaConf
+
 from .errors import ConfigError
 
 log = logging.getLogger(__name__)
@@ -163,21 +166,13 @@ def hold(folder: str | os.PathLike):
         release(folder)
 
 
-def _callback_base():
-    from hydra.experimental.callback import Callback
-
-    return Callback
-
-
-class RunFolderLock(_callback_base()):
+class RunFolderLock(Callback):
     """Hydra callback: the run (or sweep) folder's lock, taken before Hydra writes into the folder's
     ``.hydra/`` and released when the run or sweep ends. A refusal is one ``error:`` line, exit status 2."""
 
     def _take(self, config, key: str) -> None:
         if launcher_rank() != 0:
             return
-        from omegaconf import OmegaConf
-
         try:
             folder = OmegaConf.select(config, key)
         except Exception:           # noqa: BLE001 - a folder only Hydra's job runtime can resolve: train() locks it
