@@ -1,10 +1,10 @@
 """Shared fixtures: one tiny synthetic data set per test session, config composition, CLI runs.
 
 The set is made by :func:`src.data.synthetic.ensure_synthetic` (Cornell layout)
-into a session temporary folder; the few point-cloud-only samples then get the
-``pcdNNNNd.tiff`` that ``python -m src.data.prepare`` would write, so that every
-test decoding the set does not re-parse 300k-point ASCII clouds (the reader's
-point-cloud path has its own tests in ``test_cornell.py``).
+into a session temporary folder; the few point-cloud-only samples also get the
+``pcdNNNNd.tiff`` that ``python -m src.data.prepare`` would write (``depth_tiffs``),
+so that every test decoding the set does not re-parse 300k-point ASCII clouds
+(the reader's point-cloud path has its own tests in ``test_cornell.py``).
 """
 
 from __future__ import annotations
@@ -19,14 +19,10 @@ from helpers import N_IMAGES, SYNTH_SEED, compose_cfg, full_run_overrides
 @pytest.fixture(scope="session")
 def synth_root(tmp_path_factory) -> Path:
     """The session's tiny synthetic Cornell-format set (read-only for tests: copy to change it)."""
-    from src.data import cornell
     from src.data.synthetic import ensure_synthetic
 
     root = ensure_synthetic(tmp_path_factory.mktemp("synthetic") / f"set{N_IMAGES}", images=N_IMAGES,
-                            seed=SYNTH_SEED, progress=False, workers=1)
-    for s in cornell.discover(root):
-        if not s.depth_tiff.is_file():
-            cornell.write_depth_tiff(s.depth_tiff, cornell.read_pcd_depth(s.cloud))
+                            seed=SYNTH_SEED, progress=False, workers=1, depth_tiffs=True)
     return Path(root)
 
 

@@ -31,6 +31,7 @@ import cv2
 import numpy as np
 
 from ..utils import atomic_write_bytes
+from . import pcdtext
 from .io import (MAX_DEPTH_M, TIFF_MAGIC, DataFormatError, depth_holes, inpaint_depth, load_rgb,  # noqa: F401
                  png_size, read_depth_tiff, write_depth_tiff)  # (the readers' image and depth I/O, from io)
 
@@ -313,31 +314,63 @@ def pcd_raw_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE)
         if not inside.all():
             raise CornellFormatError(
                 f"{path}: {int((~inside).sum())} point index(es) fall outside a {shape[1]}x{shape[0]} image")
-        dist = np.sqrt((pts[:, :3] ** 2).sum(1)) / 1000.0
-        depth[index // shape[1], index % shape[1]] = dist
+        depth = points_depth(pts[:, :3], index, shape)
+    return depth
+
+
+def points_depth(xyz_mm: np.ndarray, index: np.ndarray, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
+    """Depth image (metres, float32, holes 0) of cloud points: point ``k`` (millimetres) lands on pixel
+    ``(index[k] // W, index[k] % W)`` with depth ``|xyz_mm[k]| / 1000`` (the one place both the cloud
+    reader and the synthetic writer compute it)."""
+    depth = np.zeros(shape, dtype=np.float32)
+    dist = np.sqrt((np.asarray(xyz_mm, dtype=np.float64) ** 2).sum(1)) / 1000.0
+    index = np.asarray(index, dtype=np.int64)
+    depth[index // shape[1], index % shape[1]] = dist
     return depth
 
 
 def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
     """:func:`pcd_raw_depth` with its holes (pixels no point reaches) inpainted."""
-    depth = pcd_raw_depth(path, shape)
+    return fill_cloud_holes(pcd_raw_depth(path, shape), path)
+
+
+def fill_cloud_holes(depth: np.ndarray, path: str | os.PathLike) -> np.ndarray:
+    """A cloud's raw depth (:func:`pcd_raw_depth`, :func:`points_depth`) with its holes inpainted; a cloud
+    with no valid point is a :class:`CornellFormatError` naming ``path``."""
     holes = depth_holes(depth)
     if holes.all():
         raise CornellFormatError(f"point cloud {Path(path)} has no valid point")
     return inpaint_depth(depth, holes)
 
 
-def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, index: np.ndarray) -> None:
-    """Write a Cornell-style PCD v0.7 ASCII cloud (``x y z rgb index``), atomically."""
+#: decimals of millimetre a written cloud keeps (0.1 micrometre)
+PCD_DECIMALS = 4
+
+
+def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """Write a Cornell-style PCD v0.7 ASCII cloud (``x y z rgb index``), atomically, and return the points as
+    written: ``xyz_mm`` rounded to :data:`PCD_DECIMALS` decimals (``q / 10**4`` for integers ``q``, the double
+    nearest to the decimal written), so that a reader parses exactly the returned values and
+    :func:`points_depth` of them is the depth :func:`pcd_raw_depth` reads back, to the bit. Packed RGB
+    integers take the array formatter (:mod:`src.data.pcdtext`); any other ``rgb`` Python's, same bytes."""
+    q = np.rint(np.asarray(xyz_mm, dtype=np.float64).reshape(-1, 3) * 10 ** PCD_DECIMALS).astype(np.int64)
+    written = q.astype(np.float64) / 10 ** PCD_DECIMALS
+    rgb = np.asarray(rgb, dtype=np.float64).ravel()
+    index = np.asarray(index).ravel()
     n = len(index)
     header = (
         "# .PCD v.7 - Point Cloud Data file format\nVERSION .7\nFIELDS x y z rgb index\n"
         "SIZE 4 4 4 4 4\nTYPE F F F F U\nCOUNT 1 1 1 1 1\n"
         f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n"
     )
-    rows = "".join(f"{x:.4f} {y:.4f} {z:.4f} {c:.6e} {i}\n"
-                   for (x, y, z), c, i in zip(xyz_mm, rgb, index))
-    atomic_write_bytes(path, (header + rows).encode())
+    packed = rgb.size == n and bool(np.all((rgb == np.rint(rgb)) & (rgb >= 0) & (rgb < 1e8)))
+    if packed and np.all(index >= 0):
+        rows = pcdtext.cloud_rows(q, PCD_DECIMALS, rgb.astype(np.int64), index.astype(np.int64))
+    else:
+        rows = "".join(map("%.4f %.4f %.4f %.6e %d\n".__mod__,
+                           zip(*(written[:, k].tolist() for k in range(3)), rgb.tolist(), index.tolist()))).encode()
+    atomic_write_bytes(path, header.encode() + rows)
+    return written
 
 
 

@@ -13,8 +13,8 @@ import pytest
 
 from src.data.io import DataFormatError
 from src.data.cornell import (IMAGE_SHAPE, CornellFormatError, CornellSample, depth_holes, discover, inpaint_depth,
-                              MAX_DEPTH_M, load_depth, load_rgb, read_depth_tiff, read_object_ids, read_pcd_depth,
-                              read_rectangles, write_depth_tiff, write_pcd)
+                              MAX_DEPTH_M, load_depth, load_rgb, pcd_raw_depth, points_depth, read_depth_tiff,
+                              read_object_ids, read_pcd_depth, read_rectangles, write_depth_tiff, write_pcd)
 
 H, W = IMAGE_SHAPE
 
@@ -309,6 +309,28 @@ def test_write_pcd_round_trip(tmp_path):
     assert depth[1, 1] == np.float32(0.7)
     assert depth[100000 // 640, 100000 % 640] == np.float32(0.8)
     assert not [p for p in tmp_path.iterdir() if p.name != "pcd0100.txt"]  # no temp file left
+
+
+def test_write_pcd_returns_the_points_a_reader_parses(tmp_path):
+    # 4 decimals of mm, each in its shortest round-trip form: parsing the rows gives the returned values exactly,
+    # so points_depth of them is the reader's depth to the bit
+    rng = np.random.default_rng(3)
+    xyz = rng.uniform(-400, 1200, (500, 3))
+    index = rng.choice(640 * 480, 500, replace=False)
+    path = tmp_path / "pcd0101.txt"
+    written = write_pcd(path, xyz, rng.uniform(0, 1.6e7, 500), index)
+    assert np.abs(written - xyz).max() <= 0.5e-4 + 1e-9
+    rows = np.array([ln.split() for ln in path.read_text().splitlines()[11:]], dtype=np.float64)
+    np.testing.assert_array_equal(rows[:, :3], written)
+    np.testing.assert_array_equal(rows[:, 4], index)
+    # the rows are Python's "%.4f %.4f %.4f %.6e %d" of the written values (the array formatter, by another method)
+    packed = rng.integers(0, 2 ** 24, 500).astype(np.float64)
+    written = write_pcd(path, xyz, packed, index)
+    expect = "".join(f"{x:.4f} {y:.4f} {z:.4f} {c:.6e} {i}\n" for (x, y, z), c, i in zip(written, packed, index))
+    assert path.read_text().split("DATA ascii\n")[1] == expect
+    np.testing.assert_array_equal(points_depth(written, index), pcd_raw_depth(path))
+    # by hand: a point at (300, 400, 0) mm is 0.5 m away
+    assert points_depth(np.array([[300.0, 400.0, 0.0]]), np.array([5]))[0, 5] == np.float32(0.5)
 
 
 def test_pcd_binary_data_rejected_naming_file_and_line(tmp_path):

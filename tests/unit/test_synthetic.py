@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from src.data import synthetic as S
-from src.data.cornell import IMAGE_SHAPE, discover, load_depth, read_object_ids, read_rectangles
+from src.data.cornell import IMAGE_SHAPE, discover, load_depth, read_object_ids, read_pcd_depth, read_rectangles
 from src.data.registry import build_source
 from src.data.sources import CornellSource, JacquardSource, SourceError
 from src.data.synthetic import dataset as synthetic_dataset
@@ -164,6 +164,24 @@ def test_point_cloud_path_agrees_with_rendered_depth(dataset):
     assert abs(measured - top) < 0.006
 
 
+def test_depth_tiffs_of_the_generator_are_what_prepare_reads_from_the_cloud(dataset, tmp_path):
+    # depth_tiffs=True (what the synthetic source asks for) writes, beside each point-cloud-only sample's cloud,
+    # the tiff that parsing the cloud gives (read_pcd_depth, prepare's step), to the bit; other files unchanged
+    root, _ = dataset
+    out = _gen(tmp_path / "t", images=12, seed=0, workers=1, depth_tiffs=True)
+    clouds = [s for s in discover(out) if s.cloud.is_file() and s.id % S.CLOUD_EVERY == 0]
+    assert [s.id for s in clouds] == [100, 110]
+    for s in clouds:
+        assert s.depth_tiff.is_file()
+        np.testing.assert_array_equal(cv2.imread(str(s.depth_tiff), cv2.IMREAD_UNCHANGED),
+                                      read_pcd_depth(s.cloud))
+    plain, with_tiffs = _files(root), _files(out)
+    extra = {n for n in with_tiffs if n not in plain}
+    assert extra == {"01/pcd0100d.tiff", "01/pcd0110d.tiff"}
+    assert all(with_tiffs[n] == plain[n] for n in with_tiffs if n not in extra and n != S.METADATA
+               and not n.endswith("z.txt"))
+
+
 def test_positives_sit_on_the_object(dataset):
     root, _ = dataset
     on = []
@@ -297,11 +315,11 @@ def test_killed_run_leaves_nothing_that_looks_complete(tmp_path, monkeypatch):
     real = S.write_scene
     calls = []
 
-    def dying(root, scene):
+    def dying(root, scene, depth_tiffs=False):
         calls.append(scene.plan.image_id)
         if len(calls) == 3:
             raise KeyboardInterrupt
-        real(root, scene)
+        real(root, scene, depth_tiffs)
 
     monkeypatch.setattr(synthetic_dataset, "write_scene", dying)
     with pytest.raises(KeyboardInterrupt):

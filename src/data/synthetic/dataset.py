@@ -82,14 +82,14 @@ def _clean_stale(out: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _work(job: tuple[str, int, int, str]) -> Plan:
+def _work(job: tuple[str, int, int, str, bool]) -> Plan:
     """Render and write one image; its plan goes back for the statistics (no second planning)."""
-    root, seed, image_id, format = job
+    root, seed, image_id, format, depth_tiffs = job
     scene = render(image_id, seed)
     if format == "jacquard":
         write_jacquard_scene(root, scene, seed)
     else:
-        write_scene(root, scene)
+        write_scene(root, scene, depth_tiffs)
     return scene.plan
 
 
@@ -98,7 +98,8 @@ def _init_worker() -> None:
 
 
 def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = DEFAULT_SEED, progress: bool = True,
-             workers: int | None = None, format: str = "cornell", replace: bool = False) -> dict:
+             workers: int | None = None, format: str = "cornell", replace: bool = False,
+             depth_tiffs: bool = False) -> dict:
     """Write a synthetic set of ``images`` images to ``out``; returns its statistics.
 
     ``format``: ``cornell`` (the Cornell layout) or ``jacquard`` (the Jacquard
@@ -112,7 +113,9 @@ def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = D
     ``--force``), since it may be a set a user works with; any other non-empty
     folder is refused. ``workers``
     processes render in parallel (default: the CPU count, one for small sets);
-    the files do not depend on it.
+    the files do not depend on it. ``depth_tiffs``: the point-cloud-only samples
+    also get the depth tiffs ``python -m src.data.prepare`` would write (what a
+    training run needs; the set is then no longer point-cloud-only there).
     """
     validate(images, seed, format)
     images, seed = int(images), int(seed)
@@ -134,7 +137,7 @@ def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = D
     tmp.mkdir()
     try:
         ids = list(image_ids(images))
-        jobs = [(str(tmp), seed, i, format) for i in ids]
+        jobs = [(str(tmp), seed, i, format, bool(depth_tiffs)) for i in ids]
         bar = _progress(len(ids), progress)
         done: dict[int, Plan] = {}
         if workers > 1:
@@ -193,7 +196,8 @@ def _progress(total: int, enabled: bool):
 
 
 def ensure_synthetic(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = DEFAULT_SEED,
-                     progress: bool = True, workers: int | None = None, format: str = "cornell") -> Path:
+                     progress: bool = True, workers: int | None = None, format: str = "cornell",
+                     depth_tiffs: bool = False) -> Path:
     """``out`` when a complete set of these parameters and this ``format`` is there, else generate it first.
 
     Concurrent callers (several training processes) are serialised with a
@@ -207,5 +211,5 @@ def ensure_synthetic(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed:
     out.parent.mkdir(parents=True, exist_ok=True)
     with file_lock(out.parent / f".{out.name}.lock"):
         if not is_complete(out, images, seed, format):
-            generate(out, images, seed, progress=progress, workers=workers, format=format)
+            generate(out, images, seed, progress=progress, workers=workers, format=format, depth_tiffs=depth_tiffs)
     return out

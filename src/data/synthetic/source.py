@@ -43,8 +43,8 @@ class SyntheticSource(CornellSource):
 
     def __init__(self, root, images: int = DEFAULT_IMAGES, seed: int = DEFAULT_SEED, workers: int | None = None,
                  progress: bool = True):
-        ensure_synthetic(root, images, seed, progress=progress, workers=workers, format="cornell")
-        write_missing_depth(root)
+        ensure_synthetic(root, images, seed, progress=progress, workers=workers, format="cornell", depth_tiffs=True)
+        write_missing_depth(root)    # a set generated without them (python -m src.data.synthetic)
         super().__init__(root)
 
 

@@ -25,7 +25,7 @@ import numpy as np
 from ...grasp import chain, corners_to_grasps, scaling, transform_points, translation, warp_image
 from ...utils import atomic_write_bytes, encode_png
 from .. import jacquard
-from ..cornell import write_depth_tiff, write_pcd, write_rectangles
+from ..cornell import fill_cloud_holes, points_depth, write_depth_tiff, write_pcd, write_rectangles
 from .camera import CENTRE, FOCAL, H, W, pixel_grid
 from .objects import STREAM_STEREO, stream
 from .plan import Plan
@@ -45,8 +45,10 @@ STEREO_NOISE = 0.002               # extra stereo-matching error (m, smooth), on
 # Cornell layout
 # --------------------------------------------------------------------------
 
-def write_scene(root: str | os.PathLike, scene: Scene) -> None:
-    """Write one sample's files in the Cornell layout under ``root``."""
+def write_scene(root: str | os.PathLike, scene: Scene, depth_tiffs: bool = False) -> None:
+    """Write one sample's files in the Cornell layout under ``root``. ``depth_tiffs``: a point-cloud-only
+    sample also gets the ``pcdNNNNd.tiff`` that ``python -m src.data.prepare`` would make of its cloud
+    (computed from the points as written, so the same to the bit, without parsing them again)."""
     plan = scene.plan
     folder = Path(root) / plan.folder
     folder.mkdir(parents=True, exist_ok=True)
@@ -66,10 +68,12 @@ def write_scene(root: str | os.PathLike, scene: Scene) -> None:
         gc_was_on = gc.isenabled()
         gc.disable()                     # 300k small lists: the collector would only slow this down
         try:
-            write_pcd(f"{stem}.txt", xyz.tolist(), packed.tolist(), index.tolist())
+            written = write_pcd(f"{stem}.txt", xyz, packed, index)
         finally:
             if gc_was_on:
                 gc.enable()
+        if depth_tiffs:
+            write_depth_tiff(f"{stem}d.tiff", fill_cloud_holes(points_depth(written, index), f"{stem}.txt"))
     else:
         write_depth_tiff(f"{stem}d.tiff", scene.depth)
 
