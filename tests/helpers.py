@@ -74,8 +74,85 @@ def train_cli(args: Iterable[str], multirun: bool = False) -> list[str]:
 
 def run_cli(args: Iterable[str], timeout: float = 240, multirun: bool = False) -> subprocess.CompletedProcess:
     """``python -m src.train [args]`` in the repository, output captured."""
-    return subprocess.run(train_cli(args, multirun), cwd=REPO, env=cli_env(), capture_output=True,
-                          text=True, timeout=timeout)
+    return run_module("src.train", [*(["-m"] if multirun else []), *args], timeout=timeout)
+
+
+class _Zygote:
+    """The fork server of ``tests/zygote.py``, started on first use, with the environment it was started in."""
+
+    def __init__(self) -> None:
+        self.env = cli_env()
+        self.proc = subprocess.Popen([sys.executable, str(Path(__file__).with_name("zygote.py"))], cwd=REPO,
+                                     env=self.env, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+                                     preexec_fn=default_signals)
+        ready = json.loads(self.proc.stdout.readline() or "{}")
+        if "ready" not in ready:
+            raise RuntimeError("the tests' fork server (tests/zygote.py) did not start")
+
+    def run(self, module: str, args: list[str], cwd: Path, env: dict, timeout: float,
+            merge_stderr: bool) -> subprocess.CompletedProcess:
+        import select
+        import signal
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="zygote-") as tmp:
+            out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
+            req = {"module": module, "args": args, "cwd": str(cwd), "env": env, "stdout": str(out),
+                   "stderr": str(err), "merge": merge_stderr}
+            self.proc.stdin.write(json.dumps(req) + "\n")
+            self.proc.stdin.flush()
+            pid = json.loads(self.proc.stdout.readline())["pid"]
+            ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
+            if not ready:
+                os.kill(pid, signal.SIGKILL)
+            rc = json.loads(self.proc.stdout.readline())["rc"]
+            stdout = out.read_text(errors="replace") if out.is_file() else ""
+            stderr = "" if merge_stderr else (err.read_text(errors="replace") if err.is_file() else "")
+        argv = [sys.executable, "-m", module, *args]
+        if not ready:
+            raise subprocess.TimeoutExpired(argv, timeout, output=stdout, stderr=stderr)
+        return subprocess.CompletedProcess(argv, rc, stdout, stderr)
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+_zygote: _Zygote | None = None
+
+#: variables a child may differ in from the fork server's start: pytest's own (``PYTEST_CURRENT_TEST`` changes
+#: with every test); any other difference (PYTHONPATH, thread or ISA settings read at import) needs a fresh run
+_PER_RUN = ("PYTEST_",)
+
+
+def _same_start(env: dict, start: dict) -> bool:
+    def strip(e: dict) -> dict:
+        return {k: v for k, v in e.items() if not k.startswith(_PER_RUN)}
+    return strip(env) == strip(start)
+
+
+def run_module(module: str, args: Sequence[str] = (), cwd: os.PathLike | str = REPO, env: dict | None = None,
+               timeout: float = 240, merge_stderr: bool = False) -> subprocess.CompletedProcess:
+    """``python -m MODULE ARGS`` with its output captured (stderr into stdout with ``merge_stderr``), as a
+    child of the fork server (:mod:`zygote`: the same run without the 6 s of imports), or as a fresh
+    interpreter when ``env`` is not the server's (``RECTGRASP_TEST_FORK=0`` makes every run fresh)."""
+    global _zygote
+    env = cli_env() if env is None else env
+    argv = [sys.executable, "-m", module, *args]
+    if os.environ.get("RECTGRASP_TEST_FORK", "1") != "0":
+        if _zygote is None:
+            import atexit
+
+            _zygote = _Zygote()
+            atexit.register(_zygote.close)
+        if _same_start(env, _zygote.env):
+            return _zygote.run(module, list(args), Path(cwd), env, timeout, merge_stderr)
+    return subprocess.run(argv, cwd=cwd, env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT if merge_stderr else subprocess.PIPE, text=True, timeout=timeout)
 
 
 def variant_set(src: Path, dst: Path, skip: Sequence[str] = (), write: dict[str, bytes] | None = None) -> Path:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import CONF_DIR, cli_env, compose_cfg, tiny_overrides
+from helpers import CONF_DIR, cli_env, compose_cfg, run_module, tiny_overrides
 
 # enough training for a non-zero val/acc on the 16 validation images (about 25 s on 2 cores)
 TRAIN = ["data.val_fraction=0.5", "data.batch_size=16", "data.batches_per_epoch=15", "data.val_batch_size=16",
@@ -56,9 +56,8 @@ def test_cli_reproduces_best_val_acc_and_writes_outputs(trained, synth_root, tmp
     run, record = trained
     best = next(r for r in record["history"] if r["epoch"] == record["best_epoch"])
     out = tmp_path / "eval"
-    p = subprocess.run([sys.executable, "-m", "src.evaluate", f"ckpt={run / 'checkpoints' / 'best.ckpt'}",
-                        *data_overrides(synth_root), f"out={out}"], cwd=tmp_path, env=cli_env(),
-                       capture_output=True, text=True, timeout=180)
+    p = run_module("src.evaluate", [f"ckpt={run / 'checkpoints' / 'best.ckpt'}", *data_overrides(synth_root),
+                                    f"out={out}"], cwd=tmp_path, timeout=180)
     assert p.returncode == 0, p.stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["n_images"] == 16 and m["split"] == "val" and m["crop_center"] == "gt"

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import CONF_DIR, cli_env, default_signals
+from helpers import CONF_DIR, cli_env, default_signals, run_module
 
 SIZE, CROP = 64, 300
 # the hand-placed grasp, in view pixels: (x, y, theta, w, h)
@@ -204,9 +204,8 @@ def test_bad_inputs_are_clear_errors_and_write_nothing(files, tmp_path, capsys):
             assert "1 of 1 images failed" in err, (change, err)
         assert not out.exists(), change
     # the real command line: one line of error, no traceback
-    p = subprocess.run([sys.executable, "-m", "src.predict", f"ckpt={d / 'corrupt.ckpt'}", f"rgb={files['rgb']}",
-                        f"depth={files['tiff']}", f"out={d / 'cli'}"], cwd=d, env=cli_env(), capture_output=True,
-                       text=True, timeout=120)
+    p = run_module("src.predict", [f"ckpt={d / 'corrupt.ckpt'}", f"rgb={files['rgb']}", f"depth={files['tiff']}",
+                                   f"out={d / 'cli'}"], cwd=d, timeout=120)
     assert p.returncode == 2 and "corrupt.ckpt" in p.stderr and "Traceback" not in p.stderr
     assert not (d / "cli").exists()
 
@@ -324,8 +323,7 @@ def test_folder_goes_on_past_bad_images_through_the_cli(files, tmp_path):
     write_pair(d, "pcd0002", sc, rgb=CORRUPT_PNG)
     write_pair(d, "pcd0003", sc, depth=False)
     write_pair(d, "pcd0004", sc)
-    p = subprocess.run([sys.executable, "-m", "src.predict", f"ckpt={files['ckpt']}", f"rgb={d}", f"out={out}"],
-                       cwd=tmp_path, env=cli_env(), capture_output=True, text=True, timeout=120)
+    p = run_module("src.predict", [f"ckpt={files['ckpt']}", f"rgb={d}", f"out={out}"], cwd=tmp_path, timeout=120)
     assert p.returncode == 1, p.stderr
     assert sorted(f.name for f in out.glob("*.json")) == ["pcd0001r_grasp.json", "pcd0004r_grasp.json"]
     assert len([line for line in p.stdout.splitlines() if "_grasp.json" in line]) == 2

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 from pathlib import Path
 
 import pytest
 import torch
 
-from helpers import (CONF_DIR, REPO, cli_env, compose_cfg, event_tags, run_cli, tiny_overrides, train_cli,
+from helpers import (CONF_DIR, compose_cfg, event_tags, run_cli, run_module, tiny_overrides,
                       variant_set)
 
 GROUPS = ("backbone", "data", "augmentation", "depth", "model", "trainer", "logger", "callbacks", "cache",
@@ -289,23 +288,19 @@ BAD = {
 
 @pytest.fixture(scope="module")
 def bad_runs(synth_root, tmp_path_factory):
-    """Every BAD case through ``python -m src.train``, run side by side."""
+    """Every BAD case through ``python -m src.train``."""
     tmp = tmp_path_factory.mktemp("bad")
     variants = {
         "no_z": lambda d: variant_set(synth_root, d, skip=["z.txt"]),
         "corrupt": lambda d: variant_set(synth_root, d, write={"01/pcd0103r.png": b"\x89PNG\r\n garbage" * 50}),
     }
-    procs = {}
+    out = {}
     for name, (overrides, variant, _, _) in BAD.items():
         root = variants[variant](tmp / f"set_{name}") if variant else synth_root
         args = tiny_overrides(root) + [o.format(tmp=tmp) for o in overrides] + [
             f"hydra.run.dir={tmp / 'runs' / name}", "threads=1"]
-        procs[name] = subprocess.Popen(train_cli(args), cwd=REPO, env=cli_env(), stdout=subprocess.PIPE,
-                                       stderr=subprocess.PIPE, text=True)
-    out = {}
-    for name, p in procs.items():
-        stdout, stderr = p.communicate(timeout=300)
-        out[name] = (p.returncode, stdout, stderr, tmp / "runs" / name)
+        p = run_module("src.train", args, timeout=300)
+        out[name] = (p.returncode, p.stdout, p.stderr, tmp / "runs" / name)
     return out
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from helpers import REPO, cli_env
+from helpers import REPO, cli_env, run_module
 from test_predict import make_checkpoint
 
 
@@ -102,6 +102,8 @@ def _cli(module: str, args: list[str], cwd: Path, limit: int | None = None) -> s
         if limit is not None:
             resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
 
+    if limit is None:
+        return run_module(module, args, cwd=cwd, timeout=180)
     return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, env=cli_env(), capture_output=True,
                           text=True, timeout=180, preexec_fn=preexec)
 

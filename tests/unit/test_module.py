@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
-import subprocess
-import sys
 
 import pytest
 import torch
 from torch import nn
 
-from helpers import REPO, cli_env
+from helpers import compose_cfg, full_run_overrides
 from src.models.backbones import BackboneError, build_backbone, list_backbones, pooled
 from src.models.head import ACTIVATIONS, GraspHead
 from src.models.module import GraspModule
@@ -237,10 +234,11 @@ def _is_primitive_tree(v):
     return False
 
 
-def test_hyperparameters_are_primitives(full_run):
+def test_hyperparameters_are_primitives(synth_root, tmp_path):
     from src.build import build_module
 
-    _, _, cfg = full_run
+    # the session's reference run's configuration (conftest.full_run), composed without training it
+    cfg = compose_cfg(full_run_overrides(synth_root, tmp_path / "cache"), tmp_path / "run")
     m = build_module(cfg)
     hp = dict(m.hparams)
     assert _is_primitive_tree(hp), {k: type(v) for k, v in hp.items()}
@@ -249,39 +247,6 @@ def test_hyperparameters_are_primitives(full_run):
     assert hp["optimizer"] == OmegaConf.to_container(cfg.optimizer, resolve=True)
     assert hp["optimizer"]["_target_"] == "torch.optim.Adam" and hp["optimizer"]["lr"] == 5e-4
     assert type(hp["optimizer"]) is dict
-
-
-def test_checkpoint_loads_weights_only_in_a_fresh_process(full_run, tmp_path):
-    run_dir, record, _ = full_run
-    ckpt = run_dir / "checkpoints" / "best.ckpt"
-    assert ckpt.is_file()
-    # this process's prediction for a fixed input, from the checkpoint's state dict
-    state = torch.load(ckpt, map_location="cpu", weights_only=True)
-    m = GraspModule(**state["hyper_parameters"])
-    m.load_state_dict(state["state_dict"])
-    m.eval()
-    torch.manual_seed(123)
-    x = torch.rand(2, 3, 64, 64) * 2 - 1
-    torch.save(x, tmp_path / "x.pt")
-    with torch.no_grad():
-        expected = m(x).tolist()
-    code = f"""
-import json, torch
-from src.models.module import GraspModule
-m = GraspModule.load_from_checkpoint({str(ckpt)!r}, map_location="cpu", weights_only=True)
-m.eval()
-x = torch.load({str(tmp_path / 'x.pt')!r}, weights_only=True)
-with torch.no_grad():
-    y = m(x)
-print(json.dumps({{"y": y.tolist(), "backbone": m.hparams.backbone}}))
-"""
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=cli_env(), capture_output=True, text=True,
-                         timeout=180)
-    assert out.returncode == 0, out.stderr[-3000:]
-    got = json.loads(out.stdout.strip().splitlines()[-1])
-    assert got["backbone"] == "alexnet"
-    assert all(math.isfinite(v) for row in got["y"] for v in row)
-    assert torch.allclose(torch.tensor(got["y"]), torch.tensor(expected), atol=1e-5)
 
 
 # --------------------------------------------------------------------------

@@ -1,0 +1,38 @@
+"""A short ``python -m src.train`` prints each line once, no litlogger advert, one line per epoch in a log
+file, and its end-of-run summary line (the console of src.utils.quiet_console)."""
+
+from __future__ import annotations
+
+import re
+from collections import Counter
+
+from helpers import run_module, tiny_overrides
+from test_console import PROGRESS, console_lines
+
+
+def test_short_training_prints_each_line_once(synth_root, tmp_path):
+    args = tiny_overrides(synth_root) + ["trainer.enable_progress_bar=true", f"hydra.run.dir={tmp_path / 'run'}"]
+    p = run_module("src.train", args, merge_stderr=True)
+    assert p.returncode == 0, p.stdout
+    lines = console_lines(p.stdout)
+    twice = {line: n for line, n in Counter(lines).items() if n > 1}
+    assert not twice, p.stdout
+    assert "litlogger" not in p.stdout
+    summary = [line for line in lines if re.match(r"val/acc \d\.\d{3} \(best .*\| logs: ", line)]
+    assert len(summary) == 1 and str(tmp_path / "run") in summary[0], p.stdout
+    assert any(line.startswith("GPU available") for line in lines)     # Lightning's own INFO lines still come
+
+
+def test_a_run_in_a_log_file_prints_one_line_per_epoch_and_no_bar(synth_root, tmp_path):
+    """trainer.enable_progress_bar=auto (the default) with the output in a file (nohup, SLURM, CI): no bar's
+    carriage returns, one line per epoch with its scalars and time, in the console and in train.log."""
+    args = [a for a in tiny_overrides(synth_root) if not a.startswith("trainer.enable_progress_bar")]
+    args += ["trainer.max_epochs=2", f"hydra.run.dir={tmp_path / 'run'}"]
+    p = run_module("src.train", args, merge_stderr=True)
+    assert p.returncode == 0, p.stdout
+    assert "\r" not in p.stdout and not PROGRESS.search(p.stdout), p.stdout
+    epoch = re.compile(r"epoch (\d)/2 \| train/loss \d+\.\d{3} \| val/loss \d+\.\d{3} \| val/acc \d\.\d{3} "
+                       r"\(best \d\.\d{3}\) \| \d+\.\d s$")
+    for text in (p.stdout, (tmp_path / "run" / "train.log").read_text()):
+        found = [m.group(1) for line in console_lines(text) if (m := epoch.search(line))]
+        assert found == ["1", "2"], text
