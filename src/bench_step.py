@@ -37,6 +37,9 @@ def add_step_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--steps", type=positive_int, default=6, help="timed steps per recipe (after 2 warm-up)")
     p.add_argument("--threads", type=positive_int, default=None, help="torch threads (default: all cores)")
     p.add_argument("--no-peak", action="store_true", help="skip the peak measurements")
+    p.add_argument("--compile", action="store_true",
+                   help="also time each recipe with its network under torch.compile (the first step's compile "
+                        "time is printed; the project does not compile for training: it lost on this CPU)")
     p.set_defaults(func=cmd_step)
     return p
 
@@ -84,14 +87,17 @@ def flops_per_view(model, batch: dict) -> float:
     return counter.get_total_flops() / len(batch["x"])
 
 
-def measure_recipe(overrides: list[str], steps: int) -> dict:
-    """The step's parts for one recipe, on its own data module and model (see the module docstring)."""
+def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> dict:
+    """The step's parts for one recipe, on its own data module and model (see the module docstring);
+    ``compiled``: the network under ``torch.compile``, its first (compiling) step timed apart."""
     import torch
 
     from .build import build_datamodule, build_module
 
     cfg = compose_train(overrides)
     model = build_module(cfg).train()
+    if compiled:
+        model.net = torch.compile(model.net)
     dm = build_datamodule(cfg)
     dm.setup("fit")
     loader = dm.train_dataloader()
@@ -116,7 +122,10 @@ def measure_recipe(overrides: list[str], steps: int) -> dict:
         loss.backward()
         return loss
 
-    fb_s = _median_time(lambda: fwd_bwd(batches[0]), steps, warmup=2)
+    t0 = time.perf_counter()
+    fwd_bwd(batches[0])
+    first_s = time.perf_counter() - t0
+    fb_s = _median_time(lambda: fwd_bwd(batches[0]), steps, warmup=1)
 
     def full_step():
         batch = next(it)
@@ -125,7 +134,8 @@ def measure_recipe(overrides: list[str], steps: int) -> dict:
 
     step_s = _median_time(full_step, steps, warmup=1)
     flops = flops_per_view(model, batches[0])
-    return {"recipe": " ".join(overrides) or "(defaults)", "batch": bs, "input": int(dm.input_size),
+    return {"recipe": (" ".join(overrides) or "(defaults)") + (" (compiled)" if compiled else ""),
+            "first_s": first_s, "batch": bs, "input": int(dm.input_size),
             "params": sum(p.numel() for p in model.parameters()), "bf16": bool(getattr(model, "autocast", False)),
             "data_ms": data_s * 1e3, "fb_ms": fb_s * 1e3, "step_ms": step_s * 1e3,
             "wait": data_s / step_s if step_s > 0 else float("nan"), "views_s": bs / step_s,
@@ -155,8 +165,10 @@ def cmd_step(args: argparse.Namespace) -> None:
     head = (f"{'batch':>5} {'input':>5} {'params':>8} {'data ms':>8} {'fwd+bwd ms':>10} {'step ms':>8} "
             f"{'wait':>5} {'views/s':>8} {'GFLOP/view':>10} {'GFLOP/s':>8} {'of conv peak':>12}  recipe")
     print(head)
-    for recipe in recipes:
-        r = measure_recipe(recipe.split(), args.steps)
+    for recipe, compiled in [(r, c) for r in recipes for c in ((False, True) if args.compile else (False,))]:
+        r = measure_recipe(recipe.split(), args.steps, compiled)
+        if compiled:
+            print(f"{'':>5} compiling took {r['first_s']:.1f} s (the first step)")
         share = f"{r['gflops'] / conv_peak:.0%}" if conv_peak else "n/a"
         print(f"{r['batch']:>5} {r['input']:>5} {r['params'] / 1e6:>7.2f}M {r['data_ms']:>8.0f} {r['fb_ms']:>10.0f} "
               f"{r['step_ms']:>8.0f} {r['wait']:>5.0%} {r['views_s']:>8.1f} {r['gflop_view']:>10.2f} "

@@ -92,7 +92,8 @@ def fit_result(cfg: DictConfig, trainer, model, dm, history: list[dict], best_ck
         tensorboard.finalize("success")
     ckpt_dir = Path(best_ckpt.dirpath) if best_ckpt is not None else run_dir / "checkpoints"
     parts = [f"val/acc {final['val/acc']:.3f} (best {final['val/acc_best']:.3f}"
-             + (f" at epoch {best_epoch}" if best_epoch is not None else "")
+             # counted from 1 of max_epochs, as the epoch lines are (the record's best_epoch counts from 0)
+             + (f" at epoch {best_epoch + 1}/{trainer.max_epochs}" if best_epoch is not None else "")
              + (f"; one fixed grasp scores {baseline['acc']:.3f}" if baseline else "") + ")"]
     if other:
         p = PROTOCOL_PREFIX[other["protocol"]]

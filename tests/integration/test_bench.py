@@ -40,3 +40,17 @@ def test_measure_recipe_times_the_parts_of_a_real_step(synth_root):
     # the strided stem: a quarter of the full-resolution network's FLOPs, give or take the first layer
     full = measure_recipe(overrides[:-2] + ["backbone.stem_stride=1", "data.batch_size=4"], steps=1)
     assert 0.2 < r["gflop_view"] / full["gflop_view"] < 0.3
+
+
+def test_the_compiled_variant_times_the_same_recipe_with_its_network_compiled(synth_root, monkeypatch):
+    # torch.compile itself takes tens of seconds here; what the option must do is wrap the network (seen
+    # through a stand-in that records what it was given) and time the first step apart
+    overrides = [o for o in tiny_overrides(synth_root) if not o.startswith("backbone")] + [
+        "model=dense", "backbone=unet", "backbone.channels=4", "data.batch_size=4"]
+    wrapped = []
+    monkeypatch.setattr(torch, "compile", lambda net: wrapped.append(net) or net)
+    r = measure_recipe(overrides, steps=1, compiled=True)
+    assert len(wrapped) == 1 and isinstance(wrapped[0], torch.nn.Module)
+    assert r["recipe"].endswith(" (compiled)") and r["first_s"] > 0 and r["fb_ms"] > 0
+    plain = measure_recipe(overrides, steps=1)
+    assert len(wrapped) == 1 and not plain["recipe"].endswith("(compiled)")

@@ -20,6 +20,7 @@ def test_short_training_prints_each_line_once(synth_root, tmp_path):
     assert "litlogger" not in p.stdout
     summary = [line for line in lines if re.match(r"val/acc \d\.\d{3} \(best .*\| logs: ", line)]
     assert len(summary) == 1 and str(tmp_path / "run") in summary[0], p.stdout
+    assert "at epoch 1/1;" in summary[0], summary       # counted as the epoch lines count: from 1, of max_epochs
     assert any(line.startswith("GPU available") for line in lines)     # Lightning's own INFO lines still come
 
 
