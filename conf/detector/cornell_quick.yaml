@@ -3,7 +3,8 @@
 # parameters, width 32, a strided stem: every level at half the 112-px input's resolution, 1.77 GFLOP
 # a training view) predicting grasp maps, every training image in 8 rotations (45-degree steps) with
 # black borders (as the rotated crops themselves have), BCE on quality and masked MSE on angle and width,
-# the peak of the smoothed quality map averaged with the mirrored view's, jaws h = w / 2; Adam with a cosine schedule over 9 epochs.
+# the peak of the smoothed quality map averaged with the mirrored view's, jaws h = the labels' median h / w
+# times w; Adam with a cosine schedule over 9 epochs.
 # Its budget is 15 minutes of training on a 2-core AVX2 CPU (50 views/s there, `python -m src.bench
 # step`: 9 x 4,576 views); experiment=cornell_quick gives it Cornell's data settings. Measured with:
 #   python -m src.train -m experiment=cornell_quick data.root=<Cornell crops> depth=none \
@@ -26,8 +27,10 @@ data:
 model:
   decode:
     sigma: 4.0          # fold 0, two checkpoints: 0.836 and 0.852 against 0.734 and 0.805 at sigma 2 (evaluate decode.sigma=)
-    jaw_rule: ratio
-    jaw_value: 0.5
+    # jaws h = (the training labels' median h / w) x w: 0.595 on the real crops (3,696 labels); on the last
+    # checkpoints of the 5 image-wise / 5 object-wise folds (with flips) h = 0.6 w gave 86.2 / 84.4 % against
+    # 85.1 / 83.3 % for GG-CNN's h = w / 2 (evaluate decode.jaw_rule=ratio decode.jaw_value=...)
+    jaw_rule: data
     # the view and its mirror image, averaged: on the five image-wise folds' best checkpoints of this recipe
     # (trained without it) 85.3 % against 83.7 % (evaluate decode.tta=flip; flip2: 84.8 %); twice the forward
     tta: flip
