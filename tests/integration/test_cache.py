@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import logging
 import multiprocessing as mp
 import time
@@ -18,7 +17,6 @@ from src.data import cache as C
 from src.data.transforms import make_augmentation
 from src.train import train
 
-from helpers import compose_cfg, rgb_only_root, tiny_overrides
 
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 

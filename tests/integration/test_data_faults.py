@@ -3,7 +3,6 @@ counts of dropped rectangles, samples without positives, labels far outside the 
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import multiprocessing as mp
@@ -17,12 +16,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pytest
-import torch
 
 from src.data import cache as C
 
-from helpers import REPO, cli_env, compose_cfg, default_signals, popen_train, record_of, tiny_overrides, train_cli, variant_set, wait_for
+from helpers import variant_set
 
 
 SPEC = {"backbone": {"name": "x", "weights": "abc"}, "crop_size": 300}

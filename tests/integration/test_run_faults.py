@@ -6,24 +6,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
-import multiprocessing as mp
 import os
 import shutil
 import signal
-import socket
-import subprocess
 import time
 from pathlib import Path
 
-import cv2
-import numpy as np
 import pytest
 import torch
 
-from src.data import cache as C
-
-from helpers import REPO, cli_env, compose_cfg, default_signals, popen_train, record_of, tiny_overrides, train_cli, variant_set, wait_for
+from helpers import compose_cfg, popen_train, record_of, tiny_overrides, wait_for
 
 
 #: the ``trainer.max_epochs`` of a run that must still be training when the signal comes

@@ -3,26 +3,12 @@ a rerun after a kill that skips the completed jobs, and the jobs a kill stopped 
 
 from __future__ import annotations
 
-import argparse
 import json
-import logging
-import multiprocessing as mp
-import os
 import shutil
-import signal
-import socket
-import subprocess
-import time
-from pathlib import Path
 
-import cv2
-import numpy as np
 import pytest
-import torch
 
-from src.data import cache as C
-
-from helpers import REPO, cli_env, compose_cfg, default_signals, popen_train, record_of, tiny_overrides, train_cli, variant_set, wait_for
+from helpers import REPO, popen_train, record_of, tiny_overrides
 
 
 @pytest.fixture(scope="module")
