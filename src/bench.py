@@ -33,6 +33,7 @@ import numpy as np
 
 from .bench_common import compose_train, positive_int, print_machine, print_table
 from .bench_families import add_families_parser
+from .bench_head import add_head_parser
 from .bench_step import add_step_parser
 from .latency import add_latency_parser
 
@@ -268,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     add_latency_parser(sub)
     add_families_parser(sub)
     add_step_parser(sub)
+    add_head_parser(sub)
 
     args = parser.parse_args(argv)
     args.func(args)

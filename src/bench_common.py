@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import time
 
 import numpy as np
 
@@ -47,6 +48,18 @@ def print_machine() -> None:
     width = max(map(len, info))
     for k, v in info.items():
         print(f"{k.ljust(width)}  {v}")
+
+
+def median_time(fn, repeats: int, warmup: int = 1) -> float:
+    """The median wall time of ``fn()`` in seconds over ``repeats`` calls, after ``warmup`` untimed ones."""
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
 
 
 def positive_int(text: str) -> int:

@@ -21,9 +21,7 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
-from .bench_common import compose_train, positive_int, print_machine
+from .bench_common import compose_train, median_time, positive_int, print_machine
 
 DEFAULT_RECIPES = ("experiment=quickstart",)
 
@@ -44,17 +42,6 @@ def add_step_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
-def _median_time(fn, repeats: int, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
-
-
 def peak_gflops(bf16: bool) -> dict[str, float]:
     """GFLOP/s of a large matmul and a large 3x3 convolution (forward), fp32 and bf16 if ``bf16``."""
     import torch
@@ -70,8 +57,8 @@ def peak_gflops(bf16: bool) -> dict[str, float]:
     with torch.inference_mode():
         for name, dt in dtypes:
             aa, bb, xx, ww = a.to(dt), b.to(dt), x.to(dt), w.to(dt)
-            out[f"matmul {name}"] = 2 * n ** 3 / _median_time(lambda: aa @ bb, 5) / 1e9
-            out[f"conv3x3 {name}"] = conv_flops / _median_time(lambda: F.conv2d(xx, ww, padding=1), 5) / 1e9
+            out[f"matmul {name}"] = 2 * n ** 3 / median_time(lambda: aa @ bb, 5) / 1e9
+            out[f"conv3x3 {name}"] = conv_flops / median_time(lambda: F.conv2d(xx, ww, padding=1), 5) / 1e9
     return out
 
 
@@ -125,14 +112,14 @@ def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> 
     t0 = time.perf_counter()
     fwd_bwd(batches[0])
     first_s = time.perf_counter() - t0
-    fb_s = _median_time(lambda: fwd_bwd(batches[0]), steps, warmup=1)
+    fb_s = median_time(lambda: fwd_bwd(batches[0]), steps, warmup=1)
 
     def full_step():
         batch = next(it)
         fwd_bwd(batch)
         opt.step()
 
-    step_s = _median_time(full_step, steps, warmup=1)
+    step_s = median_time(full_step, steps, warmup=1)
     flops = flops_per_view(model, batches[0])
     return {"recipe": (" ".join(overrides) or "(defaults)") + (" (compiled)" if compiled else ""),
             "first_s": first_s, "batch": bs, "input": int(dm.input_size),

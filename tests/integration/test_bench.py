@@ -54,3 +54,18 @@ def test_the_compiled_variant_times_the_same_recipe_with_its_network_compiled(sy
     assert r["recipe"].endswith(" (compiled)") and r["first_s"] > 0 and r["fb_ms"] > 0
     plain = measure_recipe(overrides, steps=1)
     assert len(wrapped) == 1 and not plain["recipe"].endswith("(compiled)")
+
+
+def test_the_head_floor_counts_every_product_of_a_step_by_hand():
+    from src.bench_head import matmul_shapes, measure_head
+    from src.models.head import GraspHead
+
+    # Linear(10, 512), Linear(512, 512), Linear(512, 6) at batch 4: each layer's forward and weight gradient,
+    # and the input gradient of the second and third (the cached features need none): 3 + 3 + 2 products
+    shapes = matmul_shapes(GraspHead(10), 4)
+    assert shapes == [(4, 10, 512), (512, 4, 10),
+                      (4, 512, 512), (512, 4, 512), (4, 512, 512),
+                      (4, 512, 6), (6, 4, 512), (4, 6, 512)]
+    r = measure_head(10, 4, steps=2)
+    assert r["params"] == 10 * 512 + 512 + 512 * 512 + 512 + 512 * 6 + 6
+    assert r["floor_ms"] > 0 and r["opt_ms"] > 0 and r["ratio"] == r["step_ms"] / r["floor_ms"]
