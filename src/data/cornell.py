@@ -27,13 +27,12 @@ from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from ..utils import atomic_write_bytes
 from . import pcdtext
-from .io import (MAX_DEPTH_M, TIFF_MAGIC, DataFormatError, depth_holes, inpaint_depth, load_rgb,  # noqa: F401
-                 png_size, read_depth_tiff, write_depth_tiff)  # (the readers' image and depth I/O, from io)
+from .io import (MAX_DEPTH_M, TIFF_MAGIC, DataFormatError, depth_holes, fill_depth_holes, inpaint_depth,  # noqa: F401
+                 load_rgb, png_size, read_depth_tiff, write_depth_tiff)  # (the readers' image and depth I/O, from io)
 
 log = logging.getLogger(__name__)
 
@@ -130,8 +129,6 @@ class Rectangles:
 OUTSIDE_MARGIN = 0.5
 
 
-
-
 #: a coordinate as Cornell writes one: an optional sign, ASCII digits with an optional fraction and
 #: exponent, or NaN (a missing rectangle); Python's float() would also take "3_0_0", "inf" and
 #: non-ASCII digits, which no label file means
@@ -218,16 +215,8 @@ def write_rectangles(path: str | os.PathLike, corners: np.ndarray) -> None:
 
 
 # --------------------------------------------------------------------------
-# Images
+# Depth: point clouds (images and depth tiffs are read by src.data.io)
 # --------------------------------------------------------------------------
-
-
-
-
-
-
-
-
 
 def _numbers(line: str) -> bool:
     try:
@@ -337,10 +326,7 @@ def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE
 def fill_cloud_holes(depth: np.ndarray, path: str | os.PathLike) -> np.ndarray:
     """A cloud's raw depth (:func:`pcd_raw_depth`, :func:`points_depth`) with its holes inpainted; a cloud
     with no valid point is a :class:`CornellFormatError` naming ``path``."""
-    holes = depth_holes(depth)
-    if holes.all():
-        raise CornellFormatError(f"point cloud {Path(path)} has no valid point")
-    return inpaint_depth(depth, holes)
+    return fill_depth_holes(depth, f"point cloud {Path(path)} has no valid point", CornellFormatError)[0]
 
 
 #: decimals of millimetre a written cloud keeps (0.1 micrometre)
@@ -373,12 +359,6 @@ def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, inde
     return written
 
 
-
-
-
-
-
-
 def load_depth(sample: CornellSample) -> np.ndarray:
     """Depth in metres: the ``d.tiff`` when present, else computed from the point cloud (:func:`load_depth_holes`)."""
     return load_depth_holes(sample)[0]
@@ -388,13 +368,10 @@ def load_depth_holes(sample: CornellSample) -> tuple[np.ndarray, int]:
     """Depth in metres with its holes inpainted, and how many pixels were holes: non-finite, non-positive or
     implausibly far (:data:`MAX_DEPTH_M`) pixels of the ``d.tiff``, or those no point of the cloud reaches."""
     if sample.depth_tiff.is_file():
-        depth, where = read_depth_tiff(sample.depth_tiff), f"depth image {sample.depth_tiff}"
-    else:
-        depth, where = pcd_raw_depth(sample.cloud), f"point cloud {sample.cloud}"
-    holes = depth_holes(depth)
-    if holes.all():
-        raise CornellFormatError(f"{where} has no valid pixel (finite, positive, at most {MAX_DEPTH_M:g} m)")
-    return (inpaint_depth(depth, holes) if holes.any() else depth), int(holes.sum())
+        return fill_depth_holes(read_depth_tiff(sample.depth_tiff), f"depth image {sample.depth_tiff} has no valid "
+                                f"pixel (finite, positive, at most {MAX_DEPTH_M:g} m)", CornellFormatError)
+    return fill_depth_holes(pcd_raw_depth(sample.cloud), f"point cloud {sample.cloud} has no valid point",
+                            CornellFormatError)
 
 
 # --------------------------------------------------------------------------

@@ -67,22 +67,22 @@ def read_depth_tiff(path: str | os.PathLike) -> np.ndarray:
     if magic not in TIFF_MAGIC:
         kind = "a PNG" if magic == b"\x89PNG" else "not a TIFF"
         raise DataFormatError(f"depth image {path} is {kind} (its first bytes are {magic!r}); a Cornell "
-                                 f"pcdNNNNd.tiff is a float32 TIFF in metres (python -m src.data.prepare writes "
-                                 f"them from the point clouds)")
+                              f"pcdNNNNd.tiff is a float32 TIFF in metres (python -m src.data.prepare writes "
+                              f"them from the point clouds)")
     img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
     if img is None or img.ndim != 2:
         raise DataFormatError(f"depth image {path} cannot be decoded as a single-channel float tiff")
     if not np.issubdtype(img.dtype, np.floating):
         raise DataFormatError(f"depth image {path} holds {img.dtype} integers, not float metres; a Cornell "
-                                 f"pcdNNNNd.tiff is float32 metres: convert it (millimetres / 1000), or let "
-                                 f"python -m src.data.prepare write it from the point cloud")
+                              f"pcdNNNNd.tiff is float32 metres: convert it (millimetres / 1000), or let "
+                              f"python -m src.data.prepare write it from the point cloud")
     depth = img.astype(np.float32)
     with np.errstate(invalid="ignore"):
         valid = depth[np.isfinite(depth) & (depth > 0)]
     if valid.size and float(np.median(valid)) > MAX_DEPTH_M:
         raise DataFormatError(f"depth image {path}: median depth {float(np.median(valid)):.4g}, beyond "
-                                 f"{MAX_DEPTH_M:g} m, so it is not in metres (millimetres?); store metres "
-                                 f"(divide by 1000)")
+                              f"{MAX_DEPTH_M:g} m, so it is not in metres (millimetres?); store metres "
+                              f"(divide by 1000)")
     return depth
 
 
@@ -126,3 +126,13 @@ def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
     mask = cv2.copyMakeBorder(holes.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
     filled = cv2.inpaint(pad, mask, 1, cv2.INPAINT_NS)[1:-1, 1:-1]
     return np.where(holes, filled * scale, depth).astype(np.float32)
+
+
+def fill_depth_holes(depth: np.ndarray, nothing: str,
+                     error: type[DataFormatError] = DataFormatError) -> tuple[np.ndarray, int]:
+    """``depth`` with its holes (:func:`depth_holes`) inpainted, and how many pixels were holes; a depth that
+    is all holes raises ``error(nothing)`` (``nothing`` names the file: no pixel could be filled from)."""
+    holes = depth_holes(depth)
+    if holes.all():
+        raise error(nothing)
+    return (inpaint_depth(depth, holes) if holes.any() else depth), int(holes.sum())

@@ -52,7 +52,7 @@ import numpy as np
 
 from ..grasp import grasps_to_corners, scaling, wrap_angle
 from ..utils import atomic_write_bytes
-from .io import DataFormatError, depth_holes, inpaint_depth, read_depth_tiff, read_image
+from .io import DataFormatError, fill_depth_holes, read_depth_tiff, read_image
 
 log = logging.getLogger(__name__)
 
@@ -248,11 +248,8 @@ def load_depth(path: str | os.PathLike) -> np.ndarray:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"depth image {path} is missing")
-    depth = read_depth_tiff(path)
-    holes = depth_holes(depth)
-    if holes.all():
-        raise JacquardFormatError(f"depth image {path} has no valid (finite, positive) pixel")
-    return inpaint_depth(depth, holes) if holes.any() else depth
+    return fill_depth_holes(read_depth_tiff(path), f"depth image {path} has no valid (finite, positive) pixel",
+                            JacquardFormatError)[0]
 
 
 def load_mask(path: str | os.PathLike) -> np.ndarray:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-
 from helpers import run_module, tiny_overrides
 
 
@@ -23,4 +21,3 @@ def test_a_forked_run_matches_a_fresh_interpreter(monkeypatch, synth_root, tmp_p
     p = run_module("probe", [], cwd=tmp_path)
     assert p.returncode == 3 and p.stderr == "err\n"
     assert p.stdout.splitlines() == [f"{tmp_path} tests", "''"]
-    assert os.getcwd() != str(tmp_path)

@@ -16,7 +16,8 @@ from .writers import (GENERATOR, JACQUARD_CROP, JACQUARD_SIZE, JAW_FACTORS, STER
                       jacquard_matrix, object_hash)
 
 GENERATOR_VERSION = 3      # 2: labels cover every grasp mode, laid out as Cornell's (plan._labels);
-                           # 3: clouds written as rint(mm * 1e4) / 1e4, so a reader gets the writer's values (cornell.write_pcd)
+                           # 3: clouds written as rint(mm * 1e4) / 1e4, so that a reader gets the writer's
+                           # values (cornell.write_pcd)
 METADATA = "synthetic.json"
 
 

@@ -13,7 +13,6 @@ Jacquard: the central :data:`JACQUARD_CROP` square of the scene resampled to
 
 from __future__ import annotations
 
-import gc
 import hashlib
 import os
 from pathlib import Path
@@ -65,13 +64,7 @@ def write_scene(root: str | os.PathLike, scene: Scene, depth_tiffs: bool = False
         c = scene.rgb[valid].astype(np.int64)
         packed = (c[:, 0] << 16 | c[:, 1] << 8 | c[:, 2]).astype(np.float64)
         index = np.flatnonzero(valid.ravel())
-        gc_was_on = gc.isenabled()
-        gc.disable()                     # 300k small lists: the collector would only slow this down
-        try:
-            written = write_pcd(f"{stem}.txt", xyz, packed, index)
-        finally:
-            if gc_was_on:
-                gc.enable()
+        written = write_pcd(f"{stem}.txt", xyz, packed, index)
         if depth_tiffs:
             write_depth_tiff(f"{stem}d.tiff", fill_cloud_holes(points_depth(written, index), f"{stem}.txt"))
     else:
