@@ -148,24 +148,29 @@ def zoom(factor: float, center: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
     return scaling(1.0 / factor, center)
 
 
-def view_matrix(center: Sequence[float], crop_size: float, out_size: int,
-                angle: float = 0.0, zoom_factor: float = 1.0) -> np.ndarray:
-    """The preprocessing view: crop, rotate, zoom and resize, in one transform.
+def mirror_x(center_x: float) -> np.ndarray:
+    """Mirror left-right about the vertical line ``x = center_x``; a grasp's theta becomes -theta."""
+    return np.array([[-1.0, 0.0, 2.0 * center_x], [0.0, 1.0, 0.0]])
 
-    Takes the ``crop_size`` square centred on ``center``, rotates it by
-    ``angle`` about its centre, keeps the central ``zoom_factor`` of it and
-    resizes that to ``out_size`` pixels. Written as one chain so that the
-    image is resampled once and never rotated with a corner cut off: the
-    rotated window reads real pixels from the full image where they exist.
+
+def view_matrix(center: Sequence[float], crop_size: float, out_size: int,
+                angle: float = 0.0, zoom_factor: float = 1.0, mirror: bool = False) -> np.ndarray:
+    """The preprocessing view: crop, (mirror,) rotate, zoom and resize, in one transform.
+
+    Takes the ``crop_size`` square centred on ``center``, mirrors it left-right
+    when ``mirror``, rotates it by ``angle`` about its centre, keeps the central
+    ``zoom_factor`` of it and resizes that to ``out_size`` pixels. Written as
+    one chain so that the image is resampled once and never rotated with a
+    corner cut off: the rotated window reads real pixels from the full image
+    where they exist.
     """
     cx, cy = center
     half = crop_size / 2.0
-    return chain(
-        translation(half - cx, half - cy),
-        rotation(angle, (half, half)),
-        zoom(zoom_factor, (half, half)),
-        scaling(out_size / crop_size),
-    )
+    steps = [translation(half - cx, half - cy)]
+    if mirror:
+        steps.append(mirror_x(half))
+    return chain(*steps, rotation(angle, (half, half)), zoom(zoom_factor, (half, half)),
+                 scaling(out_size / crop_size))
 
 
 def invert(m: np.ndarray) -> np.ndarray:

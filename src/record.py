@@ -71,6 +71,8 @@ SETTINGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "pool": ("backbone.pool", _str),
     "depth": ("depth.placement", _str),
     "augmentation": ("augmentation.name", _str),
+    "flip": ("augmentation.flip", _bool),
+    "shift": ("augmentation.shift", _float),
     "output_norm": ("output_norm", _bool),
     "angle": ("angle", _str),
     "out_activation": ("model.head.out_activation", _str),

@@ -1,4 +1,4 @@
-_target_: src.data.transforms.make_augmentation
+defaults: [_base, _self_]
 name: none
 angles: [0]
 zooms: [1.0]

@@ -1,5 +1,5 @@
 # the paper's 8 rotations, k * 45 degrees
-_target_: src.data.transforms.make_augmentation
+defaults: [_base, _self_]
 name: rotate
 angles: [0, 45, 90, 135, 180, 225, 270, 315]
 zooms: [1.0]

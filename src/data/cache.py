@@ -68,6 +68,8 @@ def cache_applies(freeze: bool, bn: str, augmentation: Augmentation) -> tuple[bo
         return False, "BatchNorm statistics drift (backbone.bn=train)"
     if not augmentation.discrete:
         return False, f"augmentation={augmentation.name} draws continuous variants"
+    if augmentation.jittered:
+        return False, "augmentation.flip / augmentation.shift jitter every sample"
     return True, ""
 
 

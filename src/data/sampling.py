@@ -70,8 +70,9 @@ def train_targets(grasps: np.ndarray, u: float, input_size: int, max_gts: int) -
 class EpochDraws(Sampler):
     """Per epoch: ``n`` draws of (image, variant, label) from ``(seed, epoch)``.
 
-    Yields tuples ``(image, variant_index, angle, zoom, u)``; ``u`` picks the
-    label once the variant is known (:func:`select_label`).
+    Yields tuples ``(image, variant_index, angle, zoom, u, mirror, dx, dy)``; ``u``
+    picks the label once the variant is known (:func:`select_label`); the last
+    three are the augmentation's jitter (``False, 0, 0`` without one).
     """
 
     def __init__(self, n_images: int, n: int, augmentation: Augmentation, seed: int):
@@ -82,13 +83,15 @@ class EpochDraws(Sampler):
     def set_epoch(self, epoch: int) -> None:
         self.epoch, self._explicit = int(epoch), True
 
-    def draws(self, epoch: int) -> list[tuple[int, int, float, float, float]]:
+    def draws(self, epoch: int) -> list[tuple[int, int, float, float, float, bool, float, float]]:
         rng = np.random.default_rng([self.seed, epoch])
         images = rng.integers(self.n_images, size=self.n)
+        aug = self.augmentation
         out = []
         for i in images:
-            k, angle, z = self.augmentation.sample(rng)
-            out.append((int(i), k, angle, z, float(rng.random())))
+            k, angle, z = aug.sample(rng)
+            u = float(rng.random())
+            out.append((int(i), k, angle, z, u, *aug.sample_jitter(rng)))
         return out
 
     def __iter__(self):
@@ -129,9 +132,10 @@ class TrainViews(Dataset):
         return len(self.store)
 
     def __getitem__(self, draw):
-        i, k, angle, z, u = draw
+        i, k, angle, z, u, mirror, dx, dy = draw
         s = self.store
-        x, corners, _ = self.view.make(s.rgb[i], s.depth[i], s.positives[i], s.centers[i], angle, z)
+        x, corners, _ = self.view.make(s.rgb[i], s.depth[i], s.positives[i], s.centers[i], angle, z,
+                                       mirror, (dx, dy))
         return {"x": torch.from_numpy(x), "image": i,    # which training image (named when a run diverges)
                 **train_targets(corners_to_grasps(corners), u, self.view.input_size, self.max_gts)}
 

@@ -158,12 +158,19 @@ class View:
 
     # --------------------------------------------------------- the input
     def matrix(self, center: Sequence[float], angle: float = 0.0, zoom: float = 1.0,
-               size: int | None = None) -> np.ndarray:
-        """Original image pixels -> view pixels (``size`` defaults to the input size)."""
-        return view_matrix(center, self.crop_size, size or self.input_size, angle, zoom)
+               size: int | None = None, mirror: bool = False, shift: Sequence[float] = (0.0, 0.0)) -> np.ndarray:
+        """Original image pixels -> view pixels (``size`` defaults to the input size).
+
+        ``mirror`` and ``shift`` are an augmentation's per-sample jitter
+        (:meth:`src.data.transforms.Augmentation.sample_jitter`): a left-right
+        mirror, and the crop's centre moved by ``shift`` x the crop size."""
+        cx, cy = center
+        c = (cx + shift[0] * self.crop_size, cy + shift[1] * self.crop_size)
+        return view_matrix(c, self.crop_size, size or self.input_size, angle, zoom, mirror)
 
     def make(self, rgb: np.ndarray, depth: np.ndarray | None, corners: np.ndarray | None, center: Sequence[float],
-             angle: float = 0.0, zoom: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             angle: float = 0.0, zoom: float = 1.0, mirror: bool = False,
+             shift: Sequence[float] = (0.0, 0.0)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """One network input and its rectangles.
 
         Returns ``(x, corners_in_view, matrix)``: ``x`` is ``C x S x S``
@@ -172,7 +179,7 @@ class View:
         back). ``depth`` may be ``None`` when the view :attr:`needs_depth` not.
         """
         corners = np.zeros((0, 4, 2)) if corners is None else corners
-        m = self.matrix(center, angle, zoom)
+        m = self.matrix(center, angle, zoom, mirror=mirror, shift=shift)
         planes = [rgb] if depth is None else [rgb, depth]
         warped, corners_v = warp_sample(planes, corners, m, self.input_size, self.border)
         x = minmax_channels(place_depth(warped[0], warped[1] if depth is not None else None, self.depth))

@@ -83,6 +83,10 @@ def test_cache_on_where_it_cannot_apply_is_an_error():
     with pytest.raises(C.CacheError, match="auto, on, off"):
         C.resolve_cache("sometimes", True, "eval", disc)
     assert C.resolve_cache("auto", True, "eval", rnd) is False
+    flipped = make_augmentation("rotate", [0, 90], [1.0], flip=True)
+    with pytest.raises(C.CacheError, match="augmentation.flip"):
+        C.resolve_cache("on", True, "eval", flipped)
+    assert C.resolve_cache("auto", True, "eval", flipped) is False
     assert C.resolve_cache("auto", True, "eval", disc) is True
     assert C.resolve_cache("off", True, "eval", disc) is False
 
