@@ -4,28 +4,34 @@ The exported model includes the preprocessing, so that a robot needs neither
 this repository nor pickle, only ``torch.jit.load`` (or onnxruntime):
 
     inputs   rgb     uint8  H x W x 3   (RGB, not BGR)
-             depth   float  H x W       metres (0 / NaN / inf holes are filled with the mean valid depth)
+             depth   float  H x W       metres (0 / NaN / inf / beyond 20 m: holes, filled as the
+                                        Python pipeline fills them)
              center  float  (2,)        the crop centre (x, y) in image pixels
     outputs  grasps  float  (K, 5)      the detector's K grasps (x, y, theta, w, h) in image pixels,
                                         most confident first, theta in radians (the conventions of
                                         src/grasp.py); K = 1 for the paper's regressor
              scores  float  (K,)        their confidences, decreasing
 
-Inside, in torch: the view of :func:`src.grasp.view_matrix` (crop ``crop_size``
-around ``center``, resize to ``input_size``) as an affine sampling grid whose
-matrix is the inverse of the view matrix, computed in the graph
-(:func:`torch.nn.functional.grid_sample`, bilinear, ``padding_mode="border"`` =
-OpenCV's ``BORDER_REPLICATE``, or ``"zeros"`` for a view with ``border=constant``; the sampled RGB is rounded to integers like
-OpenCV's uint8 output), the depth placement of the checkpoint, Eq. 4's
-per-channel min-max to [-1, 1], the network (traced), the model family's own
-decoding (traced from :meth:`src.models.family.GraspModel.export_parts`) and the
-mapping back to image pixels through the inverse view (traced from
+Inside, in torch, the Python pipeline's own view functions (:mod:`src.data.viewops`,
+which :meth:`src.data.view.View.make` calls too): depth holes filled by
+push-pull (:func:`~src.data.viewops.fill_holes`), the view of
+:func:`src.grasp.view_matrix` (crop ``crop_size`` around ``center``, resize
+to ``input_size``) resampled through its inverse, computed in the graph
+(:func:`~src.data.viewops.warp`, bilinear, the view's border), the depth
+placement of the checkpoint and Eq. 4's per-channel min-max to [-1, 1]; then
+the network (traced), the model family's own decoding (traced from
+:meth:`src.models.family.GraspModel.export_parts`) and the mapping back to
+image pixels through the inverse view (traced from
 :func:`src.grasp.transform_grasps`).
 
-``grid_sample`` and ``cv2.warpAffine`` (fixed-point, 1/32 px) differ slightly
-at pixel level, so the exported model matches the Python pipeline to about
-1e-2 in the raw head outputs and well within 1 px / 1 degree in the rectangle
-(``tests/integration/test_export.py``). The TorchScript file also carries
+So the TorchScript model makes the Python pipeline's input to float
+rounding (1e-5), depth holes included, and its raw outputs and rectangles
+follow (``tests/integration/test_export.py``). The ONNX graph, traced, cannot
+cut the window of the image a view reads (its shapes would depend on the
+centre), so it samples the whole image: the same to about 1e-5 px in the
+sampling positions. It also unrolls the hole filling's pyramid for the
+example frame's size (640 x 480: 10 levels), enough for any frame up to 1024
+pixels a side. The TorchScript file also carries
 ``rectgrasp.json`` (preprocessing, hyper-parameters, conventions), readable with
 ``torch.jit.load(path, _extra_files={"rectgrasp.json": ""})``.
 """
@@ -36,16 +42,16 @@ import json
 import math
 import warnings
 from pathlib import Path
-from typing import List, Tuple
+from typing import List, Optional, Tuple
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from torch import nn
 
+from .data import viewops
 from .data.view import View
 from .errors import ConfigError, run_or_exit
-from .grasp import angle_difference
+from .grasp import angle_difference, view_inverse
 
 FORMATS = ("torchscript", "onnx")
 SIGNATURE = {
@@ -63,34 +69,24 @@ class ExportError(ConfigError):
 class ExportedGrasp(nn.Module):
     """RGB-D + crop centre in, grasp rectangles in image pixels out (see the module docstring)."""
 
-    def __init__(self, net: nn.Module, post: nn.Module, view: View):
+    def __init__(self, net: nn.Module, post: nn.Module, view: View, window: bool = True):
         super().__init__()
+        # the Python pipeline's window (viewops.warp_planes); False for ONNX, whose traced shapes
+        # cannot depend on the centre: it samples the whole image, equal to float rounding (~1e-5 px)
+        self.window = window
         self.net = net
         self.post = post
         self.input_size = int(view.input_size)
         self.crop_size = float(view.crop_size)
         self.channels: List[int] = view.channel_sources
-        # the view's border: replicate -> grid_sample's "border", constant (black) -> "zeros"
-        self.padding_mode = "zeros" if view.border == "constant" else "border"
+        self.uses_depth = "d" in view.channels
+        self.register_buffer("grid", viewops.pixel_grid(self.input_size), persistent=False)
+        self.constant = view.border == "constant"      # black borders (else the nearest pixel, replicated)
 
-    def view_matrix(self, center: torch.Tensor) -> torch.Tensor:
-        """``src.grasp.view_matrix(center, crop_size, input_size)`` (no rotation, no zoom), 2 x 3."""
-        s = self.input_size / self.crop_size
-        half = self.crop_size / 2.0
-        c = center.to(torch.float32)
-        one = torch.ones_like(c[0])
-        zero = torch.zeros_like(c[0])
-        return torch.stack([torch.stack([s * one, zero, s * (half - c[0])]),
-                            torch.stack([zero, s * one, s * (half - c[1])])])
-
-    def invert(self, m: torch.Tensor) -> torch.Tensor:
-        """Inverse of a 2 x 3 affine transform, in closed form (no linalg op: exports to ONNX)."""
-        a, b, tx = m[0, 0], m[0, 1], m[0, 2]
-        c, d, ty = m[1, 0], m[1, 1], m[1, 2]
-        det = a * d - b * c
-        ia, ib, ic, id_ = d / det, -b / det, -c / det, a / det
-        return torch.stack([torch.stack([ia, ib, -(ia * tx + ib * ty)]),
-                            torch.stack([ic, id_, -(ic * tx + id_ * ty)])])
+    def inverse(self, center: torch.Tensor) -> torch.Tensor:
+        """View pixels -> image pixels for a crop centred on ``center`` (no rotation, no zoom), 2 x 3 float64:
+        :func:`src.grasp.view_inverse`, the Python pipeline's own."""
+        return view_inverse(center, self.crop_size, self.input_size, 0.0, 1.0, False)
 
     def check_inputs(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> None:
         """Inputs the exported model would read wrongly raise, naming the input: a float RGB in 0-1 would
@@ -108,35 +104,15 @@ class ExportedGrasp(nn.Module):
             raise ValueError("center must hold two numbers, x and y in image pixels")
 
     def preprocess(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
-        """The network input ``1 x C x S x S`` in [-1, 1], as :meth:`src.data.view.View.make`."""
+        """The network input ``1 x C x S x S`` in [-1, 1]: :meth:`src.data.view.View.make`'s own functions
+        (:mod:`src.data.viewops`), depth holes filled as the Python pipeline fills them."""
         self.check_inputs(rgb, depth, center)
-        h = rgb.shape[0]
-        w = rgb.shape[1]
-        d = depth.to(torch.float32)
-        bad = ~torch.isfinite(d) | (d <= 0)
-        good = (~bad).to(torch.float32)
-        zero = torch.zeros_like(d)
-        fill = torch.where(bad, zero, d).sum() / good.sum().clamp(min=1.0)   # mean valid depth
-        d = torch.where(bad, fill, d)
-        img = torch.cat([rgb.permute(2, 0, 1).to(torch.float32), d.unsqueeze(0)], 0).unsqueeze(0)
-        inv = self.invert(self.view_matrix(center))
-        s = self.input_size
-        j = torch.arange(s, dtype=torch.float32).unsqueeze(0)      # output columns
-        i = torch.arange(s, dtype=torch.float32).unsqueeze(1)      # output rows
-        sx = inv[0, 0] * j + inv[0, 1] * i + inv[0, 2]              # source pixel of each output pixel
-        sy = inv[1, 0] * j + inv[1, 1] * i + inv[1, 2]
-        # pixel centres at integer coordinates (OpenCV) -> grid_sample's [-1, 1], align_corners=False
-        grid = torch.stack([(2 * sx + 1) / w - 1, (2 * sy + 1) / h - 1], -1).unsqueeze(0)
-        v = F.grid_sample(img, grid, mode="bilinear", padding_mode=self.padding_mode, align_corners=False)
-        v = torch.cat([torch.round(v[:, :3]).clamp(0, 255), v[:, 3:]], 1)   # OpenCV's uint8 RGB output
-        x = v[:, self.channels]
-        lo = x.amin(dim=(2, 3), keepdim=True)
-        hi = x.amax(dim=(2, 3), keepdim=True)
-        span = hi - lo
-        ok = span > 0
-        x = torch.where(ok, (x - lo) / torch.where(ok, span, torch.ones_like(span)) * 2.0 - 1.0,
-                        torch.zeros_like(x))
-        return x
+        d: Optional[torch.Tensor] = None
+        if self.uses_depth:
+            d = viewops.fill_holes(depth)
+        inv = self.inverse(center)
+        return viewops.make_input(rgb, d, inv, self.grid, self.input_size, self.channels, self.constant,
+                                  self.window).unsqueeze(0)
 
     @torch.jit.export
     def raw_outputs(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> torch.Tensor:
@@ -145,7 +121,7 @@ class ExportedGrasp(nn.Module):
 
     def forward(self, rgb: torch.Tensor, depth: torch.Tensor, center: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
         raw = self.net(self.preprocess(rgb, depth, center))
-        return self.post(raw, self.invert(self.view_matrix(center)))
+        return self.post(raw, self.inverse(center).to(torch.float32))
 
 
 class _Post(nn.Module):
@@ -183,7 +159,7 @@ def build_export(model, trace: bool = True) -> ExportedGrasp:
             raw = net(example)
             post = torch.jit.trace(post, (raw, torch.tensor([[0.75, 0.0, 100.0], [0.0, 0.75, 50.0]])),
                                    check_trace=False)
-    return ExportedGrasp(net, post, view).eval()
+    return ExportedGrasp(net, post, view, window=trace).eval()
 
 
 def metadata(model, ckpt) -> dict:

@@ -27,8 +27,9 @@ Conventions
   ``u = (cos theta, sin theta)`` and ``v = (-sin theta, cos theta)``.
 * A transform is a 2x3 affine matrix ``M`` that maps a source pixel
   coordinate to a destination one, ``p' = M[:, :2] @ p + M[:, 2]``. This is
-  the matrix :func:`cv2.warpAffine` takes (without ``WARP_INVERSE_MAP``), so
-  :func:`warp_sample` moves an image and its rectangles with the same numbers.
+  the matrix :func:`cv2.warpAffine` takes (without ``WARP_INVERSE_MAP``); a
+  view's pixels (:func:`src.data.viewops.warp`, through its inverse) and its
+  rectangles (:func:`transform_points`) move with the same numbers.
 
 Functions accept numpy arrays or torch tensors and return the same kind,
 vectorised over any leading dimensions.
@@ -153,24 +154,45 @@ def mirror_x(center_x: float) -> np.ndarray:
     return np.array([[-1.0, 0.0, 2.0 * center_x], [0.0, 1.0, 0.0]])
 
 
+def view_inverse(center: torch.Tensor, crop_size: float, out_size: int, angle: float = 0.0,
+                 zoom_factor: float = 1.0, mirror: bool = False) -> torch.Tensor:
+    """View pixels -> image pixels: the inverse of :func:`view_matrix`, ``2 x 3`` float64, in closed form.
+
+    :func:`view_matrix` is ``p' = (S / C) (R M (p - c) / z + C / 2)`` (crop ``C`` around ``c``, mirror
+    ``M = diag(-1, 1)`` or the identity, rotation ``R`` by ``angle``, zoom ``z``, output ``S``), so a view
+    pixel comes from ``p = c + z M R^T (p' C / S - C / 2)``. This is the one definition of the view's
+    geometry: :func:`view_matrix` inverts it, and the view's pixels (:mod:`src.data.viewops`, the
+    exported model included) are sampled through it, so every path computes the same numbers.
+    ``center`` is a tensor (x, y): TorchScript-compatible, and traced for ONNX with the centre an input.
+    """
+    c = center.to(torch.float64)
+    cs, sn = math.cos(angle), math.sin(angle)
+    m = -1.0 if mirror else 1.0
+    k = zoom_factor * crop_size / out_size
+    half = crop_size / 2.0
+    zero = c[0] * 0.0
+    row0 = torch.stack([zero + k * m * cs, zero + k * m * sn, c[0] - zoom_factor * half * m * (cs + sn)])
+    row1 = torch.stack([zero - k * sn, zero + k * cs, c[1] - zoom_factor * half * (cs - sn)])
+    return torch.stack([row0, row1])
+
+
 def view_matrix(center: Sequence[float], crop_size: float, out_size: int,
                 angle: float = 0.0, zoom_factor: float = 1.0, mirror: bool = False) -> np.ndarray:
-    """The preprocessing view: crop, (mirror,) rotate, zoom and resize, in one transform.
+    """The preprocessing view: crop, (mirror,) rotate, zoom and resize, in one transform (image -> view).
 
     Takes the ``crop_size`` square centred on ``center``, mirrors it left-right
     when ``mirror``, rotates it by ``angle`` about its centre, keeps the central
-    ``zoom_factor`` of it and resizes that to ``out_size`` pixels. Written as
-    one chain so that the image is resampled once and never rotated with a
-    corner cut off: the rotated window reads real pixels from the full image
-    where they exist.
+    ``zoom_factor`` of it and resizes that to ``out_size`` pixels: the chain
+    ``translation(C/2 - c)``, :func:`mirror_x` about ``C/2``, :func:`rotation` and
+    :func:`zoom` about ``C/2``, :func:`scaling` by ``S/C``, computed as the inverse of
+    :func:`view_inverse` (the one definition). One transform, so that the image is
+    resampled once and never rotated with a corner cut off: the rotated window
+    reads real pixels from the full image where they exist.
     """
-    cx, cy = center
-    half = crop_size / 2.0
-    steps = [translation(half - cx, half - cy)]
-    if mirror:
-        steps.append(mirror_x(half))
-    return chain(*steps, rotation(angle, (half, half)), zoom(zoom_factor, (half, half)),
-                 scaling(out_size / crop_size))
+    if zoom_factor <= 0:
+        raise ValueError(f"zoom factor must be positive, got {zoom_factor}")
+    c = torch.tensor([float(center[0]), float(center[1])], dtype=torch.float64)
+    return invert(view_inverse(c, float(crop_size), out_size, float(angle), float(zoom_factor), bool(mirror)).numpy())
 
 
 def invert(m: np.ndarray) -> np.ndarray:
@@ -230,15 +252,6 @@ def warp_image(image: np.ndarray, m: np.ndarray, out_size: int,
     m_roi[:, 2] += m[:, :2] @ np.array([x0, y0], dtype=np.float64)
     return cv2.warpAffine(roi, m_roi, (out_size, out_size), flags=interpolation,
                           borderMode=BORDER_MODES[border], borderValue=0)
-
-
-def warp_sample(images: Sequence[np.ndarray], corners, m: np.ndarray, out_size: int, border: str = "replicate"):
-    """Move images and their rectangles with the same transform, so they cannot disagree.
-
-    Returns ``(warped_images, warped_corners)``.
-    """
-    return ([warp_image(im, m, out_size, border=border) for im in images],
-            transform_points(corners, m))
 
 
 # --------------------------------------------------------------------------

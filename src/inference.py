@@ -32,6 +32,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 import torch
 
+from .data import viewops
 from .data.centers import Center
 from .data.view import View
 from .errors import CheckpointError, ConfigError, DataError, RectgraspError
@@ -184,11 +185,20 @@ class Detector:
     @torch.no_grad()
     def detect(self, rgb: np.ndarray, depth: np.ndarray, crop_center: str | None = None,
                point: Sequence[float] | None = None, center: Center | None = None) -> Detection:
-        """Detect grasps in one RGB-D image (depth in metres, no holes), timing each stage."""
+        """Detect grasps in one RGB-D image (depth in metres; holes, if any, are filled as the readers and
+        the exported model fill them), timing each stage."""
         if rgb.shape[:2] != depth.shape[:2]:
             raise DataError(f"RGB is {rgb.shape[1]}x{rgb.shape[0]} but depth is "
                             f"{depth.shape[1]}x{depth.shape[0]}")
         t0 = time.perf_counter()
+        if self.view.needs_depth:
+            d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
+            bad = viewops.holes(d)
+            if bool(bad.any()):
+                if bool(bad.all()):
+                    raise DataError("the depth image has no valid pixel (all NaN, infinite, <= 0 or beyond "
+                                    f"{viewops.MAX_DEPTH_M:g} m)")
+                depth = viewops.fill_holes(d, bad).numpy()
         center = center or self.center(rgb, depth, crop_center, point)
         t1 = time.perf_counter()
         x, _, m = self.view.make(rgb, depth, None, center.xy)

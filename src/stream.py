@@ -154,12 +154,12 @@ def pair_inputs(rgb: str, depth: str | None) -> tuple[list[tuple[Path, Path]], l
 
 @dataclass
 class Frame:
-    """One image to predict on: RGB, depth in metres (holes inpainted) and where the depth was valid."""
+    """One image to predict on: RGB, depth in metres (holes filled) and where the depth was valid."""
 
     name: str                        # the stem of the outputs
     rgb: np.ndarray                  # H x W x 3 uint8
-    depth: np.ndarray                # H x W float32 metres, holes inpainted (zeros for RGB-only video)
-    valid: np.ndarray | None         # H x W bool, the measured (not inpainted) depth; None: no depth
+    depth: np.ndarray                # H x W float32 metres, holes filled (zeros for RGB-only video)
+    valid: np.ndarray | None         # H x W bool, the measured (not filled) depth; None: no depth
     depth_info: dict
     rgb_source: str
     depth_source: str | None

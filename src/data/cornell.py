@@ -232,7 +232,7 @@ def pcd_raw_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE)
     Each point row ``x y z rgb index`` lands on pixel ``(index // W, index % W)``
     with depth ``|(x, y, z)| / 1000`` (the cloud is in millimetres; the
     Euclidean norm follows the widely used GG-CNN preprocessing). Pixels no
-    point reaches are holes, filled by :func:`inpaint_depth`.
+    point reaches are holes, filled by :func:`fill_depth_holes`.
     """
     path = Path(path)
     if not path.is_file():
@@ -274,7 +274,7 @@ def pcd_raw_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE)
     body = text[pos:]
     n_rows = sum(1 for ln in body.splitlines() if ln.strip())
     # the header's own counts: a cloud cut short (a copy that stopped half-way) would otherwise be read as a
-    # frame half of whose pixels are holes, and silently inpainted
+    # frame half of whose pixels are holes, and silently filled
     if "POINTS" in sizes and sizes["POINTS"] != n_rows:
         raise CornellFormatError(f"{path}: the header says POINTS {sizes['POINTS']} but the file has {n_rows} "
                                  f"point rows ({'truncated' if n_rows < sizes['POINTS'] else 'extra rows'}); "
@@ -319,12 +319,12 @@ def points_depth(xyz_mm: np.ndarray, index: np.ndarray, shape: tuple[int, int] =
 
 
 def read_pcd_depth(path: str | os.PathLike, shape: tuple[int, int] = IMAGE_SHAPE) -> np.ndarray:
-    """:func:`pcd_raw_depth` with its holes (pixels no point reaches) inpainted."""
+    """:func:`pcd_raw_depth` with its holes (pixels no point reaches) filled."""
     return fill_cloud_holes(pcd_raw_depth(path, shape), path)
 
 
 def fill_cloud_holes(depth: np.ndarray, path: str | os.PathLike) -> np.ndarray:
-    """A cloud's raw depth (:func:`pcd_raw_depth`, :func:`points_depth`) with its holes inpainted; a cloud
+    """A cloud's raw depth (:func:`pcd_raw_depth`, :func:`points_depth`) with its holes filled; a cloud
     with no valid point is a :class:`CornellFormatError` naming ``path``."""
     return fill_depth_holes(depth, f"point cloud {Path(path)} has no valid point", CornellFormatError)[0]
 
@@ -365,7 +365,7 @@ def load_depth(sample: CornellSample) -> np.ndarray:
 
 
 def load_depth_holes(sample: CornellSample) -> tuple[np.ndarray, int]:
-    """Depth in metres with its holes inpainted, and how many pixels were holes: non-finite, non-positive or
+    """Depth in metres with its holes filled, and how many pixels were holes: non-finite, non-positive or
     implausibly far (:data:`MAX_DEPTH_M`) pixels of the ``d.tiff``, or those no point of the cloud reaches."""
     if sample.depth_tiff.is_file():
         return fill_depth_holes(read_depth_tiff(sample.depth_tiff), f"depth image {sample.depth_tiff} has no valid "

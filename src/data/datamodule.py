@@ -25,7 +25,7 @@ from torch.utils.data import DataLoader
 
 from ..errors import ConfigError
 from . import cache as C
-from .sampling import DrawBatches, EpochDraws, EvalViews, TrainViews, plain_view_grasps, view_grasps
+from .sampling import DrawBatches, EpochDraws, EvalViews, TrainBatches, plain_view_grasps, view_grasps
 from .registry import build_source
 from .sources import GraspSource
 from .splits import make_split
@@ -152,8 +152,8 @@ class GraspDataModule(L.LightningDataModule):
         with_holes = [(src.names[i], h, n) for i, (h, n) in sorted(holes.items()) if h]
         if with_holes:
             # non-finite, non-positive or beyond 20 m depth pixels (and pixels no cloud point reaches) are holes,
-            # inpainted: never a value in a batch
-            log.info("depth: %d hole pixel(s) inpainted (%.2f %% of those images' pixels) in %d of %d decoded "
+            # filled (viewops.fill_holes): never a value in a batch
+            log.info("depth: %d hole pixel(s) filled (%.2f %% of those images' pixels) in %d of %d decoded "
                      "image(s): %s", sum(h for _, h, _ in with_holes),
                      100 * sum(h for _, h, _ in with_holes) / sum(n for _, _, n in with_holes), len(with_holes),
                      len(holes), listing([f"{a} ({h})" for a, h, _ in with_holes]))
@@ -240,8 +240,9 @@ class GraspDataModule(L.LightningDataModule):
             ds = C.CachedTrainBatches(self.caches["train"], self.cache_grasps["train"], self.input_size,
                                       self.max_gts)
             return DataLoader(ds, sampler=DrawBatches(draws, self.batch_size), batch_size=None)
-        ds = TrainViews(self.stores["train"], self.view, self.max_gts)
-        return self._loader(ds, self.batch_size, draws)
+        # whole batches (View.make_batch): one dataset call per batch, no per-sample collation
+        return self._loader(TrainBatches(self.stores["train"], self.view, self.max_gts), None,
+                            DrawBatches(draws, self.batch_size))
 
     def eval_dataset(self, part: str, view: View | None = None):
         """The evaluation views of ``part``: as training evaluates them, or made online with ``view``

@@ -1,5 +1,5 @@
 """Generic image and depth I/O, shared by every data set's reader (Cornell's, Jacquard's, predict's RGB-D
-files): RGB images, float depth tiffs in metres, depth holes and their inpainting, a PNG's size from its
+files): RGB images, float depth tiffs in metres, depth holes and their filling, a PNG's size from its
 header. Its errors are :class:`DataFormatError`, the one base of every data-format error (Cornell's and
 Jacquard's readers subclass it)."""
 
@@ -10,9 +10,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import torch
 
 from ..errors import DataError
 from ..utils import atomic_write_bytes
+from . import viewops
+from .viewops import MAX_DEPTH_M  # noqa: F401  (the readers' and messages' far limit, defined with the hole rule)
 
 
 class DataFormatError(DataError):
@@ -95,44 +98,30 @@ def write_depth_tiff(path: str | os.PathLike, depth: np.ndarray) -> None:
     atomic_write_bytes(path, buf.tobytes())
 
 
-#: the farthest depth (metres) a tabletop RGB-D camera reports; beyond it a pixel is a hole. It also keeps
-#: every depth inside float16's range (65504), in which the data module stores decoded depth: one 7e4 pixel
-#: (or a uint16 tiff's 65535 "no reading" read as metres) would otherwise become inf and poison training
-MAX_DEPTH_M = 20.0
-
-
 def depth_holes(depth: np.ndarray) -> np.ndarray:
-    """Pixels without a usable depth: NaN, inf, zero or negative, or farther than :data:`MAX_DEPTH_M`."""
-    with np.errstate(invalid="ignore"):
-        return ~np.isfinite(depth) | (depth <= 0) | (depth > MAX_DEPTH_M)
+    """Pixels without a usable depth (:func:`src.data.viewops.holes`: NaN, inf, zero or negative, or farther
+    than :data:`MAX_DEPTH_M`)."""
+    return viewops.holes(torch.from_numpy(np.ascontiguousarray(depth))).numpy()
 
 
 def inpaint_depth(depth: np.ndarray, holes: np.ndarray) -> np.ndarray:
-    """Fill ``holes`` in a depth image with OpenCV's Navier-Stokes inpainting.
-
-    Depth is scaled to [0, 1] for inpainting and back, so the fill is
-    independent of units. An image with no valid pixel cannot be filled and
-    raises :class:`ValueError`.
-    """
-    depth = np.where(holes, 0.0, depth).astype(np.float32)
+    """``depth`` (float32) with ``holes`` filled by push-pull (:func:`src.data.viewops.fill_holes`, the one
+    hole filling: readers, the synthetic generator's stored depth and the exported model all use it).
+    Valid pixels keep their values exactly. A depth with no valid pixel raises :class:`ValueError`."""
+    if holes.all():
+        raise ValueError("depth image has no valid pixel to fill holes from")
+    d = np.ascontiguousarray(depth, dtype=np.float32)
     if not holes.any():
-        return depth
-    valid = depth[~holes]
-    if valid.size == 0:
-        raise ValueError("depth image has no valid pixel to inpaint from")
-    scale = float(valid.max()) or 1.0
-    # a 1-pixel border keeps the inpainting from treating the image edge as a hole edge
-    pad = cv2.copyMakeBorder(depth / scale, 1, 1, 1, 1, cv2.BORDER_DEFAULT)
-    mask = cv2.copyMakeBorder(holes.astype(np.uint8), 1, 1, 1, 1, cv2.BORDER_DEFAULT)
-    filled = cv2.inpaint(pad, mask, 1, cv2.INPAINT_NS)[1:-1, 1:-1]
-    return np.where(holes, filled * scale, depth).astype(np.float32)
+        return d
+    return viewops.fill_holes(torch.from_numpy(d), torch.from_numpy(np.ascontiguousarray(holes))).numpy()
 
 
 def fill_depth_holes(depth: np.ndarray, nothing: str,
                      error: type[DataFormatError] = DataFormatError) -> tuple[np.ndarray, int]:
-    """``depth`` with its holes (:func:`depth_holes`) inpainted, and how many pixels were holes; a depth that
-    is all holes raises ``error(nothing)`` (``nothing`` names the file: no pixel could be filled from)."""
+    """``depth`` with its holes (:func:`depth_holes`) filled (:func:`inpaint_depth`; the exported model fills
+    them the same way), and how many pixels were holes; a depth that is all holes raises ``error(nothing)``
+    (``nothing`` names the file: no pixel could be filled from)."""
     holes = depth_holes(depth)
     if holes.all():
         raise error(nothing)
-    return (inpaint_depth(depth, holes) if holes.any() else depth), int(holes.sum())
+    return inpaint_depth(depth, holes), int(holes.sum())

@@ -244,7 +244,7 @@ def frame_matrix(shape) -> np.ndarray:
 # --------------------------------------------------------------------------
 
 def load_depth(path: str | os.PathLike) -> np.ndarray:
-    """A Jacquard depth tiff in metres (float32); non-finite or non-positive pixels are inpainted."""
+    """A Jacquard depth tiff in metres (float32); non-finite or non-positive pixels are filled (:func:`src.data.io.fill_depth_holes`)."""
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"depth image {path} is missing")

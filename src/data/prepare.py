@@ -2,7 +2,7 @@
 
 For every sample found under ``ROOT`` (see :func:`src.data.cornell.discover`)
 this writes the missing depth image ``pcdNNNNd.tiff`` from the point cloud
-``pcdNNNN.txt`` (metres, float32, holes inpainted; written atomically, so an
+``pcdNNNN.txt`` (metres, float32, holes filled; written atomically, so an
 interrupted run never leaves half a tiff) and validates the sample: both
 rectangle files parse, the RGB image decodes and the depth is readable.
 An existing tiff is never replaced unless ``--overwrite`` is given.

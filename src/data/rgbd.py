@@ -3,8 +3,8 @@
 * RGB: converted to ``H x W x 3`` uint8 RGB (:func:`src.data.cornell.load_rgb`).
 * Depth: a float TIFF in metres, a 16-bit PNG (integers times ``depth_scale``,
   default 0.001: millimetres to metres) or a ``.npy`` array (float: metres;
-  integer: times ``depth_scale``). 0, NaN and inf are holes, inpainted as the
-  Cornell reader does. An 8-bit "depth" is refused: it is a visualisation.
+  integer: times ``depth_scale``). 0, NaN and inf are holes, filled as the
+  Cornell reader and the exported model fill them (:func:`src.data.viewops.fill_holes`). An 8-bit "depth" is refused: it is a visualisation.
 
 A file that cannot be read raises :class:`~src.errors.DataError` naming it.
 """
@@ -31,7 +31,7 @@ def read_rgb(path: str | Path) -> np.ndarray:
 
 
 def read_depth(path: str | Path, depth_scale: float = 0.001) -> tuple[np.ndarray, dict, np.ndarray]:
-    """Depth in metres (``H x W`` float32, holes inpainted), facts about it, and where the file itself
+    """Depth in metres (``H x W`` float32, holes filled), facts about it, and where the file itself
     held a measurement (``H x W`` bool: finite and > 0; the metric grasp's depth skips the rest).
 
     Float TIFF / float ``.npy``: metres. 16-bit PNG / integer ``.npy``: times
@@ -76,7 +76,7 @@ def read_depth(path: str | Path, depth_scale: float = 0.001) -> tuple[np.ndarray
     if arr.dtype.kind == "f" and median > 20:
         warnings.warn(f"{path}: float depth has median {median:g}; float depth is read as metres, this looks "
                       f"like millimetres (only crop_center=depth depends on the units)", stacklevel=2)
-    if holes.any():
+    if holes.any():      # filled as every reader and the exported model fill holes
         depth = inpaint_depth(depth, holes)
     info = {"units": units, "holes": round(float(holes.mean()), 5), "median_m": round(median, 4)}
     return depth, info, ~holes

@@ -122,8 +122,10 @@ class DrawBatches:
         return -(-len(self.draws) // self.batch_size)
 
 
-class TrainViews(Dataset):
-    """Online training samples: a view of the drawn image, its drawn label and its positives."""
+class TrainBatches(Dataset):
+    """Online training batches: ``ds[list_of_draws] -> batch``, every view of the batch made in one
+    :meth:`~src.data.view.View.make_batch`, each with its drawn label
+    and its padded positives."""
 
     def __init__(self, store: ImageStore, view: View, max_gts: int):
         self.store, self.view, self.max_gts = store, view, max_gts
@@ -131,13 +133,23 @@ class TrainViews(Dataset):
     def __len__(self) -> int:
         return len(self.store)
 
-    def __getitem__(self, draw):
-        i, k, angle, z, u, mirror, dx, dy = draw
+    def __getitem__(self, draws):
         s = self.store
-        x, corners, _ = self.view.make(s.rgb[i], s.depth[i], s.positives[i], s.centers[i], angle, z,
-                                       mirror, (dx, dy))
-        return {"x": torch.from_numpy(x), "image": i,    # which training image (named when a run diverges)
-                **train_targets(corners_to_grasps(corners), u, self.view.input_size, self.max_gts)}
+        idx = [int(d[0]) for d in draws]
+        x, corners, _ = self.view.make_batch([s.rgb[i] for i in idx], [s.depth[i] for i in idx],
+                                             [s.positives[i] for i in idx], [s.centers[i] for i in idx],
+                                             [(d[2], d[3], d[5], (d[6], d[7])) for d in draws])
+        targets = [train_targets(corners_to_grasps(c), d[4], self.view.input_size, self.max_gts)
+                   for c, d in zip(corners, draws)]
+        return {"x": x, "image": torch.tensor(idx, dtype=torch.int64),    # training images (named if a run diverges)
+                "grasp": torch.stack([t["grasp"] for t in targets]), "gts": torch.stack([t["gts"] for t in targets])}
+
+
+class TrainViews(TrainBatches):
+    """One online training sample at a time (``ds[draw]``): a batch of one of :class:`TrainBatches`."""
+
+    def __getitem__(self, draw):
+        return {k: v[0] for k, v in super().__getitem__([draw]).items()}
 
 
 class EvalViews(Dataset):

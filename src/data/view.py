@@ -13,8 +13,9 @@ One view is made in three steps, always the same:
 1. **Geometry.** :func:`src.grasp.view_matrix` crops ``crop_size`` pixels
    around a centre, rotates by the variant's angle, zooms by its factor and
    resizes to ``input_size``; RGB, depth and rectangles go through that one
-   matrix (:func:`src.grasp.warp_sample`). Borders (``border``) replicate the
-   nearest source pixel, or are black (``constant``; see :func:`src.grasp.warp_image`).
+   matrix (the pixels by :func:`src.data.viewops.warp`, bilinear; the
+   rectangles by :func:`src.grasp.transform_points`). Borders (``border``)
+   replicate the nearest source pixel, or are black (``constant``).
 2. **Depth placement** (``depth=``): ``blue`` replaces the blue channel with
    depth (the paper); ``red`` / ``green`` replace those; ``none`` keeps RGB;
    ``only`` repeats depth to three channels; ``only1`` is depth alone as one
@@ -23,19 +24,26 @@ One view is made in three steps, always the same:
    ``[-1, 1]`` on its own. A constant channel becomes 0 rather than dividing
    by zero.
 
-Views are ``C x S x S`` float32 arrays throughout.
+The pixel work is :mod:`src.data.viewops`, in torch, the same functions the
+exported model runs, so an export makes this input to float rounding. Depth
+reaches a view with its holes filled (:func:`src.data.viewops.fill_holes`, by
+every reader). Views are ``C x S x S`` float32 arrays throughout.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
 
+import torch
+
 from ..errors import ConfigError
-from ..grasp import BORDER_MODES, view_matrix, warp_sample
+from ..grasp import BORDER_MODES, invert, transform_points, view_inverse
+from . import viewops
 from .centers import Center, CenterError, depth_center, image_center, point_center
 
 #: depth placement -> the network's channels, each one of r, g, b or d(epth)
@@ -164,9 +172,17 @@ class View:
         ``mirror`` and ``shift`` are an augmentation's per-sample jitter
         (:meth:`src.data.transforms.Augmentation.sample_jitter`): a left-right
         mirror, and the crop's centre moved by ``shift`` x the crop size."""
-        cx, cy = center
-        c = (cx + shift[0] * self.crop_size, cy + shift[1] * self.crop_size)
-        return view_matrix(c, self.crop_size, size or self.input_size, angle, zoom, mirror)
+        return invert(self.inverse(center, angle, zoom, size, mirror, shift).numpy())
+
+    def inverse(self, center: Sequence[float], angle: float = 0.0, zoom: float = 1.0, size: int | None = None,
+                mirror: bool = False, shift: Sequence[float] = (0.0, 0.0)) -> torch.Tensor:
+        """View pixels -> original image pixels, ``2 x 3`` float64 (:func:`src.grasp.view_inverse`): what the
+        pixels are sampled through, here and in the exported model."""
+        if zoom <= 0:
+            raise ValueError(f"zoom factor must be positive, got {zoom}")
+        c = torch.tensor([float(center[0]) + shift[0] * self.crop_size, float(center[1]) + shift[1] * self.crop_size],
+                         dtype=torch.float64)
+        return view_inverse(c, float(self.crop_size), size or self.input_size, float(angle), float(zoom), bool(mirror))
 
     def make(self, rgb: np.ndarray, depth: np.ndarray | None, corners: np.ndarray | None, center: Sequence[float],
              angle: float = 0.0, zoom: float = 1.0, mirror: bool = False,
@@ -178,43 +194,49 @@ class View:
         ``matrix`` maps original image pixels to view pixels (invert it to go
         back). ``depth`` may be ``None`` when the view :attr:`needs_depth` not.
         """
-        corners = np.zeros((0, 4, 2)) if corners is None else corners
-        m = self.matrix(center, angle, zoom, mirror=mirror, shift=shift)
-        planes = [rgb] if depth is None else [rgb, depth]
-        warped, corners_v = warp_sample(planes, corners, m, self.input_size, self.border)
-        x = minmax_channels(place_depth(warped[0], warped[1] if depth is not None else None, self.depth))
-        return x, corners_v, m
+        x, corners_v, ms = self.make_batch([rgb], [depth], [corners], [center], [(angle, zoom, mirror, shift)])
+        return x[0].numpy(), corners_v[0], ms[0]
+
+    def make_batch(self, rgbs: Sequence[np.ndarray], depths: Sequence[np.ndarray | None],
+                   corners: Sequence[np.ndarray | None], centers: Sequence[Sequence[float]],
+                   variants: Sequence[tuple]) -> tuple[torch.Tensor, list[np.ndarray], list[np.ndarray]]:
+        """:meth:`make` for a batch of views in one call: ``variants[k]`` is ``(angle, zoom)`` or
+        ``(angle, zoom, mirror, shift)``. Returns ``(x, corners_in_view, matrices)``: ``x`` a
+        ``B x C x S x S`` float32 tensor, the corners and matrices as lists (the images may differ in
+        size). The pixel work is :func:`src.data.viewops.make_input`, view by view."""
+        needs = "d" in self.channels
+        if needs and any(d is None for d in depths):
+            raise ConfigError(f"depth placement {self.depth!r} needs a depth image, and none was read")
+        invs = [self.inverse(c, v[0], v[1], mirror=bool(v[2]) if len(v) > 2 else False,
+                             shift=v[3] if len(v) > 3 else (0.0, 0.0)) for c, v in zip(centers, variants)]
+        ms = [invert(inv.numpy()) for inv in invs]
+        grid, size, constant = _grid(self.input_size), self.input_size, self.border == "constant"
+        x = torch.stack([viewops.make_input(_tensor(r), _tensor(d) if needs else None, inv, grid, size,
+                                            self.channel_sources, constant)
+                         for r, d, inv in zip(rgbs, depths, invs)])
+        out = [transform_points(np.zeros((0, 4, 2)) if c is None else c, m) for c, m in zip(corners, ms)]
+        return x, out, ms
 
     def rgb(self, rgb: np.ndarray, center: Sequence[float], angle: float = 0.0, zoom: float = 1.0,
             size: int | None = None) -> np.ndarray:
-        """The RGB of a view, uint8, for drawing (same geometry as :meth:`make`)."""
+        """The RGB of a view, uint8, for drawing (same geometry and resampling as :meth:`make`)."""
         size = size or self.input_size
-        m = self.matrix(center, angle, zoom, size)
-        return warp_sample([rgb], np.zeros((0, 4, 2)), m, size, self.border)[0][0]
+        planes = viewops.warp(_tensor(rgb), self.inverse(center, angle, zoom, size), size, self.border == "constant")
+        return planes.round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0).contiguous().numpy()
 
 
-def place_depth(rgb: np.ndarray, depth: np.ndarray | None, mode: str) -> np.ndarray:
-    """Stack colour and depth as the network's channels, ``C x H x W`` float32
-    (``depth`` may be ``None`` for a placement without a depth channel)."""
-    if mode not in DEPTH_PLACEMENTS:
-        raise ConfigError(f"unknown depth placement {mode!r}; choose one of {', '.join(DEPTH_PLACEMENTS)}")
-    order = DEPTH_PLACEMENTS[mode]
-    if depth is None and "d" in order:
-        raise ConfigError(f"depth placement {mode!r} needs a depth image, and none was read")
-    planes = (rgb[..., 0], rgb[..., 1], rgb[..., 2], depth)
-    out = np.empty((len(order),) + rgb.shape[:2], dtype=np.float32)
-    for i, ch in enumerate(order):
-        out[i] = planes[_plane_index(ch)]
-    return out
+@functools.lru_cache(maxsize=8)
+def _grid(size: int) -> torch.Tensor:
+    """:func:`src.data.viewops.pixel_grid`, made once per size (it is never written to)."""
+    return viewops.pixel_grid(size)
+
+
+def _tensor(a: np.ndarray) -> torch.Tensor:
+    """A numpy image as a tensor without a copy where it can be (a read-only array, e.g. a memory map, is copied)."""
+    a = np.ascontiguousarray(a)
+    return torch.from_numpy(a if a.flags.writeable else a.copy())
 
 
 def minmax_channels(x: np.ndarray) -> np.ndarray:
-    """Eq. 4: scale each channel (first axis) of one view to ``[-1, 1]``; constants -> 0. In place."""
-    flat = x.reshape(x.shape[0], -1)
-    lo, hi = flat.min(1), flat.max(1)
-    span = hi - lo
-    scale = np.where(span > 0, 2.0 / np.where(span > 0, span, 1.0), 0.0).astype(np.float32)
-    flat -= lo[:, None]
-    flat *= scale[:, None]
-    flat -= (span > 0).astype(np.float32)[:, None]
-    return x
+    """Eq. 4 on a numpy ``C x H x W`` array (:func:`src.data.viewops.minmax`)."""
+    return viewops.minmax(torch.from_numpy(np.ascontiguousarray(x, dtype=np.float32))).numpy()

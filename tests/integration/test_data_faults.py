@@ -180,7 +180,7 @@ def test_labels_centred_far_outside_the_image_are_dropped_and_counted(synth_root
 
 
 def test_depth_holes_are_counted_in_the_data_summary(synth_root, tmp_path, caplog):
-    """Issue #21 item 1: out-of-range and non-finite depth pixels are holes, inpainted and counted."""
+    """Issue #21 item 1: out-of-range and non-finite depth pixels are holes, filled and counted."""
     from src.data import cornell
     from src.data.datamodule import GraspDataModule
 
@@ -196,7 +196,7 @@ def test_depth_holes_are_counted_in_the_data_summary(synth_root, tmp_path, caplo
     with caplog.at_level(logging.INFO, logger="src.data.datamodule"):
         dm.setup("fit")
     name = s.pos.name.replace("cpos.txt", "")
-    assert f"{name} ({before + 3})" in caplog.text and "hole pixel(s) inpainted" in caplog.text
+    assert f"{name} ({before + 3})" in caplog.text and "hole pixel(s) filled" in caplog.text
     for store in dm.stores.values():
         for i in range(len(store)):
             assert np.isfinite(np.asarray(store.depth[i], dtype=np.float32)).all()

@@ -18,16 +18,24 @@ import torch
 from helpers import REPO, cli_env
 from test_predict import make_checkpoint
 
-# grid_sample vs cv2.warpAffine (fixed-point) differ by at most one RGB level at some pixels
-XY_PX, ANGLE_DEG, WH_PX, RAW_ATOL = 1.0, 1.0, 1.0, 2e-2
+# the exported model runs the Python pipeline's own view functions (src.data.viewops): its input and raw
+# outputs agree to float rounding; the rectangles within these bounds (a near-tie of two peaks may swap)
+XY_PX, ANGLE_DEG, WH_PX, RAW_ATOL, VIEW_ATOL = 1.0, 1.0, 1.0, 1e-5, 1e-5
 
 
-def frames(ids=(101, 112)):
+def frames(ids=(101, 112), holes=False):
+    """Synthetic 640 x 480 frames; ``holes``: with a block of NaN, a stripe of zeros and specks beyond 20 m
+    punched into the depth, as a real camera's frame has."""
     from src.data.synthetic import render
 
     for i in ids:
         sc = render(i, 0)
-        yield sc.rgb, sc.depth.astype(np.float32)
+        dep = sc.depth.astype(np.float32)
+        if holes:
+            dep[150:260, 250:400] = np.nan
+            dep[:, :12] = 0.0
+            dep[np.random.default_rng(i).random(dep.shape) < 0.01] = 50.0
+        yield sc.rgb, dep
 
 
 def random_model(backbone: str, size: int, depth: str = "blue", seed: int = 0, border: str = "replicate"):
@@ -58,17 +66,26 @@ def test_scripted_export_matches_python_pipeline(backbone, size, depth, border):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
         exported = torch.jit.script(build_export(model))
+    from src.data.io import fill_depth_holes
+
     rng = np.random.default_rng(0)
-    for rgb, dep in frames():
-        for center in ((320.0, 240.0), tuple(rng.uniform([60, 40], [580, 440]))):  # incl. crops over the border
-            c = torch.tensor(center, dtype=torch.float32)
-            with torch.no_grad():
-                raw = exported.raw_outputs(torch.from_numpy(rgb), torch.from_numpy(dep), c).numpy()
-                grasps, scores = exported(torch.from_numpy(rgb), torch.from_numpy(dep), c)
-            ref_raw, ref = python_reference(model, rgb, dep, center)
-            np.testing.assert_allclose(raw, ref_raw, atol=RAW_ATOL)
-            assert grasps.shape == (1, 5) and scores.shape == (1,) and float(scores[0]) == 1.0
-            close(grasps.numpy().astype(np.float64)[0], ref[0])
+    for holes in (False, True):
+        for rgb, dep in frames(holes=holes):
+            assert holes == bool(np.isnan(dep).any())
+            filled = fill_depth_holes(dep, "unused")[0]     # what every reader of depth files gives
+            for center in ((320.0, 240.0), tuple(rng.uniform([60, 40], [580, 440]))):  # crops over the border
+                c = torch.tensor(center, dtype=torch.float32)
+                center = tuple(c.double().tolist())      # the float32 centre the exported model is given
+                with torch.no_grad():
+                    x = exported.preprocess(torch.from_numpy(rgb), torch.from_numpy(dep), c)[0].numpy()
+                    raw = exported.raw_outputs(torch.from_numpy(rgb), torch.from_numpy(dep), c).numpy()
+                    grasps, scores = exported(torch.from_numpy(rgb), torch.from_numpy(dep), c)
+                # the view: the exported graph against the reader's filled depth through View.make
+                np.testing.assert_allclose(x, model.view.make(rgb, filled, None, center)[0], atol=VIEW_ATOL)
+                ref_raw, ref = python_reference(model, rgb, dep, center)     # the Detector fills the holes
+                np.testing.assert_allclose(raw, ref_raw, atol=RAW_ATOL)
+                assert grasps.shape == (1, 5) and scores.shape == (1,) and float(scores[0]) == 1.0
+                close(grasps.numpy().astype(np.float64)[0], ref[0])
 
 
 def test_cli_export_loads_without_repo_or_pickle(tmp_path):
@@ -127,7 +144,7 @@ def test_onnx_export_matches_at_any_image_size(tmp_path):
     model = random_model("alexnet", 224)                 # AlexNet's native 6x6 pooling needs 224 in ONNX
     out = export_onnx(model, tmp_path / "m.onnx")
     sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
-    rgb, dep = next(frames((104,)))
+    rgb, dep = next(frames((104,), holes=True))     # the hole filling's pyramid, unrolled, at both sizes
     for h, w, center in ((480, 640, (320.0, 240.0)), (300, 400, (150.0, 120.0))):
         r, d = np.ascontiguousarray(rgb[:h, :w]), np.ascontiguousarray(dep[:h, :w])
         got = sess.run(None, {"rgb": r, "depth": d, "center": np.array(center, np.float32)})[0]

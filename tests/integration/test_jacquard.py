@@ -169,7 +169,7 @@ def test_depth_kind_selects_the_file(tmp_path):
     assert stereo.files(0)[-1].name == "0_a1_stereo_depth.tiff"
     dp, ds = perfect.load_depth(0), stereo.load_depth(0)
     assert dp.dtype == np.float32 and np.all(dp == 0.5)
-    assert np.isfinite(ds).all() and np.allclose(ds, 0.6, atol=1e-3)  # the holes were inpainted
+    assert np.isfinite(ds).all() and np.allclose(ds, 0.6, atol=1e-3)  # the holes were filled
     with pytest.raises(SourceError, match="perfect, stereo"):
         build_source("jacquard", tmp_path, depth_kind="kinect")
 

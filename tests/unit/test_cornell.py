@@ -540,7 +540,7 @@ def test_depth_tiffs_in_other_units_or_formats_are_refused_by_name(kind, words, 
     (("POINTS 3", "POINTS three"), "POINTS must be one whole number"),
 ])
 def test_pcd_header_counts_that_disagree_with_the_rows_are_refused(change, words, tmp_path):
-    """Issue #21: a cloud cut short is not read as a frame with half its pixels inpainted."""
+    """Issue #21: a cloud cut short is not read as a frame with half its pixels filled."""
     from src.data import cornell
 
     text = pcd_text([(x, y, z, i) for x, y, z, i, *_ in POINTS[:3]])

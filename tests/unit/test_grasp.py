@@ -14,6 +14,7 @@ import pytest
 import torch
 
 from src import grasp as G
+from src.data import viewops
 
 S3 = math.sqrt(3.0)
 KINDS = ("numpy", "torch")
@@ -347,6 +348,36 @@ def test_view_matrix_hand_cases(kind, angle, zoom_factor, src, dst):
     np.testing.assert_allclose(to_np(out), dst, atol=1e-9)
 
 
+def test_view_matrix_is_the_chain_of_its_steps_and_view_inverse_its_inverse():
+    """view_matrix comes from the closed-form view_inverse; the chain of elementary transforms it stands
+    for, composed independently, gives the same matrix."""
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        c, crop, size = rng.uniform(0, 600, 2), rng.uniform(50, 400), int(rng.integers(32, 300))
+        angle, z, mirror = rng.uniform(-4, 4), rng.uniform(0.3, 1.5), bool(rng.integers(2))
+        half = crop / 2
+        steps = [G.translation(half - c[0], half - c[1])] + ([G.mirror_x(half)] if mirror else []) + \
+            [G.rotation(angle, (half, half)), G.zoom(z, (half, half)), G.scaling(size / crop)]
+        m = G.view_matrix(c, crop, size, angle, z, mirror)
+        np.testing.assert_allclose(m, G.chain(*steps), rtol=1e-12, atol=1e-9)
+        inv = G.view_inverse(torch.tensor(c, dtype=torch.float64), crop, size, angle, z, mirror).numpy()
+        np.testing.assert_allclose(inv, G.invert(G.chain(*steps)), rtol=1e-12, atol=1e-9)
+
+
+def test_mirrored_view_matrix_by_hand():
+    # centre (320, 240), crop 300, out 224: mirroring flips offsets along x before the rotation.
+    # (370, 260) is offset (50, 20) -> mirrored (-50, 20) -> (100, 170) in the crop -> x 224/300:
+    # (74.667, 126.933); with a quarter turn (dx, dy) -> (-dy, dx): (-20, -50) -> (130, 100) -> (97.067, 74.667)
+    m = G.view_matrix((320, 240), 300, 224, 0.0, 1.0, mirror=True)
+    np.testing.assert_allclose(G.transform_points(np.array([[370.0, 260.0]]), m), [[100 * 224 / 300, 170 * 224 / 300]])
+    m = G.view_matrix((320, 240), 300, 224, math.pi / 2, 1.0, mirror=True)
+    np.testing.assert_allclose(G.transform_points(np.array([[370.0, 260.0]]), m), [[130 * 224 / 300, 100 * 224 / 300]])
+    # a grasp's angle: 0.3 -> mirrored -0.3 -> + pi/2
+    g = G.transform_grasps(np.array([320.0, 240, 0.3, 30, 10]), m)
+    assert G.angle_difference(g[2], math.pi / 2 - 0.3) == pytest.approx(0, abs=1e-12)
+    np.testing.assert_allclose(G.mirror_x(5.0), [[-1, 0, 10], [0, 1, 0]])
+
+
 def test_view_matrix_moves_a_grasp():
     # a grasp at the crop centre, theta 0, 30 x 15; angle pi/6 and zoom 0.5:
     # centre -> (112, 112); theta -> pi/6; sizes x 2 (zoom) x 224/300: w = 44.8, h = 22.4
@@ -404,14 +435,18 @@ def _mass(img):
 
 
 @pytest.mark.parametrize("kind", KINDS)
-def test_warp_sample_moves_image_and_rectangle_together(kind):
+def test_view_warp_moves_image_and_rectangle_together(kind):
     h, w = 240, 320
     grasp = np.array([150.0, 110.0, 0.35, 90.0, 40.0])
     corners = corners_by_edges(*grasp)
     img = _fill((h, w), corners)
     rgb = np.dstack([img, img // 2, np.zeros_like(img)])
     m = G.chain(G.rotation(0.6, (160, 120)), G.zoom(0.8, (160, 120)), G.translation(-40, -10))
-    (out, out_rgb), out_corners = G.warp_sample([img, rgb], as_kind(corners, kind), m, 224)
+    # the view's own path: pixels through the inverse matrix (viewops.warp), rectangles through the matrix
+    inv = torch.from_numpy(G.invert(m))
+    out = viewops.warp(torch.from_numpy(img[..., None]), inv, 224, False)[0].round().numpy().astype(np.uint8)
+    out_rgb = viewops.warp(torch.from_numpy(rgb), inv, 224, False).round().permute(1, 2, 0).numpy()
+    out_corners = G.transform_points(as_kind(corners, kind), m)
     check_kind(out_corners, kind)
     assert out.shape == (224, 224) and out_rgb.shape == (224, 224, 3)
     np.testing.assert_array_equal(out_rgb[..., 0], out)

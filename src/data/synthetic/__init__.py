@@ -7,7 +7,7 @@ Dataset: ``01/`` .. ``NN/`` folders of up to 100 ids (folder ``k`` holds ids
 
 * ``pcdNNNNr.png``: 640 x 480 RGB;
 * ``pcdNNNNcpos.txt`` / ``pcdNNNNcneg.txt``: grasp rectangles (Cornell format);
-* ``pcdNNNNd.tiff``: float32 depth in metres, holes already inpainted (what
+* ``pcdNNNNd.tiff``: float32 depth in metres, holes already filled (what
   ``src.data.prepare`` makes of a point cloud) -- or, for every
   :data:`CLOUD_EVERY`-th id, *only* the point cloud ``pcdNNNN.txt`` (PCD v0.7
   ASCII, millimetres, holes are absent points), so the reader's point-cloud

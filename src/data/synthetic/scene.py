@@ -31,7 +31,7 @@ class Scene:
 
     plan: Plan
     rgb: np.ndarray                 # H x W x 3 uint8, RGB
-    depth: np.ndarray               # H x W float32 metres, holes inpainted (the tiff)
+    depth: np.ndarray               # H x W float32 metres, holes filled (the tiff)
     depth_raw: np.ndarray           # measured depth, 0 at holes
     holes: np.ndarray               # bool
     depth_clean: np.ndarray         # noise-free Euclidean depth
