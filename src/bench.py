@@ -27,15 +27,24 @@ import argparse
 import os
 import statistics
 import sys
+import tempfile
 import time
 
+import lightning as L
 import numpy as np
+import torch
+from omegaconf import open_dict
 
 from .bench_common import compose_train, positive_int, print_machine, print_table
 from .bench_families import add_families_parser
 from .bench_head import add_head_parser
 from .bench_step import add_step_parser
+from .build import attach_cache, build_datamodule, build_module, threads_per_job
 from .latency import add_latency_parser
+from .metrics import rectangle_success
+from .models.speed import cpu_bf16_supported
+from .paper import BATCH_SIZE as PAPER_BATCH, BATCHES_PER_EPOCH as PAPER_BATCHES, MAX_EPOCHS as PAPER_EPOCHS
+from .train import train
 
 INPUT_SIZE = 224
 
@@ -81,8 +90,6 @@ def random_metric_inputs(n: int, gts: int, seed: int = 0, size: int = INPUT_SIZE
 
 
 def cmd_metric(args: argparse.Namespace) -> None:
-    from .metrics import rectangle_success
-
     preds, gt_list = random_metric_inputs(args.n, args.gts, args.seed)
     pairs = int(sum(len(g) for g in gt_list))
     ok = rectangle_success(preds, gt_list)
@@ -104,15 +111,10 @@ def cmd_metric(args: argparse.Namespace) -> None:
 # speed: the feature cache against the online pipeline
 # --------------------------------------------------------------------------
 
-from .paper import BATCH_SIZE as PAPER_BATCH, BATCHES_PER_EPOCH as PAPER_BATCHES, MAX_EPOCHS as PAPER_EPOCHS
-
-
 class _BatchTimer:
     """Lightning callback: wall time of every training batch and epoch."""
 
     def __new__(cls):
-        import lightning as L
-
         class Timer(L.Callback):
             def __init__(self):
                 self.batches, self.epochs = [], []
@@ -133,8 +135,6 @@ class _BatchTimer:
 
 
 def _fit_timed(cfg, model, dm, epochs: int, batches: int | None = None):
-    import lightning as L
-
     timer = _BatchTimer()
     trainer = L.Trainer(max_epochs=epochs, limit_train_batches=batches, limit_val_batches=0,
                         num_sanity_val_steps=0, logger=False, enable_checkpointing=False,
@@ -145,13 +145,6 @@ def _fit_timed(cfg, model, dm, epochs: int, batches: int | None = None):
 
 
 def cmd_speed(args: argparse.Namespace) -> None:
-    import tempfile
-
-    import torch
-
-    from .models.speed import cpu_bf16_supported
-    from .build import attach_cache, build_datamodule, build_module, threads_per_job
-
     root = os.path.abspath(args.data_root)
     base = ["data=cornell", f"data.root={root}", "augmentation=rotate_zoom", "depth=blue",
             "logger=none", "callbacks.image_grid.every_n_epochs=0", f"cache.batch_size={args.batch}",
@@ -195,9 +188,6 @@ def cmd_speed(args: argparse.Namespace) -> None:
         d = d_views / b + PAPER_EPOCHS / c + val_s
         d_kind = "projected"
         if args.full:
-            from omegaconf import open_dict
-
-            from .train import train
             with tempfile.TemporaryDirectory(dir=os.path.dirname(root)) as tmp:
                 cfg_d = compose_train(common + [f"cache.dir={tmp}/cache", "trainer.enable_progress_bar=false"])
                 with open_dict(cfg_d):

@@ -9,15 +9,15 @@ import platform
 import time
 
 import numpy as np
+import shapely
+import torch
+from hydra import compose, initialize_config_dir
+
+from .models.speed import cpu_name
 
 
 def machine_info() -> dict[str, str]:
     """CPU model, thread counts and library versions, for the record next to a timing."""
-    import shapely
-    import torch
-
-    from .models.speed import cpu_name
-
     cpu = cpu_name()
     try:
         usable = len(os.sched_getaffinity(0))
@@ -71,8 +71,6 @@ def positive_int(text: str) -> int:
 
 def compose_train(overrides: list[str]):
     """``conf/train.yaml`` composed with ``overrides`` (Hydra's compose API, no run folder)."""
-    from hydra import compose, initialize_config_dir
-
     conf = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "conf")
     with initialize_config_dir(config_dir=conf, version_base="1.3"):
         return compose(config_name="train", overrides=overrides)

@@ -21,8 +21,13 @@ import argparse
 import time
 
 import numpy as np
+import torch
 
 from .bench_common import positive_int, print_machine
+from .data.view import View
+from .latency import build_model, frame, measure, print_row
+from .models.dense import DenseGraspModule
+from .models.dense_nets import build_dense_net
 
 DEFAULT_NETS = ("grconvnet",)
 DEFAULT_LATENCY = ("alexnet", "efficientnet_lite0", "dense:grconvnet:rgbd4", "dense:unet:rgbd4",
@@ -52,10 +57,6 @@ def add_families_parser(subparsers) -> argparse.ArgumentParser:
 def train_throughput(net: str, channels: int, batch: int, size: int, depth: str, autocast: bool,
                      channels_last: bool, steps: int) -> float:
     """Images per second of one dense training step (median over ``steps``)."""
-    import torch
-
-    from .models.dense import DenseGraspModule
-
     torch.manual_seed(0)
     model = DenseGraspModule(backbone=net, channels=channels, backbone_autocast="on" if autocast else "off",
                              channels_last=channels_last,
@@ -79,12 +80,6 @@ def train_throughput(net: str, channels: int, batch: int, size: int, depth: str,
 
 
 def cmd_families(args: argparse.Namespace) -> None:
-    import torch
-
-    from .data.view import View
-    from .latency import build_model, frame, measure, print_row
-    from .models.dense_nets import build_dense_net
-
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"(a) dense training throughput, images/s: batch {args.batch}, input {args.input_size}, depth={args.depth}, "

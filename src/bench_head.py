@@ -21,7 +21,11 @@ from __future__ import annotations
 
 import argparse
 
+import torch
+import torch.nn.functional as F
+
 from .bench_common import median_time, positive_int, print_machine, print_table
+from .models.head import GraspHead
 
 
 def add_head_parser(subparsers) -> argparse.ArgumentParser:
@@ -40,8 +44,6 @@ def matmul_shapes(head, batch: int) -> list[tuple[int, int, int]]:
     """``(m, k, n)`` of every product of one training step of ``head``'s linear layers, in order: forward
     ``(B, in) @ (in, out)``, weight gradient ``(out, B) @ (B, in)``, and input gradient ``(B, out) @
     (out, in)`` for every layer but the first."""
-    import torch
-
     layers = [m for m in head.modules() if isinstance(m, torch.nn.Linear)]
     shapes = []
     for i, lin in enumerate(layers):
@@ -54,11 +56,6 @@ def matmul_shapes(head, batch: int) -> list[tuple[int, int, int]]:
 
 
 def measure_head(features: int, batch: int, steps: int) -> dict:
-    import torch
-    import torch.nn.functional as F
-
-    from .models.head import GraspHead
-
     torch.manual_seed(0)
     head = GraspHead(features).train()
     opt = torch.optim.Adam(head.parameters(), lr=5e-4, fused=True)
@@ -80,8 +77,6 @@ def measure_head(features: int, batch: int, steps: int) -> dict:
 
 
 def cmd_head(args: argparse.Namespace) -> None:
-    import torch
-
     if args.threads:
         torch.set_num_threads(args.threads)
     print_machine()

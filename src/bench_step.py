@@ -21,7 +21,13 @@ from __future__ import annotations
 import argparse
 import time
 
+import torch
+import torch.nn.functional as F
+from torch.utils.flop_counter import FlopCounterMode
+
 from .bench_common import compose_train, median_time, positive_int, print_machine
+from .build import build_datamodule, build_module
+from .models.speed import cpu_bf16_supported, cpu_flags
 
 DEFAULT_RECIPES = ("experiment=quickstart",)
 
@@ -44,9 +50,6 @@ def add_step_parser(subparsers) -> argparse.ArgumentParser:
 
 def peak_gflops(bf16: bool) -> dict[str, float]:
     """GFLOP/s of a large matmul and a large 3x3 convolution (forward), fp32 and bf16 if ``bf16``."""
-    import torch
-    import torch.nn.functional as F
-
     out: dict[str, float] = {}
     n = 2048
     a, b = torch.randn(n, n), torch.randn(n, n)
@@ -64,8 +67,6 @@ def peak_gflops(bf16: bool) -> dict[str, float]:
 
 def flops_per_view(model, batch: dict) -> float:
     """Forward + loss + backward FLOPs of one view (the batch's count divided by its size)."""
-    from torch.utils.flop_counter import FlopCounterMode
-
     counter = FlopCounterMode(display=False)
     with counter:
         loss = model.loss(model(batch["x"]), batch)
@@ -77,10 +78,6 @@ def flops_per_view(model, batch: dict) -> float:
 def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> dict:
     """The step's parts for one recipe, on its own data module and model (see the module docstring);
     ``compiled``: the network under ``torch.compile``, its first (compiling) step timed apart."""
-    import torch
-
-    from .build import build_datamodule, build_module
-
     cfg = compose_train(overrides)
     model = build_module(cfg).train()
     if compiled:
@@ -130,10 +127,6 @@ def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> 
 
 
 def cmd_step(args: argparse.Namespace) -> None:
-    import torch
-
-    from .models.speed import cpu_bf16_supported, cpu_flags
-
     if args.threads:
         torch.set_num_threads(args.threads)
     flags = cpu_flags()

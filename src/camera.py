@@ -47,6 +47,7 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+import yaml
 
 from .errors import ConfigError, DataError
 from .grasp import grasp_frame
@@ -210,8 +211,6 @@ def camera_from_fields(fields: Mapping, source: str) -> Camera:
 
 def load_camera(path: str | Path) -> Camera:
     """A camera from a YAML or JSON file of ROS ``camera_info`` fields (see :func:`camera_from_fields`)."""
-    import yaml
-
     path = Path(path)
     if not path.is_file():
         raise CameraError(f"camera file {path} does not exist")

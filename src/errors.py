@@ -11,6 +11,10 @@ Anything else that escapes is a bug and keeps its traceback.
 
 from __future__ import annotations
 
+import errno
+import sys
+import traceback
+
 
 class RectgraspError(Exception):
     """A mistake the user can fix; the message says what, where and how."""
@@ -50,8 +54,6 @@ _WRITE_REASONS = {
 
 def output_error(path, exc: OSError) -> OutputError:
     """``exc`` (raised writing ``path``) as one line naming the path, the reason and what to do."""
-    import errno
-
     reason = _WRITE_REASONS.get(errno.errorcode.get(exc.errno or 0, ""), exc.strerror or str(exc))
     return OutputError(f"cannot write {path}: {reason}; free space or choose another output path "
                        "(nothing was half-written)")
@@ -81,9 +83,6 @@ EXIT_SETUP = 2
 def run_or_exit(fn, *args, **kwargs):
     """``fn(*args, **kwargs)``; a user error becomes one ``error:`` line on stderr and exit status 2, and
     so does a crash (after its traceback), so that exit status 1 keeps one meaning: some inputs failed."""
-    import sys
-    import traceback
-
     try:
         return fn(*args, **kwargs)
     except USER_ERRORS as exc:

@@ -47,9 +47,20 @@ import time
 from pathlib import Path
 from typing import Any
 
+import cv2
+import hydra
 import numpy as np
+import torch
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import OmegaConf
 
+from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
 from .errors import ConfigError, positive_int, run_or_exit
+from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners, transform_grasps, transform_points
+from .inference import Detector, detect_dataset, to_image
+from .metrics import best_iou_and_angle, pair_scores, success_from_pairs, topk_success
+from .record import RECORD_NAME, write_record
+from .utils import encode_png, instantiate, writable_folder
 
 log = logging.getLogger("src.evaluate")
 
@@ -80,9 +91,6 @@ def wilson_interval(k: int, n: int, z: float = 1.959963984540054) -> tuple[float
 
 
 def _abs(path) -> str:
-    import hydra
-    from hydra.core.hydra_config import HydraConfig
-
     return hydra.utils.to_absolute_path(str(path)) if HydraConfig.initialized() else str(Path(path).absolute())
 
 
@@ -94,7 +102,6 @@ def default_out(ckpt: Path, split: str, center: str) -> Path:
 def training_config(ckpt: Path) -> dict | None:
     """The training run's composed config (``<run>/.hydra/config.yaml``), when it is there,
     with ``data.root`` made absolute against the run's working folder."""
-    from omegaconf import OmegaConf
 
     run = ckpt.parent.parent if ckpt.parent.name == "checkpoints" else ckpt.parent
     path = run / ".hydra" / "config.yaml"
@@ -138,9 +145,7 @@ def data_differences(train_cfg: dict | None, data: dict, seed: int) -> list[str]
 
 def build_datamodule(cfg, view):
     """The training data module with the checkpoint's view and ``cfg.data``'s split."""
-    from omegaconf import OmegaConf
 
-    from .utils import instantiate
 
     data = OmegaConf.to_container(cfg.data, resolve=True)
     for key in ("input_size", "crop_size"):
@@ -156,12 +161,7 @@ def build_datamodule(cfg, view):
 
 def evaluate(cfg) -> dict[str, Any]:
     """Evaluate ``cfg.ckpt`` on ``cfg.split`` of ``cfg.data``; returns what ``metrics.json`` holds."""
-    import torch
 
-    from .inference import Detector, detect_dataset, to_image
-    from .metrics import best_iou_and_angle, pair_scores, success_from_pairs, topk_success
-    from .record import RECORD_NAME, write_record
-    from .utils import writable_folder
 
     started = time.time()
     if cfg.get("threads") is not None:
@@ -268,9 +268,6 @@ def evaluate(cfg) -> dict[str, Any]:
 
 def write_jacquard_output(out: Path, names, view_grasps: np.ndarray, centers, rgbs, view, k: int) -> dict:
     """One Jacquard grasps file per image with its ``k`` most confident rectangles (module docstring)."""
-    from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
-    from .grasp import transform_grasps
-    from .inference import to_image
 
     scales = set()
     for i, (name, g, c) in enumerate(zip(names, view_grasps, centers)):
@@ -306,8 +303,6 @@ def _fmt_grasp(g) -> list[str]:
 
 
 def _checkpoint_meta(ckpt: Path) -> dict:
-    import torch
-
     c = torch.load(ckpt, map_location="cpu", weights_only=True, mmap=True)
     return {"epoch": c.get("epoch"), "global_step": c.get("global_step")}
 
@@ -317,10 +312,6 @@ def _checkpoint_meta(ckpt: Path) -> dict:
 # --------------------------------------------------------------------------
 
 def _tile(rgb, center, positives, pred_corners, view, size: int, label: str) -> np.ndarray:
-    import cv2
-
-    from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, transform_points
-
     m = view.matrix(center, size=size)
     img = view.rgb(rgb, center, size=size)
     img = draw_rectangles(img, transform_points(positives, m), GT_COLOUR, 1)
@@ -346,9 +337,7 @@ def gallery(rgbs, positives, grasps, centers, success, best_iou, best_angle, nam
     with the lowest best IoU (the clearest misses), each as the crop the
     network saw, resampled to ``size`` pixels.
     """
-    import cv2
 
-    from .grasp import grasps_to_corners
 
     ok = np.flatnonzero(success)[:max(0, n_correct)]
     bad = np.flatnonzero(~success)
@@ -381,8 +370,6 @@ def gallery(rgbs, positives, grasps, centers, success, best_iou, best_angle, nam
 
 
 def gallery_png(*args, **kwargs) -> bytes:
-    from .utils import encode_png
-
     return encode_png(gallery(*args, **kwargs))
 
 
@@ -397,8 +384,6 @@ def _main(cfg) -> None:
 
 
 def main() -> None:
-    import hydra
-
     hydra.main(version_base="1.3", config_path="../conf", config_name="evaluate")(_main)()
 
 

@@ -38,20 +38,26 @@ pixels a side. The TorchScript file also carries
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import warnings
 from pathlib import Path
 from typing import List, Optional, Tuple
 
+import hydra
 import numpy as np
 import torch
 from torch import nn
 
 from .data import viewops
+from .data.centers import Center
+from .data.synthetic import render
 from .data.view import View
 from .errors import ConfigError, run_or_exit
-from .grasp import angle_difference, view_inverse
+from .grasp import angle_difference, transform_grasps, view_inverse
+from .inference import Detector, load_model
+from .utils import atomic_write_bytes
 
 FORMATS = ("torchscript", "onnx")
 SIGNATURE = {
@@ -134,8 +140,6 @@ class _Post(nn.Module):
         self.decode = decode
 
     def forward(self, raw: torch.Tensor, inv: torch.Tensor) -> Tuple[torch.Tensor, torch.Tensor]:
-        from .grasp import transform_grasps
-
         grasps, scores = self.decode(raw)
         return transform_grasps(grasps, inv), scores
 
@@ -172,9 +176,6 @@ def metadata(model, ckpt) -> dict:
 
 
 def export_torchscript(model, out: Path, ckpt="") -> Path:
-    from .utils import atomic_write_bytes
-    import io
-
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)         # torch.jit is deprecated, still supported
         module = torch.jit.script(build_export(model))
@@ -186,12 +187,8 @@ def export_torchscript(model, out: Path, ckpt="") -> Path:
 
 def export_onnx(model, out: Path, ckpt="", example=None) -> Path:
     """ONNX (opset 17, dynamic H and W) through the TorchScript-based exporter; needs ``onnx``."""
-    import io
-
-    from .utils import atomic_write_bytes
-
     try:
-        import onnx  # noqa: F401
+        import onnx  # noqa: F401  (optional: the [onnx] extra)
     except ImportError as exc:
         raise ExportError(f"format=onnx needs the onnx package ({exc}); install the extra: pip install -e '.[onnx]'")
     module = build_export(model, trace=False)
@@ -217,7 +214,6 @@ def export_onnx(model, out: Path, ckpt="", example=None) -> Path:
 
 def example_inputs(image_id: int = 100, seed: int = 0):
     """A real synthetic 640 x 480 RGB-D frame and its image-centre crop, as export inputs."""
-    from .data.synthetic import render
 
     sc = render(image_id, seed)
     return (torch.from_numpy(sc.rgb), torch.from_numpy(sc.depth.astype(np.float32)),
@@ -227,8 +223,6 @@ def example_inputs(image_id: int = 100, seed: int = 0):
 def python_reference(model, rgb: np.ndarray, depth: np.ndarray, center) -> tuple[np.ndarray, np.ndarray]:
     """Raw outputs and the image-pixel grasps ``(K, 5)`` of the model through the Python inference path
     (:class:`src.inference.Detector`, fp32)."""
-    from .data.centers import Center
-    from .inference import Detector
 
     autocast, model.autocast = model.autocast, False
     try:
@@ -244,8 +238,6 @@ def default_out(ckpt: Path, fmt: str) -> Path:
 
 
 def run(cfg) -> dict:
-    from .inference import load_model
-
     fmt = str(cfg.format)
     if fmt not in FORMATS:
         raise ExportError(f"format must be one of {', '.join(FORMATS)}, got {fmt!r}")
@@ -264,7 +256,7 @@ def run(cfg) -> dict:
         export_onnx(model, out, ckpt, example)
         got = None
         try:
-            import onnxruntime as ort
+            import onnxruntime as ort        # optional: the [onnx] extra
             sess = ort.InferenceSession(str(out), providers=["CPUExecutionProvider"])
             got = sess.run(None, {"rgb": example[0].numpy(), "depth": example[1].numpy(),
                                   "center": example[2].numpy()})[0]
@@ -289,8 +281,6 @@ def _main(cfg) -> None:
 
 
 def main() -> None:
-    import hydra
-
     hydra.main(version_base="1.3", config_path="../conf", config_name="export")(_main)()
 
 

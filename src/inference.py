@@ -31,6 +31,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 import torch
+from torch.utils.data import DataLoader
 
 from .data import viewops
 from .data.centers import Center
@@ -234,8 +235,6 @@ class SplitDetections:
 @torch.no_grad()
 def detect_dataset(detector: Detector, dataset, batch_size: int = 64) -> SplitDetections:
     """Run ``detector`` over an evaluation dataset of :mod:`src.data.sampling` (``x``, ``gts``, ``image``)."""
-    from torch.utils.data import DataLoader
-
     grasps, scores, gts, losses, images = [], [], [], [], []
     model = detector.model
     for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):

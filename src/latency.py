@@ -27,13 +27,19 @@ ImageNet weights ship offline; weights do not change the speed.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import time
 
 import numpy as np
+import torch
 
+from .data.synthetic import render
 from .errors import ConfigError
+from .inference import Detector
+from .models import family_class
+from .models.speed import cpu_bf16_supported, cpu_name
 
 DEFAULT_BACKBONES = ("alexnet", "resnet50", "vgg19_bn", "efficientnet_lite0")
 VARIANTS = ("fp32-eager", "bf16-eager", "fp32-compile", "bf16-compile")
@@ -66,8 +72,6 @@ def add_latency_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def frame(image_id: int = 100, seed: int = 0):
-    from .data.synthetic import render
-
     sc = render(image_id, seed)
     return sc.rgb, sc.depth
 
@@ -85,8 +89,6 @@ def parse_spec(spec: str, depth: str) -> tuple[str, str, str]:
 def build_model(spec: str, input_size: int, crop_size: int, depth: str):
     """A model of either family with random weights (EfficientNet-Lite0's ImageNet weights ship offline;
     weights do not change the speed), in eval mode, autocast off (the variants set the precision)."""
-    from .models import family_class
-
     family, name, depth = parse_spec(spec, depth)
     view = {"input_size": input_size, "crop_size": crop_size, "crop_center": "image", "depth": depth}
     kwargs = {"backbone": name, "pretrained": name == "efficientnet_lite0", "backbone_autocast": "off",
@@ -106,12 +108,6 @@ class Variant:
     :class:`~src.inference.Detector` of the model."""
 
     def __init__(self, model, name: str):
-        import contextlib
-
-        import torch
-
-        from .inference import Detector
-
         if name not in VARIANTS:
             raise ConfigError(f"unknown latency variant {name!r}; variants: {', '.join(VARIANTS)}")
         self.name = name
@@ -165,10 +161,6 @@ def measure(model, rgb: np.ndarray, depth: np.ndarray, variants: list[str], runs
 
 
 def cmd_latency(args: argparse.Namespace) -> None:
-    import torch
-
-    from .models.speed import cpu_bf16_supported, cpu_name
-
     if args.threads:
         torch.set_num_threads(args.threads)
     rgb, depth = frame(args.image_id)

@@ -53,7 +53,10 @@ from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
+import hydra
 import numpy as np
+import torch
 
 from .camera import DEPTH_REGION, Camera, DepthError, camera_from_setting, camera_grasp, camera_record, \
     check_depth_kind
@@ -146,8 +149,6 @@ def record(det: Detection, frame: Frame, ckpt, view, settings: Settings) -> dict
 def overlay(rgb: np.ndarray, det: Detection, input_size: int) -> np.ndarray:
     """The original image with the crop window (yellow), its centre, the other rectangles (thin)
     and the most confident one (bold red)."""
-    import cv2
-
     s = float(input_size)
     window = transform_points(np.array([[0, 0], [s, 0], [s, s], [0, s]], dtype=np.float64), invert(det.matrix))
     out = draw_rectangles(rgb, window[None], CROP_WINDOW_COLOUR, 1)
@@ -260,8 +261,6 @@ def _seconds(cfg, key: str, default: float) -> float:
 
 def run(cfg) -> int:
     """Predict every frame of ``cfg``; returns the exit status (0, or 1 when a frame failed)."""
-    import torch
-
     if cfg.get("threads") is not None:
         torch.set_num_threads(positive_int(cfg.threads, "threads"))
     settings = check_settings(cfg)
@@ -316,8 +315,6 @@ def _main(cfg) -> None:
 
 
 def main() -> None:
-    import hydra
-
     hydra.main(version_base="1.3", config_path="../conf/predict", config_name="predict")(_main)()
 
 

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterator, Sequence
 
+import cv2
 import numpy as np
 
 from .data.rgbd import DEPTH_EXTS, RGB_EXTS, read_depth, read_rgb
@@ -371,8 +372,6 @@ class VideoFrames(Frames):
                                f"the camera's RGB-D pairs into a folder and read it with rgb=watch:DIR")
 
     def __iter__(self) -> Iterator[Frame | DataError]:
-        import cv2
-
         cap = cv2.VideoCapture(self.source)
         if not cap.isOpened():
             raise PredictError(f"OpenCV cannot open the video source {self.spec!r} (a device index, a video "

@@ -4,11 +4,21 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import logging
 import json
+import logging
 import os
+import subprocess
 import tempfile
 from pathlib import Path
+
+import cv2
+import numpy as np
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate as hydra_instantiate
+from omegaconf import OmegaConf
+
+from . import paper
+from .errors import OutputError, output_error
 
 
 def atomic_write_many(files) -> None:
@@ -16,8 +26,6 @@ def atomic_write_many(files) -> None:
     into place: a reader never sees half a file, and a write that fails (a read-only folder, a path that is
     a file or a folder, a full disk, ``ulimit -f``) replaces none of them and leaves no temporary file.
     An OS error becomes one :class:`~src.errors.OutputError` naming the path."""
-    from .errors import output_error
-
     staged: list[tuple[str, Path]] = []
     umask = os.umask(0)
     os.umask(umask)
@@ -58,8 +66,6 @@ def writable_folder(folder: str | os.PathLike, key: str) -> Path:
     """``folder`` after a probe write: an output folder that cannot take files is a setting to fix before
     any work (an :class:`~src.errors.OutputError` naming ``key``), not a failure of every input later.
     The probe leaves nothing: folders it had to create are removed again."""
-    from .errors import OutputError
-
     folder = Path(folder)
     created = [p for p in (folder, *folder.parents) if not p.exists()]
     try:
@@ -100,10 +106,6 @@ def shorten(text: str, limit: int = 120) -> str:
 def register_resolvers() -> None:
     """OmegaConf resolvers the configs use: ``${short:...}``, and ``${paper:KEY}`` (the paper's
     training protocol, :data:`src.paper.PROTOCOL`, so ``conf/experiment/paper.yaml`` restates no figure)."""
-    from omegaconf import OmegaConf
-
-    from . import paper
-
     if not OmegaConf.has_resolver("short"):
         OmegaConf.register_new_resolver("short", shorten)
     if not OmegaConf.has_resolver("paper"):
@@ -116,8 +118,6 @@ REPO = Path(__file__).resolve().parents[1]
 def git_commit(cwd: str | os.PathLike = REPO) -> str | None:
     """The commit of the code that runs (``<sha>``, or ``<sha> with uncommitted changes``);
     None outside a git checkout or without git."""
-    import subprocess
-
     try:
         sha = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, cwd=cwd)
         if sha.returncode != 0 or not sha.stdout.strip():
@@ -175,9 +175,6 @@ def process_alive(pid: int) -> bool:
 
 def encode_png(rgb) -> bytes:
     """An ``H x W x 3`` uint8 RGB (or ``H x W x 4`` RGBA) array as PNG bytes; the one PNG encoder."""
-    import cv2
-    import numpy as np
-
     arr = np.ascontiguousarray(rgb)
     if arr.ndim == 3 and arr.shape[2] == 4:
         bgr = cv2.cvtColor(arr, cv2.COLOR_RGBA2BGRA)
@@ -199,9 +196,6 @@ def instantiate(node, **kwargs):
     failure. The original exception is re-raised instead, so its one-line
     message reaches the user.
     """
-    from hydra.errors import InstantiationException
-    from hydra.utils import instantiate as hydra_instantiate
-
     try:
         return hydra_instantiate(node, **kwargs)
     except InstantiationException as exc:

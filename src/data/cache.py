@@ -42,11 +42,12 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
 
 from ..errors import ConfigError
-from ..utils import atomic_write_json, file_lock, process_alive
 from .sampling import pad_grasps, train_targets
 from .transforms import Augmentation
+from ..utils import atomic_write_json, file_lock, process_alive
 from .view import NORMALISATION, View
 
 log = logging.getLogger(__name__)
@@ -168,8 +169,6 @@ class _VariantViews(Dataset):
 def build_features(features_fn, store, variants, view: View, out: np.ndarray, batch_size: int = 64,
                    num_workers: int = 1, progress: bool = True) -> None:
     """Fill ``out`` (images x variants x F) with ``features_fn`` of every view."""
-    from tqdm import tqdm
-
     ds = _VariantViews(store, variants, view)
     # own generator: the build must not consume the global torch RNG, so that
     # training afterwards draws the same dropout masks as the online pipeline

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+import cv2
 from tqdm import tqdm
 
 from . import cornell
@@ -202,7 +203,6 @@ def process_sample(sample: CornellSample, overwrite: bool = False) -> SampleResu
 
 def _quiet_opencv() -> None:
     """Silence OpenCV's own stderr messages (a corrupt png is reported in the summary instead)."""
-    import cv2
     try:
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_FATAL)
     except AttributeError:  # an OpenCV build without the logging utilities
@@ -211,7 +211,6 @@ def _quiet_opencv() -> None:
 
 def _init_worker(quiet_opencv: bool) -> None:
     # one OpenCV thread per process: the pool already uses the cores
-    import cv2
     cv2.setNumThreads(1)
     if quiet_opencv:
         _quiet_opencv()

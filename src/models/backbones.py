@@ -26,6 +26,7 @@ from __future__ import annotations
 import os
 
 import torch
+import torchvision
 from torch import nn
 
 from . import efficientnet_lite  # noqa: F401  (registers efficientnet_lite0)
@@ -87,8 +88,6 @@ def _torchvision(arch: str, pretrained: bool) -> nn.Module:
     Offline, a missing file fails here, before any data work, and says where
     to put it.
     """
-    import torchvision
-
     if not pretrained:
         return torchvision.models.get_model(arch, weights=None)
     weights = torchvision.models.get_model_weights(arch).DEFAULT

@@ -8,10 +8,15 @@ from __future__ import annotations
 
 import math
 
-from ..utils import encode_png
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
 from .gains import paper_figures
 from .results import Group, stats
 from .text import crop_label
+from ..utils import encode_png
 
 _COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
             "#bcbd22", "#17becf", "#393b79", "#637939", "#8c6d31", "#843c39", "#7b4173", "#3182bd"]
@@ -23,16 +28,11 @@ def _colour(i: int) -> str:
 
 
 def _figure(width: float, height: float = 4.8):
-    from matplotlib.figure import Figure
-
     return Figure(figsize=(width, height), dpi=_DPI, layout="constrained")
 
 
 def _png(fig) -> bytes:
     """The figure rendered by Agg to RGBA, encoded by :func:`src.utils.encode_png` (the one PNG encoder)."""
-    import numpy as np
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
     canvas = FigureCanvasAgg(fig)
     canvas.draw()
     return encode_png(np.asarray(canvas.buffer_rgba()))
@@ -88,8 +88,6 @@ def plot_accuracy(group: Group) -> bytes:
 
 def plot_curves(group: Group) -> bytes:
     """Validation accuracy per epoch of every job, one colour per configuration."""
-    from matplotlib.ticker import MaxNLocator
-
     fig = _figure(10.0)
     ax = fig.subplots()
     for i, row in enumerate(group.rows):

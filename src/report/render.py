@@ -14,14 +14,15 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any, Sequence
 
-from .. import paper
-from ..utils import atomic_write_many, git_commit
 from . import columns as C
+from .. import paper
 from .gains import IMPROVED_PIPELINE, PAPER_ROW_PREFERENCE, compute_gains, gain_between, paper_figures
+from ..models.dense_nets import list_dense_nets
 from .plots import plot_accuracy, plot_curves
 from .results import Group, Job, Row, build_groups, find_jobs, matches, planned_jobs, sweep_commands
 from .text import (CROP_LABELS, crop_label, data_description, duration, is_synthetic, job_link, md_table, num, pct,
                    pts)
+from ..utils import atomic_write_many, git_commit
 
 log = logging.getLogger(__name__)
 
@@ -301,7 +302,6 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
                   "`data=cornell` (and `CORNELL_ROOT`) for Cornell numbers."]
     unweighted = [j for j in jobs if j.settings.get("pretrained") is False and j.settings.get("backbone")]
     if unweighted:
-        from ..models.dense_nets import list_dense_nets   # networks built to train from scratch (GR-ConvNet, ...)
         scratch = set(list_dense_nets())
         random_image = sorted({str(j.settings.get("backbone")) for j in unweighted
                                if j.settings.get("backbone") not in scratch})

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+import yaml
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
@@ -122,8 +123,6 @@ def parse_overrides(lines: Iterable[str]) -> dict[str, str]:
 
 
 def yaml_load(path: Path) -> Any:
-    import yaml
-
     with open(path, encoding="utf-8") as fh:
         return yaml.safe_load(fh)
 

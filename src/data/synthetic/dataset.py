@@ -11,14 +11,16 @@ import uuid
 from pathlib import Path
 
 import cv2
+import torch
+from tqdm import tqdm
 
 from ...errors import RectgraspError
-from ...utils import atomic_write_bytes, atomic_write_json, file_lock, process_alive
 from .objects import MAX_IMAGES, image_ids
 from .plan import Plan
 from .scene import render
 from .stats import (GENERATOR, GENERATOR_VERSION, METADATA, cornell_metadata, cornell_stats, jacquard_metadata,
                     jacquard_stats, params)
+from ...utils import atomic_write_bytes, atomic_write_json, file_lock, process_alive
 from .writers import write_jacquard_scene, write_scene, z_lines
 
 FORMATS = ("cornell", "jacquard")  # layouts the generator writes
@@ -95,6 +97,7 @@ def _work(job: tuple[str, int, int, str, bool]) -> Plan:
 
 def _init_worker() -> None:
     cv2.setNumThreads(1)
+    torch.set_num_threads(1)      # the depth fill runs in torch: one thread per worker process, no oversubscription
 
 
 def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = DEFAULT_SEED, progress: bool = True,
@@ -191,7 +194,6 @@ class _NoBar:
 def _progress(total: int, enabled: bool):
     if not enabled:
         return _NoBar()
-    from tqdm import tqdm
     return tqdm(total=total, desc="synthetic", unit="img", dynamic_ncols=True)
 
 
