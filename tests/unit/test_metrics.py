@@ -12,17 +12,12 @@ import numpy as np
 import pytest
 import torch
 
+from helpers import KINDS, as_kind
 from src.metrics import (RectangleAccuracy, best_iou_and_angle, pair_scores, rectangle_success,
                          success_from_pairs)
 
-KINDS = ("numpy", "torch")
 DEG = math.pi / 180
 BASE = (100.0, 100.0, 0.0, 40.0, 20.0)      # a 40 x 20 axis-aligned grasp, opening along x
-
-
-def as_kind(a, kind):
-    a = np.asarray(a, dtype=np.float64)
-    return torch.tensor(a) if kind == "torch" else a
 
 
 def g(x=100.0, y=100.0, theta=0.0, w=40.0, h=20.0):
