@@ -298,3 +298,34 @@ S3 = math.sqrt(3.0)
 DEG30_CORNERS = [[105 - 10 * S3, 40 - 5 * S3], [105 + 10 * S3, 60 - 5 * S3],
                  [95 + 10 * S3, 60 + 5 * S3], [95 - 10 * S3, 40 + 5 * S3]]
 DEG30_GRASP = [100, 50, math.pi / 6, 40, 20]
+
+
+# --------------------------------------------------------------------------
+# Cornell files written by hand
+# --------------------------------------------------------------------------
+
+PCD_HEADER = """\
+# .PCD v.7 - Point Cloud Data file format
+VERSION .7
+FIELDS x y z rgb index
+SIZE 4 4 4 4 4
+TYPE F F F F U
+COUNT 1 1 1 1 1
+WIDTH {n}
+HEIGHT 1
+VIEWPOINT 0 0 0 1 0 0 0
+POINTS {n}
+DATA ascii
+"""
+
+
+def write_text(path, text):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path
+
+
+def pcd_text(rows):
+    """A Cornell-style ASCII cloud from ``(x, y, z, index)`` rows (rgb made up, as in the real files)."""
+    body = "".join(f"{x} {y} {z} 4.2108e+06 {i}\n" for x, y, z, i in rows)
+    return PCD_HEADER.format(n=len(rows)) + body
