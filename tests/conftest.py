@@ -56,3 +56,11 @@ def pytest_collection_modifyitems(config, items):
         if integration in Path(str(item.fspath)).parents:
             item.add_marker(pytest.mark.slow)
 
+
+@pytest.fixture(scope="session")
+def paper_augmentation():
+    from src.build import build_augmentation
+
+    aug = build_augmentation(compose_cfg(["augmentation=rotate_zoom"]))
+    assert len(aug.variants) == 48
+    return aug

@@ -329,3 +329,11 @@ def pcd_text(rows):
     """A Cornell-style ASCII cloud from ``(x, y, z, index)`` rows (rgb made up, as in the real files)."""
     body = "".join(f"{x} {y} {z} 4.2108e+06 {i}\n" for x, y, z, i in rows)
     return PCD_HEADER.format(n=len(rows)) + body
+
+
+def hand_view_points(points, center, crop, size, angle, zoom):
+    """The view transform written out: p' = size / (crop * zoom) * R(angle) (p - c) + size / 2."""
+    c, s = math.cos(angle), math.sin(angle)
+    rot = np.array([[c, -s], [s, c]])
+    p = np.asarray(points, dtype=np.float64) - np.asarray(center, dtype=np.float64)
+    return (p @ rot.T) * (size / (crop * zoom)) + size / 2.0
