@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
-from helpers import N_IMAGES, SYNTH_SEED, compose_cfg, full_run_overrides
+from helpers import N_IMAGES, SYNTH_SEED, compose_cfg, full_run_overrides, make_checkpoint
 
 
 @pytest.fixture(scope="session")
@@ -64,3 +66,19 @@ def paper_augmentation():
     aug = build_augmentation(compose_cfg(["augmentation=rotate_zoom"]))
     assert len(aug.variants) == 48
     return aug
+
+
+@pytest.fixture(scope="session")
+def files(tmp_path_factory):
+    """A synthetic scene as a user would have it: RGB PNG, depth as float tiff / 16-bit PNG / .npy."""
+    from src.data.synthetic import render
+
+    d = tmp_path_factory.mktemp("predict_in")
+    sc = render(105, 0)
+    cv2.imwrite(str(d / "scene.png"), cv2.cvtColor(sc.rgb, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(d / "scene.tiff"), sc.depth.astype(np.float32))
+    cv2.imwrite(str(d / "scene_mm.png"), np.round(sc.depth * 1000).astype(np.uint16))
+    np.save(d / "scene.npy", sc.depth.astype(np.float32))
+    ckpt = make_checkpoint(d / "hand.ckpt")
+    return {"dir": d, "rgb": d / "scene.png", "tiff": d / "scene.tiff", "png16": d / "scene_mm.png",
+            "npy": d / "scene.npy", "ckpt": ckpt, "scene": sc}

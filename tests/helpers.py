@@ -5,11 +5,11 @@ TensorBoard tags. The fixtures built on them live in ``conftest.py``."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import subprocess
 import sys
-import math
 import time
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -337,3 +337,65 @@ def hand_view_points(points, center, crop, size, angle, zoom):
     rot = np.array([[c, -s], [s, c]])
     p = np.asarray(points, dtype=np.float64) - np.asarray(center, dtype=np.float64)
     return (p @ rot.T) * (size / (crop * zoom)) + size / 2.0
+
+
+# --------------------------------------------------------------------------
+# hand-made checkpoints and in-process prediction
+# --------------------------------------------------------------------------
+
+SIZE, CROP = 64, 300
+# the hand-placed grasp, in view pixels: (x, y, theta, w, h)
+VIEW_GRASP = (16.0, 48.0, math.radians(30.0), 0.3 * SIZE, 0.1 * SIZE)
+
+
+def make_checkpoint(path: Path, view_grasp=VIEW_GRASP, backbone="alexnet", size=SIZE, depth="blue",
+                    logits=None) -> Path:
+    """A rectgrasp checkpoint whose head always outputs ``view_grasp`` (last layer: zero weights,
+    bias = atanh of the Eq. 6 code), saved as Lightning saves one. With ``logits`` (one per
+    hypothesis), ``view_grasp`` lists K grasps and the confidence layer always outputs ``logits``."""
+    import lightning
+
+    from src.grasp import encode_grasps
+    from src.models.module import GraspModule
+
+    k = 1 if logits is None else len(logits)
+    model = GraspModule(backbone=backbone, pretrained=False, head={"hypotheses": k},
+                        preprocessing={"input_size": size, "crop_size": CROP, "crop_center": "gt", "depth": depth})
+    if view_grasp is not None:
+        code = encode_grasps(np.asarray(view_grasp, dtype=np.float64).reshape(k, 5), size).reshape(-1)
+        last = model.head.net[-2]
+        with torch.no_grad():
+            last.weight.zero_()
+            last.bias.copy_(torch.from_numpy(np.arctanh(code)).float())
+            if logits is not None:
+                model.head.confidence.weight.zero_()
+                model.head.confidence.bias.copy_(torch.tensor(logits, dtype=torch.float32))
+    torch.save({"state_dict": model.state_dict(), "hyper_parameters": dict(model.hparams),
+                "pytorch-lightning_version": lightning.__version__, "epoch": 0, "global_step": 0}, path)
+    return path
+
+
+#: three hand-placed view grasps and their confidence logits (sorted by softmax: 1, 0, 2)
+K_GRASPS = [VIEW_GRASP, (40.0, 20.0, math.radians(-45.0), 0.25 * SIZE, 0.1 * SIZE),
+            (32.0, 32.0, math.radians(10.0), 0.2 * SIZE, 0.15 * SIZE)]
+K_LOGITS = [0.5, 2.0, -1.0]
+
+
+def cfg_of(**kw):
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(config_dir=str(CONF_DIR / "predict"), version_base="1.3"):
+        return compose(config_name="predict", overrides=[f"{k}={v}" for k, v in kw.items()])
+
+
+def predict(capsys, **kw):
+    """Run ``python -m src.predict`` in-process; returns (exit code, stdout, stderr)."""
+    from src.predict import _main
+
+    try:
+        _main(cfg_of(**kw))
+        code = 0
+    except SystemExit as exc:
+        code = exc.code
+    out = capsys.readouterr()
+    return code, out.out, out.err

@@ -177,7 +177,7 @@ def test_jacquard_output_reads_back_to_the_rectangles(synth_root, tmp_path):
     640 x 480 synthetic images, scaled by 1024 / 640 into Jacquard's frame; on 1024 x 1024 Jacquard views,
     as they are, in Jacquard's <view>_<hash>_grasps.txt files."""
     from test_jacquard import write_view
-    from test_predict import CROP, K_GRASPS, K_LOGITS, SIZE, make_checkpoint
+    from helpers import CROP, K_GRASPS, K_LOGITS, SIZE, make_checkpoint
 
     from src.data.jacquard import read_grasps
     from src.evaluate import evaluate

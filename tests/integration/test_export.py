@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from helpers import REPO, cli_env
-from test_predict import make_checkpoint
+from helpers import make_checkpoint
 
 # the exported model runs the Python pipeline's own view functions (src.data.viewops): its input and raw
 # outputs agree to float rounding; the rectangles within these bounds (a near-tie of two peaks may swap)

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from helpers import REPO, cli_env, run_module
-from test_predict import make_checkpoint
+from helpers import make_checkpoint
 
 
 def _files(folder: Path) -> list[str]:

@@ -191,7 +191,7 @@ def test_predict_writes_the_metric_grasp(tmp_path, capsys):
     """``python -m src.predict ... camera=cam.yaml``: a checkpoint that outputs the scene's own positive
     rectangles gives them back in metres, within 5 mm of the generator's truth, from a Euclidean float
     tiff and from a ROS-style z-depth 16-bit PNG in mm."""
-    from test_predict import CROP, SIZE, make_checkpoint, predict
+    from helpers import CROP, SIZE, make_checkpoint, predict
 
     from src.data.synthetic import render
     from src.grasp import corners_to_grasps
