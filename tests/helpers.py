@@ -4,6 +4,7 @@ TensorBoard tags. The fixtures built on them live in ``conftest.py``."""
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -399,3 +400,41 @@ def predict(capsys, **kw):
         code = exc.code
     out = capsys.readouterr()
     return code, out.out, out.err
+
+
+# --------------------------------------------------------------------------
+# sweep folders made by hand (reports)
+# --------------------------------------------------------------------------
+
+def read_csv_rows(path: Path) -> list[dict]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def fake_job(root: Path, num: int, overrides: dict, settings: dict, acc: float | None, status="completed",
+             error=None, epochs=3, test_acc=None, metrics_json=True, metrics=None, record=None) -> Path:
+    name = f"{num}_" + ",".join(f"{k}={v}" for k, v in overrides.items() if k != "experiment")
+    d = root / name
+    (d / ".hydra").mkdir(parents=True)
+    (d / ".hydra" / "overrides.yaml").write_text("".join(f"- {k}={v}\n" for k, v in overrides.items()))
+    if not metrics_json:
+        return d
+    config = {"experiment": None, "backbone": "alexnet", "pretrained": True, "freeze": True, "bn": "eval",
+              "pool": "native", "depth": "blue", "augmentation": "rotate_zoom", "output_norm": True,
+              "angle": "sincos", "out_activation": "tanh", "seed": 0, "split": "sequential", "fold": 0, "folds": 1,
+              "crop_center": "gt", "eval_augment": False, "lr": 5e-4, "max_epochs": 25, "batch_size": 128,
+              "batches_per_epoch": 100, **settings}
+    rec = {"status": status, "config": config, "wall_time_s": 10.0 + num,
+           "data": {"source": "cornell", "root": "/data/cornell", "images": {"train": 796, "val": 89, "test": 0}}}
+    if status == "completed":
+        rec["metrics"] = {"val/acc": acc, "val/acc_best": min(1.0, acc + 0.01), "val/loss": 0.1, "train/loss": 0.1}
+        if test_acc is not None:
+            rec["metrics"]["test/acc"] = test_acc
+        rec["metrics"].update(metrics or {})
+        rec["best_epoch"] = epochs - 1
+        rec["history"] = [{"epoch": e, "val/acc": acc * (e + 1) / epochs} for e in range(epochs)]
+    else:
+        rec["error"] = error
+    rec.update(record or {})
+    (d / "metrics.json").write_text(json.dumps(rec))
+    return d
