@@ -1,8 +1,9 @@
 # @package _global_
 # The quick tier on real Cornell (docs/results.md, "Real Cornell"): a U-Net from scratch (0.84M
 # parameters, width 32, a strided stem: every level at half the 112-px input's resolution, 1.77 GFLOP
-# a training view) predicting grasp maps, every training image in 8 rotations (45-degree steps) with
-# black borders (as the rotated crops themselves have), BCE on quality and masked MSE on angle and width,
+# a training view) predicting grasp maps (the middle half of each rectangle's opening as grasp pixels),
+# every training image in 8 rotations (45-degree steps) with black borders (as the rotated crops
+# themselves have), BCE on quality and masked MSE on angle and width,
 # the peak of the smoothed quality map averaged with the mirrored view's, jaws h = the labels' median h / w
 # times w; Adam with a cosine schedule over 9 epochs.
 # Its budget is 15 minutes of training on a 2-core AVX2 CPU (50 views/s there, `python -m src.bench
@@ -25,6 +26,10 @@ data:
   batch_size: 32
   batches_per_epoch: 143     # 4,576 views: about every training image of a 5-fold split in each rotation
 model:
+  # the grasp pixels: the middle half of each rectangle along its opening (GG-CNN: a third). On image-wise
+  # fold 0, label-free last-5 86.7 % against 84.8 % with a third (85.9 % with the whole rectangle), and
+  # 85.0 against 83.6 % before the view moved to torch (docs/results.md, "Real Cornell")
+  quality_fraction: 0.5
   decode:
     sigma: 4.0          # fold 0, two checkpoints: 0.836 and 0.852 against 0.734 and 0.805 at sigma 2 (evaluate decode.sigma=)
     # jaws h = (the training labels' median h / w) x w: 0.595 on the real crops (3,696 labels); on the last
