@@ -5,7 +5,7 @@ Detection Using Convolutional Neural Networks*, ICSPIS 2020. Everything that
 states what the paper did or measured reads it from here: the report (its
 Table II and III beside ours, the claimed gains, the protocol a row departs
 from), ``conf/experiment/paper.yaml`` (through the ``${paper:KEY}`` resolver
-of :func:`src.utils.register_resolvers`), ``src/bench.py`` and the tests.
+of :func:`src.utils.register_resolvers`), ``src/bench/`` and the tests.
 
 Settings use the run record's names (:data:`src.record.SETTINGS`), so a row
 of the report can be compared with them key by key. The augmentation's angles

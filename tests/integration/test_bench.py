@@ -6,7 +6,7 @@ import torch
 from torch import nn
 
 from helpers import tiny_overrides
-from src.bench_step import flops_per_view, measure_recipe
+from src.bench.step import flops_per_view, measure_recipe
 
 
 class OneConv(nn.Module):
@@ -57,7 +57,7 @@ def test_the_compiled_variant_times_the_same_recipe_with_its_network_compiled(sy
 
 
 def test_the_head_floor_counts_every_product_of_a_step_by_hand():
-    from src.bench_head import matmul_shapes, measure_head
+    from src.bench.head import matmul_shapes, measure_head
     from src.models.head import GraspHead
 
     # Linear(10, 512), Linear(512, 512), Linear(512, 6) at batch 4: each layer's forward and weight gradient,

@@ -24,8 +24,8 @@ import argparse
 import torch
 import torch.nn.functional as F
 
-from .bench_common import median_time, positive_int, print_machine, print_table
-from .models.head import GraspHead
+from ..models.head import GraspHead
+from .common import median_time, positive_int, print_machine, print_table
 
 
 def add_head_parser(subparsers) -> argparse.ArgumentParser:

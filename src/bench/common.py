@@ -13,7 +13,8 @@ import shapely
 import torch
 from hydra import compose, initialize_config_dir
 
-from .models.speed import cpu_name
+from ..models.speed import cpu_name
+from ..utils import REPO
 
 
 def machine_info() -> dict[str, str]:
@@ -71,6 +72,5 @@ def positive_int(text: str) -> int:
 
 def compose_train(overrides: list[str]):
     """``conf/train.yaml`` composed with ``overrides`` (Hydra's compose API, no run folder)."""
-    conf = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "conf")
-    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
         return compose(config_name="train", overrides=overrides)

@@ -23,11 +23,11 @@ import time
 import numpy as np
 import torch
 
-from .bench_common import positive_int, print_machine
-from .data.view import View
-from .latency import build_model, frame, measure, print_row
-from .models.dense import DenseGraspModule
-from .models.dense_nets import build_dense_net
+from ..data.view import View
+from ..latency import build_model, frame, measure, print_row
+from ..models.dense import DenseGraspModule
+from ..models.dense_nets import build_dense_net
+from .common import positive_int, print_machine
 
 DEFAULT_NETS = ("grconvnet",)
 DEFAULT_LATENCY = ("alexnet", "efficientnet_lite0", "dense:grconvnet:rgbd4", "dense:unet:rgbd4",

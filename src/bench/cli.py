@@ -12,7 +12,7 @@ Commands
     and p95), end-to-end FPS, fp32/bf16 x eager/compiled (:mod:`src.latency`).
 ``step``
     Per recipe: data, forward+backward and step times, the data wait, FLOPs per view and the
-    achieved share of the machine's measured matmul / convolution peak (:mod:`src.bench_step`).
+    achieved share of the machine's measured matmul / convolution peak (:mod:`src.bench.step`).
 ``metric``
     Time :func:`src.metrics.rectangle_success` on ``--n`` random predictions,
     each against about ``--gts`` ground-truth rectangles of its image, with
@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import sys
 import tempfile
 import time
 
@@ -35,16 +34,16 @@ import numpy as np
 import torch
 from omegaconf import open_dict
 
-from .bench_common import compose_train, positive_int, print_machine, print_table
-from .bench_families import add_families_parser
-from .bench_head import add_head_parser
-from .bench_step import add_step_parser
-from .build import attach_cache, build_datamodule, build_module, threads_per_job
-from .latency import add_latency_parser
-from .metrics import rectangle_success
-from .models.speed import cpu_bf16_supported
-from .paper import BATCH_SIZE as PAPER_BATCH, BATCHES_PER_EPOCH as PAPER_BATCHES, MAX_EPOCHS as PAPER_EPOCHS
-from .train import train
+from ..build import attach_cache, build_datamodule, build_module, threads_per_job
+from ..latency import add_latency_parser
+from ..metrics import rectangle_success
+from ..models.speed import cpu_bf16_supported
+from ..paper import BATCH_SIZE as PAPER_BATCH, BATCHES_PER_EPOCH as PAPER_BATCHES, MAX_EPOCHS as PAPER_EPOCHS
+from ..train import train
+from .common import compose_train, positive_int, print_machine, print_table
+from .families import add_families_parser
+from .head import add_head_parser
+from .step import add_step_parser
 
 INPUT_SIZE = 224
 
@@ -265,6 +264,3 @@ def main(argv: list[str] | None = None) -> int:
     args.func(args)
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())
