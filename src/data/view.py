@@ -13,7 +13,7 @@ One view is made in three steps, always the same:
 1. **Geometry.** :func:`src.grasp.view_matrix` crops ``crop_size`` pixels
    around a centre, rotates by the variant's angle, zooms by its factor and
    resizes to ``input_size``; RGB, depth and rectangles go through that one
-   matrix (the pixels by :func:`src.data.viewops.warp`, bilinear; the
+   matrix (the pixels by :func:`src.data.viewops.warp_planes`, bilinear; the
    rectangles by :func:`src.grasp.transform_points`). Borders (``border``)
    replicate the nearest source pixel, or are black (``constant``).
 2. **Depth placement** (``depth=``): ``blue`` replaces the blue channel with
@@ -38,7 +38,6 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
-
 import torch
 
 from ..errors import ConfigError
