@@ -33,8 +33,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
-from .data import viewops
 from .data.centers import Center
+from .data.io import MAX_DEPTH_M, fill_depth_holes
 from .data.view import View
 from .errors import CheckpointError, ConfigError, DataError, RectgraspError
 from .grasp import grasps_to_corners, invert, transform_grasps
@@ -192,14 +192,9 @@ class Detector:
             raise DataError(f"RGB is {rgb.shape[1]}x{rgb.shape[0]} but depth is "
                             f"{depth.shape[1]}x{depth.shape[0]}")
         t0 = time.perf_counter()
-        if self.view.needs_depth:
-            d = torch.from_numpy(np.ascontiguousarray(depth, dtype=np.float32))
-            bad = viewops.holes(d)
-            if bool(bad.any()):
-                if bool(bad.all()):
-                    raise DataError("the depth image has no valid pixel (all NaN, infinite, <= 0 or beyond "
-                                    f"{viewops.MAX_DEPTH_M:g} m)")
-                depth = viewops.fill_holes(d, bad).numpy()
+        if self.view.needs_depth:      # the readers' own hole filling (and refusal of an all-holes depth)
+            depth = fill_depth_holes(np.asarray(depth, dtype=np.float32), "the depth image has no valid pixel "
+                                     f"(all NaN, infinite, <= 0 or beyond {MAX_DEPTH_M:g} m)", DataError)[0]
         center = center or self.center(rgb, depth, crop_center, point)
         t1 = time.perf_counter()
         x, _, m = self.view.make(rgb, depth, None, center.xy)
