@@ -3,12 +3,12 @@
 defaults:
   - _self_
   - data: synthetic            # cornell | synthetic
-  - backbone: efficientnet_lite0   # alexnet | vgg19_bn | resnet50 | ... (conf/backbone/)
+  - backbone: efficientnet_lite0   # alexnet | vgg19_bn | resnet50 | ... | none (conf/backbone/)
   - augmentation: rotate_zoom  # none | rotate | zoom | rotate_zoom (paper) | random
   - depth: blue                # blue (paper) | red | green | none | only | only1 | rgbd4
   - cache: auto                # auto | on | off: the frozen-backbone feature cache (conf/cache/)
   - scheduler: null            # the learning-rate schedule: null (constant, the paper) | cosine (conf/scheduler/)
-  - model: regressor           # regressor (the paper's) | dense (grasp maps)
+  - model: regressor           # regressor (the paper's) | dense (grasp maps; its network: model/net=unet | grconvnet | ggcnn | encoder_unet)
   - trainer: default
   - logger: tensorboard
   - callbacks: default
@@ -24,10 +24,6 @@ detector_name: null     # set by conf/detector/*: the recipe's name (the record'
 seed: 0
 skip_completed: true  # in a multirun, a job whose folder holds a completed record of the same settings is skipped
 threads: null      # torch threads per job; null: all cores, shared out among parallel joblib jobs
-# Eq. 6: x, y, w, h divided by the input size and sin/cos mapped to (v + 1) / 2
-output_norm: true
-# sincos: the paper's (sin t, cos t); sincos2: (sin 2t, cos 2t), continuous over the half turn
-angle: sincos
 ckpt_path: null    # resume from this checkpoint
 resume: false      # resume from <run dir>/checkpoints/last.ckpt
 test: true         # evaluate best.ckpt on the test split after training, when there is one

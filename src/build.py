@@ -17,7 +17,7 @@ from hydra.types import RunMode
 from lightning.pytorch.callbacks import ProgressBar, TQDMProgressBar
 from omegaconf import DictConfig, open_dict
 
-from .data.cache import CacheError, resolve_cache, weights_digest
+from .data.cache import resolve_cache
 from .errors import ConfigError, positive_int
 from .utils import instantiate
 
@@ -88,13 +88,7 @@ def build_loggers(cfg: DictConfig) -> list:
 def attach_cache(cfg: DictConfig, model, dm) -> None:
     """Train the head on cached features where the cache applies (``cache=auto|on|off``)."""
     cc = cfg.cache
-    if not model.caches_features:
-        if str(cc.mode) == "on":
-            raise CacheError(f"cache=on, but the {model.family} family trains its whole network, so there are no "
-                             f"frozen features to cache; use cache=auto or cache=off")
-        log.info("feature cache: off, because the %s family trains its whole network", model.family)
-        return
-    if not resolve_cache(str(cc.mode), model.freeze, model.hparams.bn, dm.augmentation):
+    if not resolve_cache(str(cc.mode), model.encoder_frozen(), dm.augmentation):
         return
     use_cuda = torch.cuda.is_available() and str(cfg.trainer.get("accelerator", "auto")) in ("auto", "gpu", "cuda")
     device = torch.device("cuda" if use_cuda else "cpu")
@@ -109,10 +103,7 @@ def attach_cache(cfg: DictConfig, model, dm) -> None:
                 return model.features(x)
         return model.features(x)
 
-    hp = model.hparams
-    spec = {"name": hp.backbone, "pool": hp.pool, "pool_size": hp.pool_size, "in_channels": hp.in_channels,
-            "weights": weights_digest(model.backbone), "precision": precision,
-            "channels_last": hp.channels_last}
+    spec = {**model.feature_cache_spec(), "precision": precision}
     dm.use_feature_cache(features_fn, model.feature_dim, spec, abs_path(cc.dir), str(cc.dtype), int(cc.batch_size),
                          int(cc.workers))
 

@@ -288,11 +288,17 @@ class ResumePoint:
                                   f"({'; '.join(diffs[:3])}{more}); resume with the settings it was trained with")
 
 
+def _identity(family, backbone, net) -> str:
+    """A model's identity as the command line that picks it: ``model=dense model/net=unet backbone=none``."""
+    return f"model={family}" + (f" model/net={net}" if net else "") + f" backbone={backbone}"
+
+
 def resume_point(ckpt_path: str | None, resume: bool, run_dir: Path, family: str, backbone: str,
-                 max_epochs: int | None) -> ResumePoint | None:
+                 max_epochs: int | None, net: str | None = None) -> ResumePoint | None:
     """The checkpoint a training resumes from: ``ckpt_path`` (as the user gave it), or with ``resume`` the run
     folder's ``checkpoints/last.ckpt``; None for a fresh run. Checked as predict checks one
-    (:func:`inspect_checkpoint`), against the configured ``family`` and ``backbone``, and against
+    (:func:`inspect_checkpoint`), against the configured ``family``, ``backbone`` and dense ``net`` (an older
+    checkpoint's hyper-parameters upgraded first, as :func:`load_model` does), and against
     ``max_epochs`` (something left to train); before any data work, so that a wrong file costs no data set
     decoding. Every refusal names the key that chose the file."""
     if ckpt_path:
@@ -311,14 +317,14 @@ def resume_point(ckpt_path: str | None, resume: bool, run_dir: Path, family: str
         ckpt = inspect_checkpoint(p)
     except CheckpointError as exc:
         raise CheckpointError(f"{key}: {exc}") from None
-    hp = ckpt["hyper_parameters"]
-    theirs = (family_class(hp.get("family")).family, str(hp.get("backbone")))
-    ours = (str(family), str(backbone))
+    cls = family_class(ckpt["hyper_parameters"].get("family"))
+    hp = cls.upgrade_hparams(dict(ckpt["hyper_parameters"]))
+    theirs = _identity(cls.family, hp.get("backbone"), (hp.get("net") or {}).get("name"))
+    ours = _identity(family, backbone, net if family == "dense" else None)
     if theirs != ours:
         raise CheckpointError(
-            f"{key}: checkpoint {p} is a {theirs[0]} model with backbone {theirs[1]}, but this run is configured "
-            f"as a {ours[0]} model with backbone {ours[1]}; resume with the settings it was trained with "
-            f"(model={theirs[0]} backbone={theirs[1]}) or start a new run without {key.split('=')[0]}")
+            f"{key}: checkpoint {p} is a {theirs} model, but this run is configured as a {ours} model; resume "
+            f"with the settings it was trained with ({theirs}) or start a new run without {key.split('=')[0]}")
     loop = (ckpt.get("loops") or {}).get("fit_loop") or {}
     done = int(ckpt.get("epoch", 0)) + bool((loop.get("epoch_loop.batch_progress") or {}).get("is_last_batch"))
     if max_epochs is not None and done >= int(max_epochs):

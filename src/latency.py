@@ -39,6 +39,7 @@ from .data.synthetic import render
 from .errors import ConfigError
 from .inference import Detector
 from .models import family_class
+from .models.dense_nets import ENCODER_UNET, NO_BACKBONE, list_dense_nets
 from .models.speed import cpu_bf16_supported, cpu_name
 
 DEFAULT_BACKBONES = ("alexnet", "resnet50", "vgg19_bn", "efficientnet_lite0")
@@ -93,8 +94,9 @@ def build_model(spec: str, input_size: int, crop_size: int, depth: str):
     view = {"input_size": input_size, "crop_size": crop_size, "crop_center": "image", "depth": depth}
     kwargs = {"backbone": name, "pretrained": name == "efficientnet_lite0", "backbone_autocast": "off",
               "preprocessing": view}
-    if family == "dense":
-        kwargs["freeze"] = True
+    if family == "dense":       # dense:<net>:<depth>, or dense:<image backbone>:<depth> for encoder_unet over it
+        scratch = name in list_dense_nets()
+        kwargs.update(freeze=True, net=name if scratch else ENCODER_UNET, backbone=NO_BACKBONE if scratch else name)
     return family_class(family)(**kwargs).eval()
 
 

@@ -9,7 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from .inference import Detector, detect_dataset, forward_latency_ms
 from .metrics import fixed_grasp_floor, topk_success
@@ -20,6 +20,14 @@ log = logging.getLogger("src.train")
 
 #: ``val/acc_last5``: the mean of the last epochs' val/acc, steadier than one epoch's (issue #17's figure)
 LAST_EPOCHS = 5
+
+
+def floor_encoding(cfg: DictConfig) -> tuple[bool, str]:
+    """The target encoding the fixed-grasp floor averages in: the regressor's (``model.output_norm``,
+    ``model.angle``); a family without them (dense) gets the regressor's defaults, (sin t, cos t) normalised,
+    as every floor the project reports was computed."""
+    return (bool(OmegaConf.select(cfg, "model.output_norm", default=True)),
+            str(OmegaConf.select(cfg, "model.angle", default="sincos")))
 
 
 def last_epochs_mean(history: list[dict], key: str, n: int = LAST_EPOCHS) -> float:
@@ -53,7 +61,7 @@ def other_protocol(cfg: DictConfig, dm, best_path: str | None) -> dict[str, Any]
     for k in detector.model.topk:
         metrics[f"{prefix}/acc_top{k}"] = float(topk_success(found.grasps, found.gts, k).mean())
     floor = fixed_grasp_floor(dm.plain_view_grasps("train"), dm.plain_view_grasps("val", view), dm.input_size,
-                              bool(cfg.output_norm), str(cfg.angle))
+                              *floor_encoding(cfg))
     metrics[f"{prefix}/acc_constant"] = floor["acc"]
     log.info("%s scored %s: %s", best_path, "label-free (image-centred crop)" if kind == "label_free"
              else "with the GT-centred crop", ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
@@ -75,7 +83,7 @@ def fit_result(cfg: DictConfig, trainer, model, dm, history: list[dict], best_ck
     if "val" in dm.stores and not dm.eval_augment:
         # what one fixed grasp scores: the floor a trained model must beat (see fixed_grasp_floor)
         baseline = fixed_grasp_floor(dm.plain_view_grasps("train"), dm.plain_view_grasps("val"), dm.input_size,
-                                     bool(cfg.output_norm), str(cfg.angle))
+                                     *floor_encoding(cfg))
         final["val/acc_constant"] = baseline["acc"]
     other = other_protocol(cfg, dm, best_path)
     latency = forward_latency_ms(Detector(model)) if cfg.get("record_latency", True) else None

@@ -24,7 +24,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import TensorBoardLogger
 from omegaconf import DictConfig, OmegaConf
 
-from . import runlock
+from . import renamed, runlock
 from .build import (attach_cache, build_callbacks, build_datamodule, build_loggers, build_module,
                     check_trainer, is_multirun, progress_bar, run_dir_of, threads_per_job, with_run_dir)
 from .callbacks import MetricsHistory, TrainingStarted
@@ -57,11 +57,12 @@ def train(cfg: DictConfig) -> dict[str, Any]:
 
 def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
     cfg = with_run_dir(cfg, run_dir)
+    renamed.check_config(cfg)
     check_trainer(cfg)
     # a wrong checkpoint fails here, before the model and the data
     resume = resume_point(cfg.get("ckpt_path"), bool(cfg.get("resume")), run_dir,
                           OmegaConf.select(cfg, "model.family"), OmegaConf.select(cfg, "backbone.name"),
-                          cfg.trainer.get("max_epochs"))
+                          cfg.trainer.get("max_epochs"), OmegaConf.select(cfg, "model.net.name"))
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     torch.set_num_threads(threads_per_job(cfg))
     try:
@@ -111,8 +112,19 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
     return result
 
 
+def main() -> float:
+    """``python -m src.train``: an override with a key that moved is refused with the new key's name before Hydra
+    composes (which would answer it with "not in struct"); then Hydra's entry point, :func:`hydra_main`."""
+    try:
+        renamed.check_overrides(sys.argv[1:])
+    except ConfigError as exc:
+        print(f"error: {exc}", file=sys.stderr, flush=True)
+        raise SystemExit(2) from None
+    return hydra_main()
+
+
 @hydra.main(version_base="1.3", config_path="../conf", config_name="train")
-def main(cfg: DictConfig) -> float:
+def hydra_main(cfg: DictConfig) -> float:
     quiet_console()
     try:
         record = train(cfg)

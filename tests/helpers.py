@@ -8,6 +8,7 @@ import csv
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -40,6 +41,11 @@ def tiny_overrides(root: os.PathLike | str) -> list[str]:
         "trainer.max_epochs=1", "trainer.enable_progress_bar=false", "trainer.accelerator=cpu",
         "logger=none", "callbacks.image_grid.every_n_epochs=0", "cache=off",
     ]
+
+
+def tiny_dense_overrides(root: os.PathLike | str, net: str = "unet") -> list[str]:
+    """:func:`tiny_overrides` for the dense family's network ``net`` trained from scratch (no image backbone)."""
+    return [o for o in tiny_overrides(root) if not o.startswith("backbone")] + ["model=dense", f"model/net={net}"]
 
 
 def compose_cfg(overrides: Sequence[str] = (), run_dir: os.PathLike | str | None = None):
@@ -438,3 +444,21 @@ def fake_job(root: Path, num: int, overrides: dict, settings: dict, acc: float |
     rec.update(record or {})
     (d / "metrics.json").write_text(json.dumps(rec))
     return d
+
+
+# ------------------------------------------------------------------ console captures
+HYDRA_PREFIX = re.compile(r"^\[\d{4}-\d\d-\d\d [\d:,.]+\]\[[^\]]*\]\[[A-Z]+\] - ")   # [time][logger][LEVEL] -
+BARE_LEVEL = re.compile(r"^(DEBUG|INFO|WARNING|ERROR|CRITICAL): ")                   # logging's default format
+# progress bars: tqdm's "50%|###  | 1/2 [00:01<00:01, 1.50it/s]", Rich's "Epoch 0/0 ━━━ 2/2 0:00:00 • 2.46it/s"
+PROGRESS = re.compile(r"\[\d+:\d+(:\d+)?<|\d(it/s|s/it)|\d+%\||━")
+RICH_METRICS = re.compile(r"^ {20,}\S")     # the metrics Rich's bar prints under itself, far indented
+
+
+def console_lines(text: str) -> list[str]:
+    """The messages of a console capture: prefixes removed, progress-bar updates (``\\r``-separated) left out."""
+    lines = []
+    for raw in re.split(r"[\r\n]+", text):
+        line = BARE_LEVEL.sub("", HYDRA_PREFIX.sub("", raw.strip())).strip()
+        if line and not PROGRESS.search(line) and not RICH_METRICS.match(raw):
+            lines.append(line)
+    return lines

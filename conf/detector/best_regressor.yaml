@@ -8,11 +8,11 @@ defaults:
   - paper_regressor
   - _self_
 detector_name: best_regressor
-angle: sincos2
 backbone:
   pool: spatial
   pool_size: 4
 model:
+  angle: sincos2
   assign: random
   head:
     hypotheses: 1

@@ -12,20 +12,20 @@
 #       data.split=image,object data.fold=0,1,2,3,4
 defaults:
   - override /model: dense
-  - override /backbone: unet
+  - override /model/net: unet
   - override /depth: blue
   - override /augmentation: rotate
   - override /scheduler: cosine
 detector_name: cornell_quick
-backbone:
-  channels: 32
-  stem_stride: 2      # on fold 0: 0.805 after 9 epochs, as fast per epoch as stride 1 (0.734 after 3) in 40 % of the time
 data:
   input_size: 112
   border: constant    # on fold 0 after 3 epochs: 0.734 against 0.570 with replicated borders
   batch_size: 32
   batches_per_epoch: 143     # 4,576 views: about every training image of a 5-fold split in each rotation
 model:
+  net:
+    channels: 32
+    stem_stride: 2      # on fold 0: 0.805 after 9 epochs, as fast per epoch as stride 1 (0.734 after 3) in 40 % of the time
   # the grasp pixels: the middle half of each rectangle along its opening (GG-CNN: a third). On image-wise
   # fold 0, label-free last-5 86.7 % against 84.8 % with a third (85.9 % with the whole rectangle), and
   # 85.0 against 83.6 % before the view moved to torch (docs/results.md, "Real Cornell")

@@ -2,7 +2,7 @@
 # GR-ConvNet (Kumra et al., IROS 2020), RGB-D, trained from scratch with continuous rotations and zooms.
 defaults:
   - override /model: dense
-  - override /backbone: grconvnet
+  - override /model/net: grconvnet
   - override /depth: rgbd4
   - override /augmentation: random
 detector_name: grconvnet

@@ -3,6 +3,7 @@
 # features (strides 2..16), trained online with continuous rotations and zooms.
 defaults:
   - override /model: dense
+  - override /model/net: encoder_unet
   - override /backbone: efficientnet_lite0
   - override /depth: blue
   - override /augmentation: random

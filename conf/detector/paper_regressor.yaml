@@ -8,8 +8,8 @@ defaults:
   - override /depth: blue
   - override /augmentation: rotate
 detector_name: paper_regressor
-angle: sincos
 model:
+  angle: sincos
   assign: random
   head:
     hypotheses: 1

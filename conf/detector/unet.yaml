@@ -2,8 +2,9 @@
 # The small U-Net of the dense family (three stride levels, skip connections), RGB-D, from scratch.
 defaults:
   - grconvnet
-  - override /backbone: unet
+  - override /model/net: unet
   - _self_
 detector_name: unet
-backbone:
-  channels: 16
+model:
+  net:
+    channels: 16

@@ -12,5 +12,5 @@ data:
 hydra:
   sweeper:
     params:
-      angle: sincos,sincos2
+      model.angle: sincos,sincos2
       seed: 0,1,2,3,4

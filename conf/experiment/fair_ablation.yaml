@@ -16,5 +16,5 @@ model:
 hydra:
   sweeper:
     params:
-      output_norm: true,false
+      model.output_norm: true,false
       seed: 0,1,2,3,4

@@ -3,7 +3,7 @@
 # On the paper's protocol (experiment=paper) with the label-free image-centred crop:
 #   model.assign            random (the paper: a random positive each step) | nearest (the one nearest the prediction)
 #   model.head.hypotheses   1 (the paper's head) | 5 (winner-takes-all with confidences; also val/acc_top5)
-#   angle                   sincos (the paper) | sincos2
+#   model.angle             sincos (the paper) | sincos2
 # 2 x 2 x 2 x 3 seeds = 24 jobs; every job also scores its checkpoint with the GT-centred crop
 # (val_gt/*), so the report shows both protocols. EfficientNet-Lite0 (ImageNet weights that install
 # offline) with a 4x4 spatial pool stands in for AlexNet, whose weights need a download:
@@ -25,5 +25,5 @@ hydra:
     params:
       model.assign: random,nearest
       model.head.hypotheses: 1,5
-      angle: sincos,sincos2
+      model.angle: sincos,sincos2
       seed: 0,1,2

@@ -18,7 +18,7 @@
 #   model.assign nearest - random: -0.6 +- 2.4 pp (sincos2; +4.5 pp when the same checkpoints are scored
 #     with the GT-centred crop, not significant over two seeds)
 #   model.head.hypotheses 5 - 1: -6.7 +- 1.6 pp in top-1 (top-5: 41 %)
-# so the best combination is this one: the paper's with angle=sincos2, one hypothesis, random assignment.
+# so the best combination is this one: the paper's with model.angle=sincos2, one hypothesis, random assignment.
 # 5 seeds = 5 jobs; the report puts its row beside the paper's (Table II, AlexNet).
 #   python -m src.train -m experiment=improved data=cornell
 defaults:
@@ -26,7 +26,8 @@ defaults:
   - _self_
 
 experiment_name: improved
-angle: sincos2
+model:
+  angle: sincos2
 hydra:
   sweeper:
     params:

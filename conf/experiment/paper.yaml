@@ -9,9 +9,9 @@ defaults:
   - override /augmentation: rotate_zoom  # 8 rotations x 6 zooms (Sec. III-C)
 
 experiment_name: paper
-output_norm: true      # Eq. 6
-angle: sincos          # the paper's (sin t, cos t)
 model:
+  output_norm: true    # Eq. 6
+  angle: sincos        # the paper's (sin t, cos t)
   head:
     out_activation: tanh
 # Table I and the split live once, in src/paper.py (PROTOCOL), read through the ${paper:KEY} resolver

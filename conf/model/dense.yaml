@@ -1,15 +1,15 @@
 # The dense family (GG-CNN, GR-ConvNet): a network predicts grasp quality, cos 2t, sin 2t and opening
 # width for every pixel of the view; the rectangles are read out at the quality map's peaks (src/maps.py).
-# backbone=grconvnet | ggcnn | unet (from scratch) or an image backbone (a U-Net decoder over its encoder).
+# The network is model/net=: unet (the default), grconvnet or ggcnn, trained from scratch with no image
+# backbone, or encoder_unet, a U-Net decoder over backbone=<image backbone>. The shared keys (metric,
+# speed, optimizer, the view) are in _base.yaml.
+defaults:
+  - _base
+  - net: unet
+  - _self_
 _target_: src.models.dense.DenseGraspModule
 family: dense
-backbone: ${backbone.name}
-pretrained: ${backbone.pretrained}
-freeze: ${backbone.freeze}
-backbone_lr_mult: ${backbone.lr_mult}
-channels: ${oc.select:backbone.channels,32}   # the network's width (GR-ConvNet: 32)
-dropout: ${oc.select:backbone.dropout,0.0}
-stem_stride: ${oc.select:backbone.stem_stride,1}   # unet: 2 runs it at half the input's resolution
+backbone_lr_mult: ${oc.select:backbone.lr_mult,0.1}   # encoder_unet with backbone.freeze=false
 quality_loss: bce        # bce (on the quality logit) | mse | smooth_l1 (on the quality, as GR-ConvNet)
 loss: mse                # on cos 2t, sin 2t and width: mse | smooth_l1
 masked: true             # angle and width losses on the grasp pixels only (true) or on every pixel
@@ -23,16 +23,3 @@ decode:
   jaw_value: 0.5         # for ratio and fixed (and data's value before fitting)
   mask_no_data: false    # true: no grasp quality where the view holds no data (every channel -1: black borders)
   tta: none              # none | flip: average with the mirrored view (quality, angle, width) | flip2: and the up-down mirror
-topk: [5]
-iou_threshold: 0.25
-angle_threshold: 30.0
-backbone_autocast: auto  # bf16 autocast on CPUs with AVX-512 BF16 / AMX: auto | on | off
-channels_last: true
-optimizer: ${optimizer}
-scheduler: ${oc.select:scheduler,null}   # conf/scheduler/, stepped once per epoch
-preprocessing:
-  input_size: ${data.input_size}
-  crop_size: ${data.crop_size}
-  crop_center: ${data.crop_center}
-  border: ${oc.select:data.border,replicate}
-  depth: ${depth.placement}

@@ -26,7 +26,7 @@ import torch
 from ..data.view import View
 from ..latency import build_model, frame, measure, print_row
 from ..models.dense import DenseGraspModule
-from ..models.dense_nets import build_dense_net
+from ..models.dense_nets import build_dense_net, net_options
 from .common import positive_int, print_machine
 
 DEFAULT_NETS = ("grconvnet",)
@@ -54,11 +54,16 @@ def add_families_parser(subparsers) -> argparse.ArgumentParser:
     return p
 
 
+def net_spec(net: str, channels: int) -> dict:
+    """``model.net`` of the dense network ``net`` (trained from scratch), with width ``channels`` where it takes one."""
+    return {"name": net, **({"channels": channels} if "channels" in net_options(net) else {})}
+
+
 def train_throughput(net: str, channels: int, batch: int, size: int, depth: str, autocast: bool,
                      channels_last: bool, steps: int) -> float:
     """Images per second of one dense training step (median over ``steps``)."""
     torch.manual_seed(0)
-    model = DenseGraspModule(backbone=net, channels=channels, backbone_autocast="on" if autocast else "off",
+    model = DenseGraspModule(net=net_spec(net, channels), backbone_autocast="on" if autocast else "off",
                              channels_last=channels_last,
                              preprocessing={"input_size": size, "crop_size": 300, "crop_center": "image",
                                             "depth": depth}).train()
@@ -88,8 +93,8 @@ def cmd_families(args: argparse.Namespace) -> None:
     for net in args.nets:
         rates = [train_throughput(net, args.channels, args.batch, args.input_size, args.depth, ac, cl, args.steps)
                  for _, ac, cl in TRAIN_VARIANTS]
-        params = sum(p.numel() for p in build_dense_net(net, View(depth=args.depth).in_channels,
-                                                        channels=args.channels).parameters())
+        params = sum(p.numel() for p in build_dense_net(net_spec(net, args.channels),
+                                                        View(depth=args.depth).in_channels).parameters())
         print(f"{net:<12} {params / 1e6:>8.2f}M  " + "  ".join(f"{r:>19.1f}" for r in rates)
               + f"   {rates[2] / rates[0]:>8.2f}x", flush=True)
     print()

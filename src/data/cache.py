@@ -61,12 +61,13 @@ class CacheError(ConfigError):
     """``cache=on`` where the cache cannot apply, or a bad cache setting."""
 
 
-def cache_applies(freeze: bool, bn: str, augmentation: Augmentation) -> tuple[bool, str]:
-    """Whether features are a function of (image, variant) alone, and why not if not."""
-    if not freeze:
-        return False, "the backbone is fine-tuned (backbone.freeze=false)"
-    if bn != "eval":
-        return False, "BatchNorm statistics drift (backbone.bn=train)"
+def cache_applies(frozen: tuple[bool, str], augmentation: Augmentation) -> tuple[bool, str]:
+    """Whether features are a function of (image, variant) alone, and why not if not. ``frozen`` is the
+    model's answer to the one question the cache asks of it, :meth:`src.models.family.GraspModel.encoder_frozen`:
+    is its encoder frozen, and if not, why not."""
+    ok, why = frozen
+    if not ok:
+        return False, why
     if not augmentation.discrete:
         return False, f"augmentation={augmentation.name} draws continuous variants"
     if augmentation.jittered:
@@ -74,10 +75,12 @@ def cache_applies(freeze: bool, bn: str, augmentation: Augmentation) -> tuple[bo
     return True, ""
 
 
-def resolve_cache(mode: str, freeze: bool, bn: str, augmentation: Augmentation) -> bool:
+def resolve_cache(mode: str, frozen: tuple[bool, str], augmentation: Augmentation) -> bool:
+    """Whether this run trains from cached features (``cache=auto|on|off``); ``frozen`` as for
+    :func:`cache_applies`."""
     if mode not in CACHE_MODES:
         raise CacheError(f"cache must be one of {', '.join(CACHE_MODES)}, got {mode!r}")
-    ok, why = cache_applies(freeze, bn, augmentation)
+    ok, why = cache_applies(frozen, augmentation)
     if mode == "on" and not ok:
         raise CacheError(f"cache=on, but the feature cache cannot apply: {why}. "
                          f"Use cache=auto (online where it cannot apply) or cache=off")

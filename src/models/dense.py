@@ -1,8 +1,9 @@
 """The dense family: a network predicts grasp maps over the whole view, read out at their peaks.
 
-``model=dense`` with ``backbone=grconvnet | ggcnn | unet`` (trained from
-scratch) or ``backbone=<image backbone>`` (a U-Net decoder over its
-pretrained encoder, frozen with ``backbone.freeze=true`` or fine-tuned).
+``model=dense`` with ``model/net=unet | grconvnet | ggcnn`` (trained from
+scratch, no image backbone) or ``model/net=encoder_unet backbone=<image
+backbone>`` (a U-Net decoder over its pretrained encoder, frozen with
+``backbone.freeze=true`` or fine-tuned); :mod:`src.models.dense_nets`.
 The data pipeline, views, depth placements, metric and tools are the
 regressor's; only the head, the loss and the decoding differ:
 
@@ -34,7 +35,7 @@ from torch import nn
 from ..data.view import View
 from ..errors import ConfigError
 from ..maps import JAW_RULES, decode_maps, rasterise
-from .dense_nets import EncoderUNet, build_dense_net
+from .dense_nets import ENCODER_UNET, NO_BACKBONE, EncoderUNet, build_dense_net, list_dense_nets, net_options
 from .family import GraspModel, constructor_args, register_family
 
 log = logging.getLogger(__name__)
@@ -53,9 +54,8 @@ DENSE_JAW_RULES = (*JAW_RULES, "data")
 class DenseGraspModule(GraspModel):
     checkpoint_prefixes = ("net.",)
 
-    def __init__(self, backbone: str = "grconvnet", pretrained: bool = False, freeze: bool = False,
-                 channels: int = 32, dropout: float = 0.0, stem_stride: int = 1,
-                 preprocessing: dict | None = None,
+    def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
+                 freeze: bool = False, preprocessing: dict | None = None,
                  quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
                  quality_fraction: float = 1 / 3, decode: dict | None = None, optimizer: dict | None = None,
                  scheduler: dict | None = None,
@@ -73,10 +73,10 @@ class DenseGraspModule(GraspModel):
         decode = checked_decode({**DECODE_DEFAULTS, **(decode or {})})
         optimizer = self.default_optimizer(optimizer)
         view = View.from_dict(preprocessing) if preprocessing is not None else View()
-        self.save_hyperparameters({**args, "decode": decode, "optimizer": optimizer, "preprocessing": view.to_dict(),
+        net = {"name": net} if isinstance(net, str) else dict(net or {"name": "unet"})
+        self.save_hyperparameters({**args, "net": net, "decode": decode, "optimizer": optimizer, "preprocessing": view.to_dict(),
                                    "topk": list(topk), "family": self.family})
-        self.net = build_dense_net(backbone, view.in_channels, pretrained=pretrained, freeze=freeze,
-                                   channels=channels, dropout=dropout, stem_stride=stem_stride)
+        self.net = build_dense_net(net, view.in_channels, backbone, pretrained=pretrained, freeze=freeze)
         self.channels_last = bool(channels_last)
         if self.channels_last:
             self.net.to(memory_format=torch.channels_last)
@@ -119,11 +119,37 @@ class DenseGraspModule(GraspModel):
                      float(self.jaw_ratio), len(g))
 
     @classmethod
+    def upgrade_hparams(cls, hp: dict) -> dict:
+        # before model.net (model/net=...), the network was named by `backbone` and its options were top-level
+        # (`channels`, `dropout`, `stem_stride`): backbone=unet -> net unet, backbone none; backbone=<image
+        # backbone> -> net encoder_unet over it
+        hp = dict(hp)
+        if "net" in hp:
+            return hp
+        old = {k: hp.pop(k) for k in ("channels", "dropout", "stem_stride") if k in hp}
+        name = str(hp.get("backbone"))
+        if name in list_dense_nets():
+            hp["backbone"] = NO_BACKBONE
+        else:
+            name = ENCODER_UNET
+        hp["net"] = {"name": name, **{k: v for k, v in old.items() if k in net_options(name)}}
+        return hp
+
+    @classmethod
     def upgrade_state_dict(cls, state: dict, hp: dict) -> dict:
         # checkpoints written before jaw_rule=data had no measured ratio: their decoding used jaw_value
         if "jaw_ratio" not in state:
             state = {**state, "jaw_ratio": torch.tensor(float((hp.get("decode") or {}).get("jaw_value", 0.5)))}
         return state
+
+    def encoder_frozen(self) -> tuple[bool, str]:
+        if not isinstance(self.net, EncoderUNet):
+            return False, f"model/net={self.hparams.net['name']} is trained from scratch (no frozen encoder)"
+        if not self.net.freeze:
+            return False, "the encoder is fine-tuned (backbone.freeze=false)"
+        # frozen, but the decoder also reads the view itself (its full-resolution stem), so the views of a
+        # training step cannot be replaced by cached features
+        return False, f"model/net={ENCODER_UNET} reads the view beside its encoder's features"
 
     def set_decode(self, **settings) -> None:
         decode = checked_decode({**self.hparams.decode, **settings})

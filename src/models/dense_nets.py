@@ -1,11 +1,13 @@
 """Networks of the dense family: ``(B, C, S, S)`` views -> ``(B, 4, S, S)`` grasp maps.
 
 The four output channels are the maps of :mod:`src.maps` in order: the grasp
-quality *logit*, cos 2θ, sin 2θ and the opening width / S. Registered by name
-(``backbone=<name> model=dense``) with :func:`register_dense_net`; a name that
-is not registered here but is an image backbone of
-:mod:`src.models.backbones` gets :class:`EncoderUNet`, a U-Net decoder over
-that (pretrained, frozen or fine-tuned) encoder's multi-scale features.
+quality *logit*, cos 2θ, sin 2θ and the opening width / S. A network is
+chosen by ``model/net=<name>`` (``conf/model/net/<name>.yaml``: its name and
+options, the ``model.net`` node); the networks trained from scratch are
+registered here with :func:`register_dense_net` and take no image backbone
+(``backbone=none``), while ``encoder_unet`` is :class:`EncoderUNet`, a U-Net
+decoder over the multi-scale features of ``backbone=<image backbone>`` of
+:mod:`src.models.backbones` (pretrained, frozen or fine-tuned).
 
 * ``grconvnet`` -- GR-ConvNet's shape (Kumra et al., IROS 2020): a 9x9
   convolution, two stride-2 4x4 convolutions, five residual blocks,
@@ -18,10 +20,12 @@ that (pretrained, frozen or fine-tuned) encoder's multi-scale features.
   skip connections (``channels`` 32: 0.84M parameters on RGB); ``stem_stride=2``
   runs it at half the input's resolution.
 
-Every network is trained from scratch except the encoder of ``EncoderUNet``.
+A new network is one registered builder here plus one YAML in ``conf/model/net/``.
 """
 
 from __future__ import annotations
+
+import inspect
 
 import torch
 import torch.nn.functional as F
@@ -32,31 +36,57 @@ from ..utils import Registry
 from .backbones import BackboneError, build_backbone, list_backbones
 
 OUT_MAPS = 4
+#: ``model.net.name`` of the U-Net decoder over an image backbone; every other network takes no backbone
+ENCODER_UNET = "encoder_unet"
+#: ``backbone.name`` when there is no image backbone (conf/backbone/none.yaml)
+NO_BACKBONE = "none"
 #: dense network name -> builder ``fn(in_channels, **options) -> nn.Module``
 _NETS: Registry = Registry("dense network")
 
 
 def register_dense_net(name: str):
-    """Decorator: make a builder ``fn(in_channels, **options) -> nn.Module`` available as a dense network."""
+    """Decorator: make a builder ``fn(in_channels, **options) -> nn.Module`` available as a dense network
+    trained from scratch (``model/net=<name>``, with ``conf/model/net/<name>.yaml``)."""
     return _NETS.register(name)
 
 
 def list_dense_nets() -> list[str]:
+    """The networks trained from scratch (``encoder_unet`` aside)."""
     return _NETS.names()
 
 
-def build_dense_net(name: str, in_channels: int, pretrained: bool = False, freeze: bool = False,
-                    **options) -> nn.Module:
-    """A registered dense network, or a U-Net decoder over the image backbone ``name``."""
-    if int(options.get("stem_stride", 1)) != 1 and name != "unet":
-        raise ConfigError(f"backbone.stem_stride is an option of backbone=unet only, not of {name!r}")
-    if name in _NETS:
-        return _NETS[name](in_channels=in_channels, **options)
-    if name in list_backbones():
-        return EncoderUNet(name, in_channels, pretrained=pretrained, freeze=freeze,
-                           channels=int(options.get("channels", 32)))
-    raise ConfigError(f"unknown dense network {name!r}; dense networks: {', '.join(list_dense_nets())}, "
-                      f"or an image backbone for a U-Net decoder over it: {', '.join(list_backbones())}")
+def net_options(name: str) -> tuple[str, ...]:
+    """The options (``model.net.*`` besides ``name``) network ``name`` takes."""
+    if name == ENCODER_UNET:
+        return ("channels",)
+    params = inspect.signature(_NETS.get_or_raise(name, ConfigError)).parameters.values()
+    return tuple(p.name for p in params if p.name != "in_channels" and p.kind is p.POSITIONAL_OR_KEYWORD)
+
+
+def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBONE, pretrained: bool = False,
+                    freeze: bool = False) -> nn.Module:
+    """The network of ``model.net`` (``{"name": ..., **options}``, or a bare name): one trained from scratch,
+    which takes no backbone, or ``encoder_unet`` over the image backbone ``backbone``."""
+    spec = {"name": net} if isinstance(net, str) else dict(net)
+    name = str(spec.pop("name", None))
+    choices = f"{', '.join(list_dense_nets())} (from scratch, backbone=none) or {ENCODER_UNET} (over an image backbone)"
+    if name != ENCODER_UNET and name not in _NETS:
+        raise ConfigError(f"unknown dense network model.net.name={name!r}; choose model/net= {choices}")
+    unknown = sorted(set(spec) - set(net_options(name)))
+    if unknown:
+        raise ConfigError(f"model.net={name} has no option {', '.join(unknown)}; its options: "
+                          f"{', '.join(net_options(name)) or 'none'}")
+    if name == ENCODER_UNET:
+        if backbone == NO_BACKBONE:
+            raise ConfigError(f"model/net={ENCODER_UNET} is a decoder over an image backbone, but backbone=none; "
+                              f"name one, e.g. backbone=efficientnet_lite0 (image backbones: "
+                              f"{', '.join(list_backbones())})")
+        return EncoderUNet(backbone, in_channels, pretrained=pretrained, freeze=freeze, **spec)
+    if backbone != NO_BACKBONE:
+        raise ConfigError(f"model/net={name} is trained from scratch and takes no image backbone, but "
+                          f"backbone={backbone}; set backbone=none, or model/net={ENCODER_UNET} for a U-Net decoder "
+                          f"over {backbone}'s features")
+    return _NETS[name](in_channels=in_channels, **spec)
 
 
 def conv_bn(cin: int, cout: int, k: int = 3, stride: int = 1, padding: int | None = None) -> nn.Sequential:
@@ -116,7 +146,7 @@ class GRConvNet(nn.Module):
 
 
 @register_dense_net("grconvnet")
-def grconvnet(in_channels: int, channels: int = 32, dropout: float = 0.0, **_) -> nn.Module:
+def grconvnet(in_channels: int, channels: int = 32, dropout: float = 0.0) -> nn.Module:
     return GRConvNet(in_channels, channels, dropout)
 
 
@@ -142,7 +172,7 @@ class GGCNN(nn.Module):
 
 
 @register_dense_net("ggcnn")
-def ggcnn(in_channels: int, **_) -> nn.Module:
+def ggcnn(in_channels: int) -> nn.Module:
     return GGCNN(in_channels)
 
 
@@ -173,7 +203,7 @@ class UNet(nn.Module):
         super().__init__()
         c = int(channels)
         if int(stem_stride) not in (1, 2):
-            raise ConfigError(f"backbone.stem_stride must be 1 or 2, got {stem_stride}")
+            raise ConfigError(f"model.net.stem_stride must be 1 or 2, got {stem_stride}")
         self.enc0 = nn.Sequential(conv_bn(in_channels, c, 3, int(stem_stride)), conv_bn(c, c))
         self.enc1 = nn.Sequential(conv_bn(c, 2 * c, 3, 2), conv_bn(2 * c, 2 * c))
         self.enc2 = nn.Sequential(conv_bn(2 * c, 4 * c, 3, 2), conv_bn(4 * c, 4 * c))
@@ -192,7 +222,7 @@ class UNet(nn.Module):
 
 
 @register_dense_net("unet")
-def unet(in_channels: int, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1, **_) -> nn.Module:
+def unet(in_channels: int, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1) -> nn.Module:
     return UNet(in_channels, channels, dropout, stem_stride)
 
 

@@ -75,8 +75,6 @@ class GraspModel(L.LightningModule):
     family = "base"
     #: state-dict key prefixes every checkpoint of the family has (checked before loading)
     checkpoint_prefixes: tuple[str, ...] = ()
-    #: whether the family can train from cached frozen-backbone features (src.data.cache)
-    caches_features = False
 
     # ------------------------------------------------------------- set-up
     def setup_shared(self, hypotheses: int, iou_threshold: float, angle_threshold: float, topk,
@@ -142,6 +140,17 @@ class GraspModel(L.LightningModule):
     def upgrade_state_dict(cls, state: dict, hp: dict) -> dict:
         """A checkpoint's weights in this version's form (buffers added since are given their defaults)."""
         return state
+
+    def encoder_frozen(self) -> tuple[bool, str]:
+        """The one question the feature cache (:mod:`src.data.cache`) asks a model: is its encoder frozen, so
+        that its features are a function of the view alone and training can read them from the cache?
+        ``(answer, why not)``; a family that trains its whole network answers no."""
+        return False, f"the {self.family} family trains its whole network"
+
+    def feature_cache_spec(self) -> dict[str, Any]:
+        """What identifies this model's cached features (the encoder, its pooling and weights), for a model
+        whose :meth:`encoder_frozen` says yes; with :attr:`features` and :attr:`feature_dim`."""
+        raise NotImplementedError(f"the {self.family} family has no feature cache")
 
     def param_groups(self) -> list[dict[str, Any]]:
         """Parameter groups for the optimiser (default: every trainable parameter)."""

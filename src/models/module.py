@@ -27,6 +27,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from ..data.cache import weights_digest
 from ..data.view import View
 from ..errors import ConfigError
 from ..grasp import ANGLE_ENCODINGS, decode_grasps, encode_grasps
@@ -58,7 +59,6 @@ def rank_hypotheses(grasps: torch.Tensor, logits: torch.Tensor | None) -> tuple[
 @register_family("regressor")
 class GraspModule(GraspModel):
     checkpoint_prefixes = ("backbone.", "head.")
-    caches_features = True
 
     def __init__(self, backbone: str = "alexnet", pretrained: bool = False, freeze: bool = True,
                  bn: str = "eval", pool: str = "native", pool_size: int = 4, in_channels: int | None = None,
@@ -71,10 +71,14 @@ class GraspModule(GraspModel):
                  confidence_weight: float = 1.0, topk: tuple | list = (5,), family: str = "regressor"):
         args = constructor_args(locals())
         super().__init__()
+        if backbone == "none":
+            raise ConfigError("the regressor family reads an image backbone's features, but backbone=none; name one "
+                              "(backbone=efficientnet_lite0, alexnet, ...), or train a network from scratch with "
+                              "model=dense model/net=unet")
         if bn not in BN_MODES:
             raise ConfigError(f"backbone.bn must be one of {', '.join(BN_MODES)}, got {bn!r}")
         if angle not in ANGLE_ENCODINGS:
-            raise ConfigError(f"unknown angle encoding {angle!r}; choose one of {', '.join(ANGLE_ENCODINGS)}")
+            raise ConfigError(f"unknown model.angle {angle!r}; choose one of {', '.join(ANGLE_ENCODINGS)}")
         if loss not in LOSSES:
             raise ConfigError(f"unknown model.loss {loss!r}; choose one of {', '.join(LOSSES)}")
         if assign not in ASSIGNMENTS:
@@ -141,6 +145,19 @@ class GraspModule(GraspModel):
     def on_train_start(self):
         # the modes of :meth:`train`, even where the module was put in eval mode before fit
         self.train()
+
+    # -------------------------------------------------------- feature cache
+    def encoder_frozen(self) -> tuple[bool, str]:
+        if not self.freeze:
+            return False, "the backbone is fine-tuned (backbone.freeze=false)"
+        if self.hparams.bn != "eval":
+            return False, "BatchNorm statistics drift (backbone.bn=train)"
+        return True, ""
+
+    def feature_cache_spec(self) -> dict:
+        hp = self.hparams
+        return {"name": hp.backbone, "pool": hp.pool, "pool_size": hp.pool_size, "in_channels": hp.in_channels,
+                "weights": weights_digest(self.backbone), "channels_last": hp.channels_last}
 
     # ------------------------------------------------------------- forward
     def features(self, x: torch.Tensor) -> torch.Tensor:

@@ -17,7 +17,7 @@ from typing import Any, Sequence
 from . import columns as C
 from .. import paper
 from .gains import IMPROVED_PIPELINE, PAPER_ROW_PREFERENCE, compute_gains, gain_between, paper_figures
-from ..models.dense_nets import list_dense_nets
+from ..models.dense_nets import NO_BACKBONE, list_dense_nets
 from .plots import plot_accuracy, plot_curves
 from .results import Group, Job, Row, build_groups, find_jobs, matches, planned_jobs, sweep_commands
 from .text import (CROP_LABELS, crop_label, data_description, duration, is_synthetic, job_link, md_table, num, pct,
@@ -40,8 +40,8 @@ EXPERIMENT_NOTES = {
     "resnet_gap": "Why the paper's ResNet50 is weak: BatchNorm statistics (eval/train) and pooling "
                   "(native global pool vs a 4x4 spatial grid), against VGG19-BN.",
     "crop_protocol": "The literature's GT-centred crop against a label-free image-centred one, for the "
-                     "paper's pipeline (angle=sincos) and the improved one (angle=sincos2).",
-    "improved": "The recommended configuration: the paper's pipeline with angle=sincos2.",
+                     "paper's pipeline (model.angle=sincos) and the improved one (model.angle=sincos2).",
+    "improved": "The recommended configuration: the paper's pipeline with model.angle=sincos2.",
     "splits": "Sequential (paper), image-wise and object-wise splits.",
     "splits_cv": "5-fold cross-validation per split kind; folds are pooled like seeds.",
 }
@@ -113,7 +113,7 @@ def _summary_section(groups: Sequence[Group]) -> list[str]:
         for r in g.rows:
             s = r.settings
             if g.name == "improved" or (matches(s, IMPROVED_PIPELINE) and s.get("backbone") == paper.BACKBONE):
-                entries.append(("improved (paper + angle=sincos2)", g, r))
+                entries.append(("improved (paper + model.angle=sincos2)", g, r))
             elif matches(s, paper.PIPELINE) and s.get("backbone") in paper.TABLE2:
                 entries.append(("paper's pipeline", g, r))
     if not entries:
@@ -302,10 +302,14 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
                   "`data=cornell` (and `CORNELL_ROOT`) for Cornell numbers."]
     unweighted = [j for j in jobs if j.settings.get("pretrained") is False and j.settings.get("backbone")]
     if unweighted:
+        # a network trained from scratch has backbone none and its name in `net` (records written before
+        # model/net= named it as the backbone)
         scratch = set(list_dense_nets())
         random_image = sorted({str(j.settings.get("backbone")) for j in unweighted
-                               if j.settings.get("backbone") not in scratch})
-        from_scratch = sorted({str(j.settings.get("backbone")) for j in unweighted} - set(random_image))
+                               if j.settings.get("backbone") not in scratch | {NO_BACKBONE}})
+        from_scratch = sorted({str(j.settings.get("net") if j.settings.get("backbone") == NO_BACKBONE
+                                   else j.settings.get("backbone")) for j in unweighted
+                               if j.settings.get("backbone") in scratch | {NO_BACKBONE}})
         if random_image:
             L += ["", f"> **Random backbone weights** (`backbone.pretrained=false`) for {', '.join(random_image)} "
                       "in some jobs: the paper uses ImageNet weights."]

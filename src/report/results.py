@@ -31,7 +31,7 @@ log = logging.getLogger(__name__)
 #: an override key -> the setting it changes (config groups and their dotted paths)
 _AXIS_SETTING = {path: name for name, path in SETTING_PATHS.items()}
 _AXIS_SETTING.update({"backbone": "backbone", "depth": "depth", "augmentation": "augmentation",
-                      "experiment": "experiment"})
+                      "experiment": "experiment", "model/net": "net"})
 #: settings whose values are replicates, pooled within a row
 REPLICATE_SETTINGS = ("seed", "fold")
 

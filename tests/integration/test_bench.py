@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from helpers import tiny_overrides
+from helpers import tiny_dense_overrides
 from src.bench.step import flops_per_view, measure_recipe
 
 
@@ -31,22 +31,21 @@ def test_flops_per_view_is_the_hand_count_of_forward_and_weight_gradient():
 
 
 def test_measure_recipe_times_the_parts_of_a_real_step(synth_root):
-    overrides = [o for o in tiny_overrides(synth_root) if not o.startswith("backbone")] + [
-        "model=dense", "backbone=unet", "backbone.channels=4", "backbone.stem_stride=2", "data.batch_size=4"]
+    overrides = tiny_dense_overrides(synth_root) + ["model.net.channels=4", "model.net.stem_stride=2",
+                                                    "data.batch_size=4"]
     r = measure_recipe(overrides, steps=1)
     assert r["batch"] == 4 and r["input"] == 64 and r["params"] > 1000
     assert r["data_ms"] > 0 and r["fb_ms"] > 0 and r["step_ms"] > 0
     assert 0 < r["wait"] < 1 and r["views_s"] == 4 / (r["step_ms"] / 1e3)
     # the strided stem: a quarter of the full-resolution network's FLOPs, give or take the first layer
-    full = measure_recipe(overrides[:-2] + ["backbone.stem_stride=1", "data.batch_size=4"], steps=1)
+    full = measure_recipe(overrides[:-2] + ["model.net.stem_stride=1", "data.batch_size=4"], steps=1)
     assert 0.2 < r["gflop_view"] / full["gflop_view"] < 0.3
 
 
 def test_the_compiled_variant_times_the_same_recipe_with_its_network_compiled(synth_root, monkeypatch):
     # torch.compile itself takes tens of seconds here; what the option must do is wrap the network (seen
     # through a stand-in that records what it was given) and time the first step apart
-    overrides = [o for o in tiny_overrides(synth_root) if not o.startswith("backbone")] + [
-        "model=dense", "backbone=unet", "backbone.channels=4", "data.batch_size=4"]
+    overrides = tiny_dense_overrides(synth_root) + ["model.net.channels=4", "data.batch_size=4"]
     wrapped = []
     monkeypatch.setattr(torch, "compile", lambda net: wrapped.append(net) or net)
     r = measure_recipe(overrides, steps=1, compiled=True)

@@ -15,6 +15,8 @@ from omegaconf import open_dict
 
 from src.data import cache as C
 from src.data.transforms import make_augmentation
+from src.models.dense import DenseGraspModule
+from src.models.module import GraspModule
 from src.train import train
 
 
@@ -65,8 +67,8 @@ def test_float16_cache_within_tolerance_and_shared_across_head_settings(tiny_set
         assert vl2 == pytest.approx(vl1, rel=1e-2)
     before = sorted(p.name for p in cache_dir.iterdir() if not p.name.startswith("."))
     # a job differing only in head / target settings reuses the same caches
-    train(_cfg(tiny_set, tmp_path / "other_head", cache_dir, "cache=on", "output_norm=false",
-               "model.head.out_activation=identity", "angle=sincos2"))
+    train(_cfg(tiny_set, tmp_path / "other_head", cache_dir, "cache=on", "model.output_norm=false",
+               "model.head.out_activation=identity", "model.angle=sincos2"))
     after = sorted(p.name for p in cache_dir.iterdir() if not p.name.startswith("."))
     assert before == after and len(after) == 2
 
@@ -74,21 +76,47 @@ def test_float16_cache_within_tolerance_and_shared_across_head_settings(tiny_set
 def test_cache_on_where_it_cannot_apply_is_an_error():
     rnd = make_augmentation("random")
     disc = make_augmentation("rotate", [0, 90], [1.0])
+    frozen, tuned = (True, ""), (False, "the backbone is fine-tuned (backbone.freeze=false)")
     with pytest.raises(C.CacheError, match="random"):
-        C.resolve_cache("on", True, "eval", rnd)
+        C.resolve_cache("on", frozen, rnd)
     with pytest.raises(C.CacheError, match="freeze=false"):
-        C.resolve_cache("on", False, "eval", disc)
-    with pytest.raises(C.CacheError, match="bn=train"):
-        C.resolve_cache("on", True, "train", disc)
+        C.resolve_cache("on", tuned, disc)
     with pytest.raises(C.CacheError, match="auto, on, off"):
-        C.resolve_cache("sometimes", True, "eval", disc)
-    assert C.resolve_cache("auto", True, "eval", rnd) is False
+        C.resolve_cache("sometimes", frozen, disc)
+    assert C.resolve_cache("auto", frozen, rnd) is False
+    assert C.resolve_cache("auto", tuned, disc) is False
     flipped = make_augmentation("rotate", [0, 90], [1.0], flip=True)
     with pytest.raises(C.CacheError, match="augmentation.flip"):
-        C.resolve_cache("on", True, "eval", flipped)
-    assert C.resolve_cache("auto", True, "eval", flipped) is False
-    assert C.resolve_cache("auto", True, "eval", disc) is True
-    assert C.resolve_cache("off", True, "eval", disc) is False
+        C.resolve_cache("on", frozen, flipped)
+    assert C.resolve_cache("auto", frozen, flipped) is False
+    assert C.resolve_cache("auto", frozen, disc) is True
+    assert C.resolve_cache("off", frozen, disc) is False
+
+
+@pytest.mark.parametrize("kwargs, frozen, why", [
+    ({}, True, ""),
+    ({"freeze": False}, False, "freeze=false"),
+    ({"bn": "train"}, False, "bn=train"),
+])
+def test_the_regressor_answers_whether_its_encoder_is_frozen(kwargs, frozen, why):
+    model = GraspModule(backbone="alexnet", pretrained=False, **kwargs)
+    ok, reason = model.encoder_frozen()
+    assert ok is frozen and why in reason
+    if ok:      # what identifies its cached features: the encoder, its pooling and its weights
+        spec = model.feature_cache_spec()
+        assert spec["name"] == "alexnet" and spec["weights"] == C.weights_digest(model.backbone)
+
+
+@pytest.mark.parametrize("net, backbone, why", [
+    ({"name": "unet", "channels": 8}, "none", "from scratch"),
+    ({"name": "encoder_unet", "channels": 8}, "alexnet", "reads the view"),
+])
+def test_a_dense_model_never_trains_from_cached_features(net, backbone, why):
+    model = DenseGraspModule(net=net, backbone=backbone, freeze=True)
+    ok, reason = model.encoder_frozen()
+    assert not ok and why in reason
+    with pytest.raises(C.CacheError, match=why):
+        C.resolve_cache("on", model.encoder_frozen(), make_augmentation("rotate", [0, 90], [1.0]))
 
 
 def _fill(value):

@@ -6,8 +6,7 @@ from __future__ import annotations
 import re
 from collections import Counter
 
-from helpers import run_module, tiny_overrides
-from test_console import PROGRESS, console_lines
+from helpers import PROGRESS, console_lines, run_module, tiny_overrides
 
 
 def test_short_training_prints_each_line_once(synth_root, tmp_path):
@@ -37,3 +36,14 @@ def test_a_run_in_a_log_file_prints_one_line_per_epoch_and_no_bar(synth_root, tm
     for text in (p.stdout, (tmp_path / "run" / "train.log").read_text()):
         found = [m.group(1) for line in console_lines(text) if (m := epoch.search(line))]
         assert found == ["1", "2"], text
+
+
+def test_an_old_key_on_the_command_line_is_one_error_naming_the_new_key(tmp_path):
+    """Issue #20: angle= moved to model.angle=, and backbone=unet to model=dense model/net=unet; Hydra would
+    answer "Key 'angle' is not in struct" (or list the backbone files), after its imports."""
+    for arg, new in (("angle=sincos2", "model.angle=sincos2"), ("backbone=unet", "model=dense model/net=unet")):
+        p = run_module("src.train", ["-m", arg, f"hydra.sweep.dir={tmp_path / 'sweep'}"], merge_stderr=True)
+        assert p.returncode == 2, p.stdout
+        errors = [line for line in console_lines(p.stdout) if line.startswith("error:")]
+        assert len(errors) == 1 and new in errors[0] and "Traceback" not in p.stdout, p.stdout
+    assert not (tmp_path / "sweep").exists()

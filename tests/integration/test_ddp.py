@@ -13,7 +13,7 @@ import torch
 import torch.distributed as dist
 import torch.multiprocessing as mp
 
-from helpers import compose_cfg, run_cli, tiny_overrides
+from helpers import compose_cfg, run_cli, tiny_dense_overrides
 
 pytestmark = pytest.mark.skipif(not dist.is_available() or sys.platform == "win32",
                                 reason="needs torch.distributed with gloo")
@@ -61,7 +61,7 @@ def test_a_ddp_run_on_two_cpu_processes_writes_one_record(synth_root, tmp_path):
     """`trainer=ddp` with two CPU processes: each process trains its half of the epoch's batches, and
     rank 0 alone scores, times and records the run."""
     run_dir = tmp_path / "ddp"
-    res = run_cli([*tiny_overrides(synth_root), "model=dense", "backbone=ggcnn", "depth=only1",
+    res = run_cli([*tiny_dense_overrides(synth_root, "ggcnn"), "depth=only1",
                    "data.input_size=48", "data.batch_size=4", "data.batches_per_epoch=4",
                    "trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2", "trainer.precision=32-true",
                    "trainer.sync_batchnorm=false", "trainer.enable_progress_bar=false", "record_latency=false",

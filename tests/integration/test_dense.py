@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import CONF_DIR, compose_cfg, tiny_overrides
+from helpers import CONF_DIR, compose_cfg, tiny_dense_overrides
 
-DENSE = ["model=dense", "backbone=ggcnn", "depth=only1", "data.input_size=48", "augmentation=rotate",
+DENSE = ["depth=only1", "data.input_size=48", "augmentation=rotate",
          "data.batch_size=8", "data.batches_per_epoch=3", "trainer.max_epochs=2", "optimizer.lr=3e-3"]
 
 
@@ -23,7 +23,7 @@ def test_family_is_chosen_by_configuration_alone():
     from src.build import build_module
 
     regressor = build_module(compose_cfg(["backbone=alexnet", "backbone.pretrained=false"]))
-    dense = build_module(compose_cfg(["model=dense", "backbone=grconvnet", "depth=rgbd4"]))
+    dense = build_module(compose_cfg(["model=dense", "model/net=grconvnet", "depth=rgbd4"]))
     assert type(regressor) is GraspModule and regressor.family == "regressor"
     assert type(dense) is DenseGraspModule and dense.family == "dense"
     # GR-ConvNet's shape: a 9x9 input convolution over RGB-D, about 1.9M parameters at width 32
@@ -34,7 +34,7 @@ def test_family_is_chosen_by_configuration_alone():
     assert dense(x).shape == (2, 4, 64, 64)
     grasps, scores = dense.decode(dense(x))
     assert grasps.shape == (2, 5, 5) and scores.shape == (2, 5)
-    ggcnn = build_module(compose_cfg(["model=dense", "backbone=ggcnn", "depth=only1"]))
+    ggcnn = build_module(compose_cfg(["model=dense", "model/net=ggcnn", "depth=only1"]))
     assert 5e4 < ggcnn.parameter_counts()["parameters"] < 8e4 and ggcnn.view.in_channels == 1
 
 
@@ -50,7 +50,7 @@ def test_a_small_grconvnet_overfits_a_handful_of_images(tiny_dm):
     ds = EvalViews(tiny_dm.stores["train"], view, [(i, 0.0, 1.0) for i in range(4)], tiny_dm.max_gts)
     batch = {k: torch.stack([ds[j][k] for j in range(4)]) for k in ("x", "gts")}
     torch.manual_seed(0)
-    model = DenseGraspModule(backbone="grconvnet", channels=8, preprocessing=view.to_dict(), backbone_autocast="off")
+    model = DenseGraspModule(net={"name": "grconvnet", "channels": 8}, preprocessing=view.to_dict(), backbone_autocast="off")
     opt = torch.optim.Adam(model.parameters(), 3e-3)
     model.train()
     losses = []
@@ -71,7 +71,7 @@ def dense_run(synth_root, tmp_path_factory):
     from src.train import train
 
     run = tmp_path_factory.mktemp("dense_run")
-    record = train(compose_cfg(tiny_overrides(synth_root) + DENSE, run_dir=run))
+    record = train(compose_cfg(tiny_dense_overrides(synth_root, "ggcnn") + DENSE, run_dir=run))
     return run, record
 
 
@@ -83,7 +83,7 @@ def test_dense_training_records_and_checkpoints(dense_run):
                 "val_labelfree/acc_top5", "val_labelfree/acc_constant"):
         assert math.isfinite(m[key]), key
     assert m["val/acc_top5"] >= m["val/acc"]
-    assert record["config"]["family"] == "dense" and record["config"]["backbone"] == "ggcnn"
+    assert record["config"]["family"] == "dense" and (record["config"]["backbone"], record["config"]["net"]) == ("none", "ggcnn")
     assert record["latency_ms"]["batch1_forward_median"] > 0 and record["model"]["parameters"] > 5e4
     ck = torch.load(run / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)
     assert ck["hyper_parameters"]["family"] == "dense" and any(k.startswith("net.") for k in ck["state_dict"])
@@ -187,7 +187,7 @@ def test_decoder_over_an_image_backbones_multiscale_features(encoder):
     from src.models.dense_nets import EncoderUNet, stage_outputs
 
     view = {"input_size": 64, "crop_size": 300, "crop_center": "image", "depth": "rgbd4"}
-    frozen = DenseGraspModule(backbone=encoder, pretrained=False, freeze=True, preprocessing=view).train()
+    frozen = DenseGraspModule(net="encoder_unet", backbone=encoder, pretrained=False, freeze=True, preprocessing=view).train()
     assert isinstance(frozen.net, EncoderUNet) and not frozen.net.encoder.training
     assert not any(p.requires_grad for p in frozen.net.encoder.parameters())
     x = torch.randn(2, 4, 64, 64)
@@ -195,7 +195,7 @@ def test_decoder_over_an_image_backbones_multiscale_features(encoder):
     strides = [64 // f.shape[-1] for f in stage_outputs(frozen.net.encoder, x)]
     assert strides[:3] == [2, 4, 8] or encoder == "alexnet"      # AlexNet's first conv has stride 4
     assert len(frozen.param_groups()) == 1
-    tuned = DenseGraspModule(backbone=encoder, pretrained=False, freeze=False, preprocessing=view,
+    tuned = DenseGraspModule(net="encoder_unet", backbone=encoder, pretrained=False, freeze=False, preprocessing=view,
                              backbone_lr_mult=0.1, optimizer={"_target_": "torch.optim.Adam", "_partial_": True,
                                                               "lr": 1e-3})
     groups = tuned.configure_optimizers().param_groups
@@ -213,7 +213,7 @@ def test_latency_variants_time_every_stage_and_take_a_compiled_forward():
     from src.data.view import View
 
     view = View(48, 300, "image", "only1")
-    model = DenseGraspModule(backbone="ggcnn", preprocessing=view.to_dict(), backbone_autocast="off").eval()
+    model = DenseGraspModule(net="ggcnn", preprocessing=view.to_dict(), backbone_autocast="off").eval()
     compiled = torch.compile(model)     # compiling happens at the first call, which this test never makes
     det = Detector(model, forward=compiled)
     assert det.forward is compiled and det.model is model
@@ -238,7 +238,7 @@ def test_cornell_quick_trains_on_full_640x480_frames_with_the_label_free_crop(sy
     from src.train import train
 
     cfg = compose_cfg(["experiment=cornell_quick", f"data.root={synth_root}", "data.input_size=32",
-                       "backbone.channels=4", "data.batch_size=4", "data.batches_per_epoch=2", "trainer.max_epochs=3",
+                       "model.net.channels=4", "data.batch_size=4", "data.batches_per_epoch=2", "trainer.max_epochs=3",
                        "data.val_batch_size=16", "logger=none", "callbacks.image_grid.every_n_epochs=0",
                        "trainer.enable_progress_bar=false", "record_latency=false"], run_dir=tmp_path / "run")
     record = train(cfg)
@@ -261,7 +261,7 @@ def test_no_data_pixels_get_no_quality_and_export_does_the_same():
     from src.models.dense import DenseGraspModule, no_data_pixels
 
     torch.manual_seed(0)
-    kw = dict(backbone="unet", channels=4, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
+    kw = dict(net={"name": "unet", "channels": 4}, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
                                                          "depth": "none"}, backbone_autocast="off")
     plain = DenseGraspModule(**kw).eval()
     masked = DenseGraspModule(**kw, decode={"mask_no_data": True}).eval()
@@ -324,7 +324,7 @@ def test_flip_tta_averages_by_hand_and_export_does_the_same():
     torch.testing.assert_close(one[:, 2], torch.zeros_like(one[:, 2]), atol=1e-6, rtol=0)
     torch.testing.assert_close(two[:, 2], -plain[:, 2] / 3, atol=1e-6, rtol=1e-6)
 
-    kw = dict(backbone="unet", channels=4, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
+    kw = dict(net={"name": "unet", "channels": 4}, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
                                                          "depth": "none"}, backbone_autocast="off")
     model = DenseGraspModule(**kw, decode={"tta": "flip"}).eval()
     v = torch.rand(1, 3, 32, 32) * 2 - 1

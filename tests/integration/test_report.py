@@ -34,7 +34,7 @@ def _sweep_args(root, sweep_dir, *extra):
 def sweep(synth_root, tmp_path_factory):
     """``experiment=improved`` with two axes overridden on the command line: 2 configurations x 2 seeds."""
     sweep_dir = tmp_path_factory.mktemp("sweep") / "multirun"
-    res = run_cli(["experiment=improved", *_sweep_args(synth_root, sweep_dir, "output_norm=true,false",
+    res = run_cli(["experiment=improved", *_sweep_args(synth_root, sweep_dir, "model.output_norm=true,false",
                                                        "seed=0,1")], multirun=True, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]
     return sweep_dir
@@ -53,9 +53,9 @@ def test_report_rows_equal_the_jobs_metrics(sweep, tmp_path):
     rows = read_csv_rows(tmp_path / "out" / "report.csv")
     assert rows == read_csv_rows(sweep / "report.csv")
     assert len(rows) == 2
-    assert [r["output_norm"] for r in rows] == ["true", "false"]
+    assert [r["model.output_norm"] for r in rows] == ["true", "false"]     # a column per swept key, as swept
     for row in rows:
-        norm = row["output_norm"] == "true"
+        norm = row["model.output_norm"] == "true"
         jobs = [r for r in records if r["config"]["output_norm"] is norm]
         acc = [j["metrics"]["val/acc"] for j in jobs]
         assert row["experiment"] == "improved" and row["n"] == "2" and row["status"] == "2/2 ok"
@@ -76,8 +76,8 @@ def test_report_rows_equal_the_jobs_metrics(sweep, tmp_path):
     assert gains[0]["paired"] == "True" and gains[0]["n"] == "2"
 
     md = (sweep / "report.md").read_text()
-    assert "## improved" in md and "| output_norm | crop protocol | n |" in md
-    assert "Sweep command:" in md and "experiment=improved" in md and "output_norm=true,false" in md
+    assert "## improved" in md and "| model.output_norm | crop protocol | n |" in md
+    assert "Sweep command:" in md and "experiment=improved" in md and "model.output_norm=true,false" in md
     assert "Git commit:" in md and "Generated:" in md
     assert str(records[0]["data"]["root"]) in md and "Synthetic data" in md
     assert R.CROP_LABELS["gt"] in md

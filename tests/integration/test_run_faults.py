@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from helpers import compose_cfg, popen_train, record_of, tiny_overrides, wait_for
+from helpers import compose_cfg, popen_train, record_of, tiny_dense_overrides, tiny_overrides, wait_for
 
 
 #: the ``trainer.max_epochs`` of a run that must still be training when the signal comes
@@ -188,7 +188,9 @@ def test_max_epochs_below_one_is_refused_naming_the_key(value, tmp_path):
 
 
 @pytest.mark.parametrize("overrides, words", [
-    (["backbone=resnet18"], ["regressor model with backbone alexnet", "backbone resnet18"]),
+    (["backbone=resnet18"], ["is a model=regressor backbone=alexnet model", "as a model=regressor backbone=resnet18"]),
+    (["model=dense"], ["is a model=regressor backbone=alexnet model",
+                       "as a model=dense model/net=unet backbone=alexnet model"]),
     (["model.head.hidden=256"], ["does not fit the configured model", "head."]),
     (["trainer.max_epochs=1"], ["has trained 1 epoch(s)", "trainer.max_epochs=1", "above 1"]),
 ])
@@ -245,9 +247,9 @@ def test_a_diverging_training_stops_as_diverged_naming_its_samples(synth_root, t
     from src.errors import TrainingDiverged
     from src.train import train
 
-    extra = ["model=dense", "backbone=unet", "backbone.channels=8"]     # (the regressor's tanh head saturates)
+    extra = ["model.net.channels=8"]     # the dense family (the regressor's tanh head saturates)
     run = tmp_path / "run"
-    cfg = compose_cfg(tiny_overrides(synth_root) + extra + ["optimizer.lr=1e30", "trainer.max_epochs=3",
+    cfg = compose_cfg(tiny_dense_overrides(synth_root) + extra + ["optimizer.lr=1e30", "trainer.max_epochs=3",
                                                              "data.batches_per_epoch=4"], run)
     with pytest.raises(TrainingDiverged) as info:
         train(cfg)

@@ -9,12 +9,14 @@ from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from helpers import (CONF_DIR, compose_cfg, event_tags, run_cli, run_module, tiny_overrides,
                       variant_set)
+from src.errors import ConfigError
 
-GROUPS = ("backbone", "data", "augmentation", "depth", "model", "trainer", "logger", "callbacks", "cache",
-          "scheduler", "detector")
+GROUPS = ("backbone", "data", "augmentation", "depth", "model", "model/net", "trainer", "logger", "callbacks",
+          "cache", "scheduler", "detector")
 # options whose name starts with "_" (conf/backbone/_base.yaml) are bases the others extend
 OPTIONS = [(g, p.stem) for g in GROUPS for p in sorted((CONF_DIR / g).glob("*.yaml")) if not p.stem.startswith("_")]
 # backbones built fully elsewhere (test_module builds each; VGG19-BN also trains below)
@@ -49,19 +51,29 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
     from src.build import build_augmentation, build_callbacks, build_datamodule, build_module
 
     overrides = [f"{group}={option}", "backbone.pretrained=false"]
-    if group != "backbone":
+    if group == "model/net":
+        overrides.append("model=dense")
+    # a small image backbone where the option leaves it to the default (a recipe or a network sets its own)
+    if group not in ("backbone", "detector", "model/net") and (group, option) != ("model", "dense") \
+            or (group, option) == ("model/net", "encoder_unet"):
         overrides.append("backbone=alexnet")
     cfg = compose_cfg(overrides)
-    assert cfg.get("detector_name") == option if group == "detector" else cfg[group] is not None
+    assert cfg.get("detector_name") == option if group == "detector" else \
+        OmegaConf.select(cfg, group.replace("/", ".")) is not None
     dm = build_datamodule(cfg)                        # constructs without touching the disk
     aug = build_augmentation(cfg)
-    if group == "backbone" and option in list_dense_nets():
-        # a network of the dense family: it composes with model=dense, and the regressor refuses it
-        assert cfg.backbone.name == option and cfg.backbone.pretrained is False and cfg.backbone.freeze is False
-        with pytest.raises(BackboneError, match=option):
+    if group == "backbone" and option == "none":
+        # no image backbone: the dense networks from scratch; the regressor refuses it, naming the fix
+        assert cfg.backbone.pretrained is False and cfg.backbone.freeze is False and "pool" not in cfg.backbone
+        with pytest.raises(ConfigError, match="backbone=none"):
             build_module(cfg)
         m = build_module(compose_cfg(overrides + ["model=dense"]))
-        assert m.family == "dense" and m.hparams.backbone == option
+        assert m.family == "dense" and m.hparams.backbone == "none" and m.hparams.net["name"] == "unet"
+    elif group == "model/net":
+        m = build_module(cfg)
+        assert m.family == "dense" and m.hparams.net["name"] == option == cfg.model.net.name
+        assert m.hparams.backbone == ("alexnet" if option == "encoder_unet" else "none")
+        assert option in list_dense_nets() or option == "encoder_unet"
     elif group == "backbone":
         assert cfg.backbone.name == option and option in list_backbones()
         assert cfg.backbone.pool == "native" and cfg.backbone.freeze is True
@@ -132,7 +144,7 @@ def test_paper_defaults():
     cfg = compose_cfg([])
     assert cfg.augmentation.name == "rotate_zoom" and cfg.depth.placement == "blue"
     assert cfg.data.batch_size == 128 and cfg.data.batches_per_epoch == 100 and cfg.trainer.max_epochs == 25
-    assert cfg.optimizer.lr == 5e-4 and cfg.output_norm is True and cfg.model.head.out_activation == "tanh"
+    assert cfg.optimizer.lr == 5e-4 and cfg.model.output_norm is True and cfg.model.head.out_activation == "tanh"
 
 
 # --------------------------------------------------------------------------

@@ -3,27 +3,11 @@ setting; the command lines that print it are in ``tests/integration/test_console
 
 from __future__ import annotations
 
-import re
 import sys
 
 import pytest
 
-HYDRA_PREFIX = re.compile(r"^\[\d{4}-\d\d-\d\d [\d:,.]+\]\[[^\]]*\]\[[A-Z]+\] - ")   # [time][logger][LEVEL] -
-BARE_LEVEL = re.compile(r"^(DEBUG|INFO|WARNING|ERROR|CRITICAL): ")                   # logging's default format
-# progress bars: tqdm's "50%|###  | 1/2 [00:01<00:01, 1.50it/s]", Rich's "Epoch 0/0 ━━━ 2/2 0:00:00 • 2.46it/s"
-PROGRESS = re.compile(r"\[\d+:\d+(:\d+)?<|\d(it/s|s/it)|\d+%\||━")
-RICH_METRICS = re.compile(r"^ {20,}\S")     # the metrics Rich's bar prints under itself, far indented
-
-
-def console_lines(text: str) -> list[str]:
-    """The messages of a console capture: prefixes removed, progress-bar updates (``\\r``-separated) left out."""
-    lines = []
-    for raw in re.split(r"[\r\n]+", text):
-        line = BARE_LEVEL.sub("", HYDRA_PREFIX.sub("", raw.strip())).strip()
-        if line and not PROGRESS.search(line) and not RICH_METRICS.match(raw):
-            lines.append(line)
-    return lines
-
+from helpers import console_lines
 
 def test_console_lines_normalise():
     text = ("[2026-01-02 03:04:05,678][lightning.pytorch.utilities.rank_zero][INFO] - GPU available: False\n"

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 
 from src import paper
 from src.record import SETTING_PATHS
@@ -33,16 +34,16 @@ EXPECTED_JOBS = {
 EXPECTED_AXES = {
     "paper": [],
     "paper_backbones": ["backbone", "seed"],
-    "paper_ablation": ["depth", "output_norm", "augmentation", "seed"],
+    "paper_ablation": ["depth", "model.output_norm", "augmentation", "seed"],
     "depth_placement": ["depth", "seed"],
-    "fair_ablation": ["output_norm", "seed"],
-    "angle_encoding": ["angle", "seed"],
+    "fair_ablation": ["model.output_norm", "seed"],
+    "angle_encoding": ["model.angle", "seed"],
     "resnet_gap": ["backbone", "backbone.bn", "backbone.pool", "seed"],
-    "crop_protocol": ["angle", "data.crop_center", "seed"],
+    "crop_protocol": ["model.angle", "data.crop_center", "seed"],
     "improved": ["seed"],
     "splits": ["data.split", "seed"],
     "splits_cv": ["data.split", "data.fold", "seed"],
-    "grasp_assignment": ["model.assign", "model.head.hypotheses", "angle", "seed"],
+    "grasp_assignment": ["model.assign", "model.head.hypotheses", "model.angle", "seed"],
 }
 #: the paper's pipeline and protocol (src/paper.py), which every experiment starts from (dotted key -> value)
 PAPER = {
@@ -55,7 +56,7 @@ BESIDE_THE_PAPER = ("paper", "paper_backbones", "paper_ablation", "improved", "c
 LABEL_FREE = {"data.crop_center": "image"}
 #: what an experiment changes on purpose, besides its sweep
 CHANGES = {"fair_ablation": {"model.head.out_activation": "identity", **LABEL_FREE},
-           "improved": {"angle": "sincos2"}, "splits_cv": {"data.folds": 5, **LABEL_FREE},
+           "improved": {"model.angle": "sincos2"}, "splits_cv": {"data.folds": 5, **LABEL_FREE},
            **{name: LABEL_FREE for name in ("depth_placement", "angle_encoding", "resnet_gap", "splits")},
            "grasp_assignment": {**LABEL_FREE, "backbone.name": "efficientnet_lite0", "backbone.pool": "spatial"}}
 
@@ -221,19 +222,21 @@ def test_grasp_families_compares_the_families_label_free():
     axes = sweep_axes(cfg)
     assert list(axes) == ["detector", "seed"] and n_jobs(axes) == 5 * 3
     assert cfg.data.crop_center == "image"
-    expect = {"paper_regressor": ("regressor", "efficientnet_lite0", 1), "best_regressor": ("regressor", "efficientnet_lite0", 1),
-              "lite0_unet": ("dense", "efficientnet_lite0", None), "grconvnet": ("dense", "grconvnet", None),
-              "unet": ("dense", "unet", None)}
+    expect = {"paper_regressor": ("regressor", "efficientnet_lite0", None, 1),
+              "best_regressor": ("regressor", "efficientnet_lite0", None, 1),
+              "lite0_unet": ("dense", "efficientnet_lite0", "encoder_unet", None),
+              "grconvnet": ("dense", "none", "grconvnet", None), "unet": ("dense", "none", "unet", None)}
     assert axes["detector"] == list(expect)
-    for name, (family, backbone, k) in expect.items():
+    for name, (family, backbone, net, k) in expect.items():
         job = _compose(["experiment=grasp_families", f"detector={name}", "seed=0"])
         assert job.model.family == family and job.backbone.name == backbone and job.detector_name == name
+        assert OmegaConf.select(job, "model.net.name") == net, name
         assert job.data.crop_center == "image", name
         if k is not None:
             assert job.model.head.hypotheses == k
     best = _compose(["experiment=grasp_families", "detector=best_regressor", "seed=0"])
     # what grasp_assignment measured: (sin 2t, cos 2t), a 4x4 spatial pool, the paper's random assignment
-    assert (best.angle, best.backbone.pool, best.backbone.pool_size, best.model.assign) == ("sincos2", "spatial", 4, "random")
+    assert (best.model.angle, best.backbone.pool, best.backbone.pool_size, best.model.assign) == ("sincos2", "spatial", 4, "random")
 
 
 def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
@@ -272,7 +275,7 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     quick, real = _compose(["experiment=quickstart"]), _compose(["experiment=cornell_quick"])
     assert quick.detector_name == "cornell_quick" and quick.data.source == "synthetic"
     assert quick.data.crop_center == "image" and quick.data.crop_size == 300
-    for key in ("model.family", "backbone.name", "backbone.channels", "backbone.stem_stride", "data.input_size",
+    for key in ("model.family", "backbone.name", "model.net.channels", "model.net.stem_stride", "data.input_size",
                 "data.border", "augmentation.name", "depth.placement", "model.decode.sigma", "optimizer.lr"):
         assert _select(quick, key) == _select(real, key), key
     assert quick.trainer.max_epochs < real.trainer.max_epochs

@@ -1,0 +1,20 @@
+# What every model family has; conf/model/<family>.yaml extends it (defaults: [_base, _self_]) with its
+# own keys and its _target_ (the family's class, built by src.train from this node).
+family: ???
+backbone: ${backbone.name}         # the image backbone (conf/backbone/), or none
+pretrained: ${backbone.pretrained}
+freeze: ${backbone.freeze}
+topk: [5]                # also log val/acc_top{k} for these k (when the model gives k rectangles)
+iou_threshold: 0.25
+angle_threshold: 30.0
+backbone_autocast: auto  # bf16 autocast on CPUs with AVX-512 BF16 / AMX: auto | on | off
+channels_last: true
+optimizer: ${optimizer}
+scheduler: ${oc.select:scheduler,null}   # conf/scheduler/, stepped once per epoch
+# the view: how inputs are made; saved in the checkpoint, read back by every tool
+preprocessing:
+  input_size: ${data.input_size}
+  crop_size: ${data.crop_size}
+  crop_center: ${data.crop_center}
+  border: ${oc.select:data.border,replicate}
+  depth: ${depth.placement}

@@ -1,0 +1,5 @@
+# GG-CNN (Morrison et al., RSS 2018): about 62k parameters, trained from scratch (backbone=none); depth
+# alone with depth=only1. python -m src.train model=dense model/net=ggcnn depth=only1
+defaults:
+  - override /backbone@_global_.backbone: none
+name: ggcnn

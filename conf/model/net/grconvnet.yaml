@@ -1,0 +1,7 @@
+# GR-ConvNet (Kumra et al., IROS 2020), trained from scratch (no image backbone: backbone=none); RGB-D with
+# depth=rgbd4. python -m src.train model=dense model/net=grconvnet depth=rgbd4
+defaults:
+  - override /backbone@_global_.backbone: none
+name: grconvnet
+channels: 32       # 32: about 1.9M parameters, as in the paper
+dropout: 0.0

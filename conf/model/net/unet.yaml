@@ -1,0 +1,8 @@
+# A small U-Net (three stride levels with skip connections), trained from scratch (backbone=none): the
+# dense family's default and the real-Cornell recipes' network. python -m src.train model=dense
+defaults:
+  - override /backbone@_global_.backbone: none
+name: unet
+channels: 32       # 32: about 0.84M parameters on RGB
+dropout: 0.0
+stem_stride: 1     # 2: a strided first convolution, every level at half resolution (a quarter of the FLOPs)

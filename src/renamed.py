@@ -1,0 +1,70 @@
+"""Configuration keys that moved, and the message a command line or config that still uses one gets.
+
+A detector is a model family (``model=regressor|dense``), an image backbone (``backbone=``, or ``none``)
+and, for the dense family, a network (``model/net=``). Before, ``backbone=`` also named the dense networks
+trained from scratch, their options sat under ``backbone.*``, and the regressor's target encoding
+(``angle``, ``output_norm``) was global. Hydra would answer an old command line with "Key 'angle' is not
+in struct" or a list of backbone files, and would silently merge an old key written in a user's own YAML;
+these checks name the new key instead. Old checkpoints load as they are (each family's
+``upgrade_hparams``).
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Iterable
+
+from omegaconf import DictConfig, OmegaConf
+
+from .errors import ConfigError
+
+#: an old key -> the key that replaces it
+RENAMED_KEYS = {
+    "angle": "model.angle",
+    "output_norm": "model.output_norm",
+    "backbone.channels": "model.net.channels",
+    "backbone.dropout": "model.net.dropout",
+    "backbone.stem_stride": "model.net.stem_stride",
+}
+#: old ``backbone=`` choices that are dense networks trained from scratch now
+DENSE_NETS_WERE_BACKBONES = ("grconvnet", "ggcnn", "unet")
+
+_OVERRIDE = re.compile(r"^(?:\+\+|\+|~)?(?P<key>[^=~+][^=]*?)(?:@[^=]*)?(?:=(?P<value>.*))?$")
+
+
+def _values(value: str) -> list[str]:
+    """The choices of an override's value: ``a``, a sweep ``a,b`` or ``choice(a, b)``."""
+    inner = re.sub(r"^\w+\((.*)\)$", r"\1", value.strip())
+    return [v.strip().strip("'\"") for v in inner.split(",")]
+
+
+def _new_choice(name: str) -> str:
+    return f"model=dense model/net={name}"
+
+
+def check_overrides(args: Iterable[str]) -> None:
+    """Refuse command-line overrides that use an old key, naming the new one (before Hydra composes)."""
+    for arg in args:
+        if arg.startswith("-") or arg.startswith("hydra."):
+            continue
+        m = _OVERRIDE.match(arg)
+        if not m:
+            continue
+        key, value = m.group("key").strip(), m.group("value")
+        if key in RENAMED_KEYS:
+            new = RENAMED_KEYS[key]
+            raise ConfigError(f"override {arg!r}: the key {key} is now {new}; write "
+                              f"{new}={value if value is not None else '...'}")
+        if key == "backbone" and value is not None:
+            old = [v for v in _values(value) if v in DENSE_NETS_WERE_BACKBONES]
+            if old:
+                raise ConfigError(f"override {arg!r}: {old[0]} is a dense network trained from scratch, not an image "
+                                  f"backbone; write {_new_choice(old[0])} (the backbone becomes none by itself)")
+
+
+def check_config(cfg: DictConfig) -> None:
+    """Refuse a composed config that carries an old key (a user's own YAML merges one in silently)."""
+    for old, new in RENAMED_KEYS.items():
+        if OmegaConf.select(cfg, old, default=None, throw_on_missing=False) is not None:
+            raise ConfigError(f"the config sets {old}, which is now {new}; move it there (in the YAML that sets it, "
+                              f"or on the command line as {new}=...)")

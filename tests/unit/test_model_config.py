@@ -1,0 +1,159 @@
+"""A detector is a model family, an image backbone (or none) and, for the dense family, a network
+(``model/net=``): how they compose, what each refuses, and how the old keys and checkpoints are met."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning
+import pytest
+import torch
+from omegaconf import OmegaConf, open_dict
+
+from helpers import CONF_DIR, compose_cfg
+from src.build import build_module
+from src.errors import ConfigError
+from src.inference import load_model
+from src.models.dense import DenseGraspModule
+from src.models.dense_nets import (ENCODER_UNET, build_dense_net, list_dense_nets, net_options,
+                                   register_dense_net, _NETS)
+from src.renamed import check_config, check_overrides
+
+VIEW = {"input_size": 32, "crop_size": 32, "crop_center": "image", "depth": "blue"}
+
+
+def _net_name(cfg):
+    return OmegaConf.select(cfg, "model.net.name")
+
+
+def test_the_dense_family_defaults_to_the_unet_from_scratch_with_no_backbone():
+    cfg = compose_cfg(["model=dense"])
+    assert (cfg.model.family, cfg.backbone.name, _net_name(cfg)) == ("dense", "none", "unet")
+    # the keys of an image backbone are not there to be misread
+    assert "bn" not in cfg.backbone and "pool" not in cfg.backbone
+    # the regressor's target encoding is the regressor's, not global
+    assert "angle" not in cfg and "output_norm" not in cfg and "angle" not in cfg.model
+    reg = compose_cfg([])
+    assert (reg.model.angle, reg.model.output_norm, _net_name(reg)) == ("sincos", True, None)
+
+
+@pytest.mark.parametrize("net", ["grconvnet", "ggcnn", "unet"])
+def test_each_network_from_scratch_sets_no_backbone_by_itself(net):
+    cfg = compose_cfg(["model=dense", f"model/net={net}"])
+    assert (cfg.backbone.name, _net_name(cfg)) == ("none", net)
+    model = build_module(compose_cfg(["model=dense", f"model/net={net}", "depth=blue"]))
+    assert model.hparams.net["name"] == net and model.hparams.backbone == "none"
+
+
+def test_the_encoder_unet_takes_the_configured_image_backbone():
+    cfg = compose_cfg(["model=dense", "model/net=encoder_unet", "backbone=alexnet", "backbone.pretrained=false"])
+    model = build_module(cfg)
+    assert model.hparams.backbone == "alexnet" and model.hparams.net == {"name": ENCODER_UNET, "channels": 32}
+    assert type(model.net.encoder).__name__ == "Sequential"
+
+
+@pytest.mark.parametrize("overrides, words", [
+    (["model=dense", "backbone=alexnet"], ["model/net=unet is trained from scratch", "backbone=alexnet",
+                                           "backbone=none", "model/net=encoder_unet"]),
+    (["model=dense", "model/net=encoder_unet", "backbone=none"], ["decoder over an image backbone",
+                                                                 "backbone=none", "backbone=efficientnet_lite0"]),
+    (["backbone=none"], ["regressor", "backbone=none", "model=dense model/net=unet"]),
+    (["model=dense", "model/net=unet", "model.net.stem_stride=3"], ["model.net.stem_stride must be 1 or 2"]),
+])
+def test_a_mismatched_family_network_and_backbone_is_refused_naming_the_fix(overrides, words):
+    with pytest.raises(ConfigError) as info:
+        build_module(compose_cfg(overrides + ["backbone.pretrained=false"] if "backbone=alexnet" in overrides
+                                 else overrides))
+    for w in words:
+        assert w in str(info.value)
+
+
+def test_unknown_networks_and_options_are_refused_with_the_choices():
+    with pytest.raises(ConfigError, match="grconvnet.*encoder_unet"):
+        build_dense_net({"name": "resnet"}, 3)
+    with pytest.raises(ConfigError, match="model.net=ggcnn has no option channels; its options: none"):
+        build_dense_net({"name": "ggcnn", "channels": 8}, 1)
+    assert net_options("unet") == ("channels", "dropout", "stem_stride")
+    assert net_options("grconvnet") == ("channels", "dropout") and net_options(ENCODER_UNET) == ("channels",)
+
+
+def test_every_network_from_scratch_has_its_yaml_and_every_yaml_its_network():
+    yamls = {p.stem for p in (CONF_DIR / "model" / "net").glob("*.yaml")}
+    assert yamls == set(list_dense_nets()) | {ENCODER_UNET}
+    for name in list_dense_nets():     # each YAML's options are the builder's (composes and builds as it is)
+        node = OmegaConf.load(CONF_DIR / "model" / "net" / f"{name}.yaml")
+        assert set(node) - {"defaults", "name"} == set(net_options(name)), name
+
+
+def test_a_new_network_is_one_registered_builder():
+    @register_dense_net("tiny")
+    def tiny(in_channels: int, channels: int = 4) -> torch.nn.Module:
+        return torch.nn.Conv2d(in_channels, 4, 3, padding=1) if channels == 4 else torch.nn.Identity()
+
+    try:
+        model = DenseGraspModule(net={"name": "tiny", "channels": 4}, preprocessing=VIEW, backbone_autocast="off")
+        assert tuple(model(torch.zeros(2, 3, 32, 32)).shape) == (2, 4, 32, 32)
+        assert "tiny" in list_dense_nets() and net_options("tiny") == ("channels",)
+    finally:            # registered for this test only
+        del _NETS["tiny"]
+
+
+# ------------------------------------------------------------------ old keys and old checkpoints
+@pytest.mark.parametrize("arg, new", [
+    ("angle=sincos2", "model.angle=sincos2"),
+    ("output_norm=true,false", "model.output_norm=true,false"),
+    ("+output_norm=false", "model.output_norm=false"),
+    ("backbone.channels=16", "model.net.channels=16"),
+    ("backbone.stem_stride=2", "model.net.stem_stride=2"),
+    ("backbone=grconvnet", "model=dense model/net=grconvnet"),
+    ("backbone=alexnet,unet", "model=dense model/net=unet"),
+    ("backbone=choice(ggcnn, alexnet)", "model=dense model/net=ggcnn"),
+])
+def test_an_old_command_line_is_refused_naming_the_new_key(arg, new):
+    with pytest.raises(ConfigError) as info:
+        check_overrides(["-m", "data=synthetic", arg])
+    assert new in str(info.value) and repr(arg) in str(info.value)
+
+
+def test_current_command_lines_pass_the_old_key_check():
+    check_overrides(["-m", "model.angle=sincos2", "backbone=alexnet,resnet50", "model=dense", "model/net=unet",
+                     "model.net.channels=16", "hydra.sweeper.params.angle=x", "experiment=paper_ablation",
+                     "data.root=/data/angle=1"])
+
+
+def test_an_old_key_merged_in_by_a_yaml_is_refused():
+    cfg = compose_cfg([])
+    check_config(cfg)
+    with open_dict(cfg):
+        cfg.angle = "sincos2"           # what a user's own `# @package _global_` YAML with `angle:` merges in
+    with pytest.raises(ConfigError, match="sets angle, which is now model.angle"):
+        check_config(cfg)
+
+
+def _old_checkpoint(path: Path, model: DenseGraspModule, **old_hp) -> Path:
+    """``model``'s weights saved with the hyper-parameters of a checkpoint written before model/net=."""
+    hp = {k: v for k, v in dict(model.hparams).items() if k != "net"}
+    torch.save({"state_dict": model.state_dict(), "hyper_parameters": {**hp, **old_hp},
+                "pytorch-lightning_version": lightning.__version__, "epoch": 0, "global_step": 0}, path)
+    return path
+
+
+@pytest.mark.parametrize("new, old", [
+    ({"net": {"name": "unet", "channels": 4, "dropout": 0.0, "stem_stride": 2}},
+     {"backbone": "unet", "channels": 4, "dropout": 0.0, "stem_stride": 2}),
+    ({"net": {"name": "ggcnn"}}, {"backbone": "ggcnn", "channels": 32, "dropout": 0.0, "stem_stride": 1}),
+    ({"net": {"name": ENCODER_UNET, "channels": 8}, "backbone": "alexnet"},
+     {"backbone": "alexnet", "channels": 8, "dropout": 0.0, "stem_stride": 1}),
+])
+def test_an_old_dense_checkpoint_loads_as_the_same_network(new, old, tmp_path):
+    torch.manual_seed(0)
+    view = {**VIEW, "depth": "only1"} if new["net"]["name"] == "ggcnn" else VIEW
+    if new["net"]["name"] == ENCODER_UNET:       # AlexNet's trunk needs more than 32 px
+        view = {**view, "input_size": 96, "crop_size": 96}
+    model = DenseGraspModule(**new, pretrained=False, preprocessing=view, backbone_autocast="off").eval()
+    loaded = load_model(_old_checkpoint(tmp_path / "old.ckpt", model, **old))
+    assert loaded.hparams.net == model.hparams.net and loaded.hparams.backbone == model.hparams.backbone
+    size = model.view.input_size
+    x = torch.randn(2, model.view.in_channels, size, size)
+    with torch.no_grad():
+        assert torch.equal(loaded(x), model(x))
