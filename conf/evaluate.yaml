@@ -4,6 +4,7 @@
 # (give the training run's data settings to reproduce its val/acc).
 defaults:
   - _self_
+  - view: default                # (not used: the view is the checkpoint's; a data set may pick its own, as jacquard does)
   - data: synthetic              # cornell | synthetic (conf/data/)
   - override hydra/job_logging: stdout
 

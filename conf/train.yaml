@@ -2,6 +2,7 @@
 # Every key can be overridden on the command line, e.g. `python -m src.train backbone=vgg19_bn`.
 defaults:
   - _self_
+  - view: default              # how inputs are made: view.input_size, .crop_size, .crop_center, .border (conf/view/)
   - data: synthetic            # cornell | synthetic
   - backbone: efficientnet_lite0   # alexnet | vgg19_bn | resnet50 | ... | none (conf/backbone/)
   - augmentation: rotate_zoom  # none | rotate | zoom | rotate_zoom (paper) | random

@@ -11,6 +11,8 @@ source_options:        # keyword arguments of MyLabSource.__init__
   depth_scale: 1.0     # depth files in metres; 0.001 for millimetres
 split: image           # image | object (needs objects.csv) | sequential
 val_fraction: 0.2
-crop_size: 300         # pixels of the image around the grasps' centre that one view shows
-crop_center: gt
-input_size: 224
+# The view (how much of an image one input shows, where, at what size) is not a data setting but the `view`
+# node, which the data and the model share: set it on the command line (view.crop_size=300
+# view.crop_center=gt view.input_size=224), or put a conf/view/my_lab.yaml (defaults: [default, _self_] and
+# its keys) beside this file and pick it in the defaults list above with
+#   - override /view@_global_.view: my_lab

@@ -15,9 +15,10 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from lightning.pytorch.callbacks import ProgressBar, TQDMProgressBar
-from omegaconf import DictConfig, open_dict
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from .data.cache import resolve_cache
+from .data.view import View
 from .errors import ConfigError, positive_int
 from .utils import instantiate
 
@@ -46,16 +47,21 @@ def build_module(cfg: DictConfig):
     return instantiate(cfg.model, _recursive_=False, _convert_="all")
 
 
+def view_of(cfg: DictConfig) -> View:
+    """The run's view, from its ``view`` node (every key checked by :class:`~src.data.view.View`)."""
+    return View.from_dict(OmegaConf.to_container(cfg.view, resolve=True))
+
+
 def build_augmentation(cfg: DictConfig):
     return instantiate(cfg.augmentation)
 
 
 def build_datamodule(cfg: DictConfig):
-    """The data module of ``cfg.data`` (``_target_``), with the run's augmentation, depth placement,
-    seed and evaluation settings."""
+    """The data module of ``cfg.data`` (``_target_``), with the run's view (the ``view`` node, the one the model
+    saves as its ``preprocessing``), augmentation, seed and evaluation settings."""
     # partial first: the augmentation is an object, which instantiate would try to turn into a config
     make = instantiate(cfg.data, _partial_=True)
-    return make(augmentation=build_augmentation(cfg), depth=cfg.depth.placement, seed=int(cfg.seed),
+    return make(view=view_of(cfg), augmentation=build_augmentation(cfg), seed=int(cfg.seed),
                 eval_augment=bool(cfg.eval.augment), eval_augment_batches=int(cfg.eval.batches),
                 eval_augment_batch_size=int(cfg.eval.batch_size))
 

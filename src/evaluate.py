@@ -43,6 +43,7 @@ import csv
 import io
 import logging
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -54,6 +55,7 @@ import torch
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import OmegaConf
 
+from . import renamed
 from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
 from .errors import ConfigError, positive_int, run_or_exit
 from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners, transform_grasps, transform_points
@@ -144,19 +146,14 @@ def data_differences(train_cfg: dict | None, data: dict, seed: int) -> list[str]
 
 
 def build_datamodule(cfg, view):
-    """The training data module with the checkpoint's view and ``cfg.data``'s split."""
-
-
+    """The training data module of ``cfg.data`` (its images and split) given ``view``: the checkpoint's own
+    (with the evaluation's crop centre), as training gave the data module the run's view node."""
     data = OmegaConf.to_container(cfg.data, resolve=True)
-    for key in ("input_size", "crop_size"):
-        if key in data and int(data[key]) != getattr(view, key):
-            log.info("data.%s=%s is replaced by the checkpoint's %s", key, data[key], getattr(view, key))
-    kw = {"input_size": view.input_size, "crop_size": view.crop_size, "crop_center": view.crop_center,
-          "depth": view.depth, "border": view.border, "seed": int(cfg.seed)}
+    kw = {"view": view, "seed": int(cfg.seed)}
     if cfg.get("batch_size"):
         kw["val_batch_size"] = int(cfg.batch_size)
-    dm = instantiate(cfg.data, **kw)
-    return dm, {**data, **kw, "root": dm.root}
+    dm = instantiate(cfg.data, _partial_=True)(**kw)      # partial: the View stays an object
+    return dm, {**data, "seed": int(cfg.seed), "root": dm.root}
 
 
 def evaluate(cfg) -> dict[str, Any]:
@@ -384,6 +381,7 @@ def _main(cfg) -> None:
 
 
 def main() -> None:
+    run_or_exit(renamed.check_evaluate_overrides, sys.argv[1:])
     hydra.main(version_base="1.3", config_path="../conf", config_name="evaluate")(_main)()
 
 

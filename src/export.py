@@ -205,7 +205,7 @@ def export_onnx(model, out: Path, ckpt="", example=None) -> Path:
     except Exception as exc:
         msg = str(exc).splitlines()[0] if str(exc) else ""
         hint = (" -- the backbone's adaptive pooling cannot be expressed in ONNX at this input size "
-                "(AlexNet / VGG 'native' pooling needs data.input_size=224); use format=torchscript"
+                "(AlexNet / VGG 'native' pooling needs view.input_size=224); use format=torchscript"
                 if "adaptive_avg_pool2d" in msg else "")
         raise ExportError(f"ONNX export failed ({type(exc).__name__}: {msg[:300]}){hint}") from None
     atomic_write_bytes(out, buf.getvalue())

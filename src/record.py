@@ -83,15 +83,20 @@ SETTINGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "split": ("data.split", _str),
     "fold": ("data.fold", _int),
     "folds": ("data.folds", _int),
-    "crop_center": ("data.crop_center", _str),
-    "crop_size": ("data.crop_size", _int),
-    "input_size": ("data.input_size", _int),
+    "crop_center": ("view.crop_center", _str),
+    "crop_size": ("view.crop_size", _int),
+    "input_size": ("view.input_size", _int),
     "eval_augment": ("eval.augment", _bool),
     "lr": ("optimizer.lr", _float),
     "max_epochs": ("trainer.max_epochs", _int),
     "batch_size": ("data.batch_size", _int),
     "batches_per_epoch": ("data.batches_per_epoch", _int),
 }
+
+#: setting name -> the path it had in configs written before the view node and model.angle / model.output_norm
+#: (a report reads old run folders' .hydra/config.yaml through it)
+FORMER_PATHS: dict[str, str] = {"crop_center": "data.crop_center", "crop_size": "data.crop_size",
+                                "input_size": "data.input_size", "angle": "angle", "output_norm": "output_norm"}
 
 #: setting name -> its dotted config path (what a sweep override names)
 SETTING_PATHS: dict[str, str] = {name: path for name, (path, _) in SETTINGS.items()}

@@ -3,7 +3,8 @@
 A detector is a model family (``model=regressor|dense``), an image backbone (``backbone=``, or ``none``)
 and, for the dense family, a network (``model/net=``). Before, ``backbone=`` also named the dense networks
 trained from scratch, their options sat under ``backbone.*``, and the regressor's target encoding
-(``angle``, ``output_norm``) was global. Hydra would answer an old command line with "Key 'angle' is not
+(``angle``, ``output_norm``) was global. The view (input size, crop size and centre, border) was four
+``data.*`` keys that the model copied; it is one ``view`` node now, given to both. Hydra would answer an old command line with "Key 'angle' is not
 in struct" or a list of backbone files, and would silently merge an old key written in a user's own YAML;
 these checks name the new key instead. Old checkpoints load as they are (each family's
 ``upgrade_hparams``).
@@ -25,7 +26,14 @@ RENAMED_KEYS = {
     "backbone.channels": "model.net.channels",
     "backbone.dropout": "model.net.dropout",
     "backbone.stem_stride": "model.net.stem_stride",
+    "data.input_size": "view.input_size",
+    "data.crop_size": "view.crop_size",
+    "data.crop_center": "view.crop_center",
+    "data.border": "view.border",
 }
+#: what ``python -m src.evaluate`` says to a view key: the view is the checkpoint's
+EVALUATE_VIEW_KEYS = ("data.input_size", "data.crop_size", "data.crop_center", "data.border", "view.input_size",
+                      "view.crop_size", "view.crop_center", "view.border")
 #: old ``backbone=`` choices that are dense networks trained from scratch now
 DENSE_NETS_WERE_BACKBONES = ("grconvnet", "ggcnn", "unet")
 
@@ -60,6 +68,17 @@ def check_overrides(args: Iterable[str]) -> None:
             if old:
                 raise ConfigError(f"override {arg!r}: {old[0]} is a dense network trained from scratch, not an image "
                                   f"backbone; write {_new_choice(old[0])} (the backbone becomes none by itself)")
+
+
+def check_evaluate_overrides(args: Iterable[str]) -> None:
+    """``python -m src.evaluate`` makes the checkpoint's view; a view key on its command line would be ignored,
+    so it is refused, naming what does change the evaluation's view (its crop centre)."""
+    for arg in args:
+        m = _OVERRIDE.match(arg)
+        if m and m.group("key").strip() in EVALUATE_VIEW_KEYS:
+            raise ConfigError(f"override {arg!r}: evaluate makes the checkpoint's view (input size, crop size, "
+                              f"border: what the model was trained on); crop_center=gt|image|depth changes its "
+                              f"crop centre")
 
 
 def check_config(cfg: DictConfig) -> None:

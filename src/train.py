@@ -28,7 +28,7 @@ from . import renamed, runlock
 from .build import (attach_cache, build_callbacks, build_datamodule, build_loggers, build_module,
                     check_trainer, is_multirun, progress_bar, run_dir_of, threads_per_job, with_run_dir)
 from .callbacks import MetricsHistory, TrainingStarted
-from .errors import USER_ERRORS, ConfigError
+from .errors import USER_ERRORS, ConfigError, run_or_exit
 from .inference import resume_point
 from .record import Progress, RunInterrupted, RunRecord, completed_record
 from .scoring import fit_result
@@ -115,11 +115,7 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
 def main() -> float:
     """``python -m src.train``: an override with a key that moved is refused with the new key's name before Hydra
     composes (which would answer it with "not in struct"); then Hydra's entry point, :func:`hydra_main`."""
-    try:
-        renamed.check_overrides(sys.argv[1:])
-    except ConfigError as exc:
-        print(f"error: {exc}", file=sys.stderr, flush=True)
-        raise SystemExit(2) from None
+    run_or_exit(renamed.check_overrides, sys.argv[1:])
     return hydra_main()
 
 

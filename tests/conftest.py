@@ -33,8 +33,8 @@ def tiny_dm(synth_root):
     """A set-up datamodule on the tiny set (sequential split, no augmentation, depth=blue, GT-centred crop)."""
     from src.data.datamodule import GraspDataModule
 
-    dm = GraspDataModule(root=str(synth_root), input_size=64, crop_size=300, batch_size=8, crop_center="gt",
-                         batches_per_epoch=2, val_batch_size=16, depth="blue", seed=0)
+    dm = GraspDataModule(root=str(synth_root), batch_size=8, batches_per_epoch=2, val_batch_size=16, seed=0,
+                         view={"input_size": 64, "crop_size": 300, "crop_center": "gt", "depth": "blue"})
     dm.setup("fit")
     return dm
 

@@ -35,8 +35,8 @@ def tiny_overrides(root: os.PathLike | str) -> list[str]:
     return [
         "backbone=alexnet", "backbone.pretrained=false",
         "data=cornell", f"data.root={root}",
-        "data.input_size=64", "data.crop_size=300", "data.batch_size=8", "data.batches_per_epoch=2",
-        "data.crop_center=gt",   # the thresholds of the learning tests were measured with the GT-centred crop
+        "view.input_size=64", "view.crop_size=300", "data.batch_size=8", "data.batches_per_epoch=2",
+        "view.crop_center=gt",   # the thresholds of the learning tests were measured with the GT-centred crop
         "data.val_batch_size=16", "data.decode_workers=2",
         "trainer.max_epochs=1", "trainer.enable_progress_bar=false", "trainer.accelerator=cpu",
         "logger=none", "callbacks.image_grid.every_n_epochs=0", "cache=off",

@@ -1,5 +1,6 @@
 # The Cornell Grasp Dataset (see docs/data.md, "Getting the Cornell data set"); src.train builds the data module
-# from this node (_target_), adding the augmentation, depth placement, seed and eval settings.
+# from this node (_target_), adding the view (the `view` node, conf/view/), the augmentation, seed and eval
+# settings.
 _target_: src.data.datamodule.GraspDataModule
 source: cornell
 root: ${oc.env:CORNELL_ROOT,data/cornell}
@@ -11,10 +12,6 @@ fold: 0
 batch_size: 128
 batches_per_epoch: 100
 val_batch_size: 64
-input_size: 224
-crop_size: 300
-crop_center: image     # image: image centre | depth: object found in depth (both label-free) | gt: mean of the ground-truth centres (literature, optimistic)
-border: replicate      # outside the image: replicate (the nearest pixel) | constant (black, as rotated crops have)
 num_workers: 0         # DataLoader workers for online preprocessing
 decode_workers: 2      # threads decoding images at setup
 in_memory: auto        # keep decoded images in memory: auto (unless over half the free memory) | true | false

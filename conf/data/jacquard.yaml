@@ -3,6 +3,7 @@
 # the <hash>/ object folders themselves, or the published Samples/ subset: all are found by *_grasps.txt.
 defaults:
   - cornell
+  - override /view@_global_.view: jacquard   # the whole 1024 x 1024 image (conf/view/jacquard.yaml)
   - _self_
 source: jacquard
 root: ${oc.env:JACQUARD_ROOT,data/jacquard}
@@ -17,7 +18,3 @@ split: object
 val_fraction: 0.1
 # The literature resizes the whole 1024 x 1024 image to the network input (GR-ConvNet: 224): crop the full
 # image around its centre. A tighter view (e.g. crop_size=600 crop_center=gt) shows the object larger.
-crop_size: 1024
-crop_center: image
-border: replicate      # outside the image: replicate (the nearest pixel) | constant (black, as rotated crops have)
-input_size: 224

@@ -18,10 +18,11 @@ defaults:
   - override /scheduler: cosine
 detector_name: cornell_quick
 data:
-  input_size: 112
-  border: constant    # on fold 0 after 3 epochs: 0.734 against 0.570 with replicated borders
   batch_size: 32
   batches_per_epoch: 143     # 4,576 views: about every training image of a 5-fold split in each rotation
+view:
+  input_size: 112
+  border: constant    # on fold 0 after 3 epochs: 0.734 against 0.570 with replicated borders
 model:
   net:
     channels: 32

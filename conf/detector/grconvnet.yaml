@@ -7,9 +7,10 @@ defaults:
   - override /augmentation: random
 detector_name: grconvnet
 data:
-  input_size: 128
   batch_size: 32
   batches_per_epoch: 20
+view:
+  input_size: 128
 trainer:
   max_epochs: 20
 optimizer:

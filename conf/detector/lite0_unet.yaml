@@ -9,9 +9,10 @@ defaults:
   - override /augmentation: random
 detector_name: lite0_unet
 data:
-  input_size: 160
   batch_size: 32
   batches_per_epoch: 20
+view:
+  input_size: 160
 trainer:
   max_epochs: 20
 optimizer:

@@ -14,8 +14,9 @@ model:
   head:
     hypotheses: 1
 data:
-  input_size: 224
   batch_size: 128
   batches_per_epoch: 100
+view:
+  input_size: 224
 trainer:
   max_epochs: 10

@@ -12,8 +12,9 @@ defaults:
 
 experiment_name: cornell_quick
 data:
-  crop_size: 224
-  crop_center: image
   split: image
   folds: 5
   fold: 0
+view:
+  crop_size: 224
+  crop_center: image

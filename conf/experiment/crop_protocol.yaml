@@ -1,5 +1,5 @@
 # @package _global_
-# How much does the literature's crop help? data.crop_center=gt centres the 300 px crop on the mean
+# How much does the literature's crop help? view.crop_center=gt centres the 300 px crop on the mean
 # of the ground-truth centres, so the labels leak into the input (optimistic); image centres it
 # on the image, which needs no labels (what a robot has).
 # Both pipelines are covered by sweeping `angle` with the crop: the improved pipeline
@@ -7,7 +7,7 @@
 #   model.angle=sincos  -> the paper's pipeline,   model.angle=sincos2 -> the improved pipeline,
 # 2 pipelines x 2 crops x 5 seeds = 20 jobs.
 #   python -m src.train -m experiment=crop_protocol data=cornell
-# `data.crop_center=gt,image,depth` adds the label-free centre found from depth (src/data/centers.py).
+# `view.crop_center=gt,image,depth` adds the label-free centre found from depth (src/data/centers.py).
 defaults:
   - paper
   - _self_
@@ -17,5 +17,5 @@ hydra:
   sweeper:
     params:
       model.angle: sincos,sincos2
-      data.crop_center: gt,image
+      view.crop_center: gt,image
       seed: 0,1,2,3,4

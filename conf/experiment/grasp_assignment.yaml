@@ -8,7 +8,7 @@
 # (val_gt/*), so the report shows both protocols. EfficientNet-Lite0 (ImageNet weights that install
 # offline) with a 4x4 spatial pool stands in for AlexNet, whose weights need a download:
 #   python -m src.train -m experiment=grasp_assignment [data=cornell] [backbone=alexnet backbone.pool=native]
-# To train under the GT-centred protocol as well, add data.crop_center=image,gt.
+# To train under the GT-centred protocol as well, add view.crop_center=image,gt.
 defaults:
   - paper
   - override /backbone: efficientnet_lite0
@@ -18,7 +18,7 @@ experiment_name: grasp_assignment
 backbone:
   pool: spatial
   pool_size: 4
-data:
+view:
   crop_center: image   # label-free
 hydra:
   sweeper:

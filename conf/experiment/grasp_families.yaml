@@ -13,7 +13,7 @@ defaults:
   - _self_
 
 experiment_name: grasp_families
-data:
+view:
   crop_center: image   # label-free
   crop_size: 300
 hydra:

@@ -9,7 +9,7 @@
 #     nothing. With a ResNet-style backbone (global pooling) add
 #     `backbone.pool=spatial backbone.pool_size=4`, which keeps where things are
 #     (experiment=resnet_gap measures it).
-#   data.crop_center gt: the literature's protocol, so that this row stands beside the paper's;
+#   view.crop_center gt: the literature's protocol, so that this row stands beside the paper's;
 #     experiment=crop_protocol gives both pipelines with the label-free image-centred crop.
 # Measured against the other changes of the multi-grasp issue, on the synthetic set (2 seeds, label-free,
 # Lite0 4x4, 8 rotations, 6 epochs; docs/families.md, "Many grasps, no labels"):

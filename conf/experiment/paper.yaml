@@ -25,6 +25,7 @@ data:
   test_fraction: ${paper:test_fraction}
   folds: 1
   fold: 0
+view:
   crop_center: gt      # the literature's crop around the labels' mean centre (optimistic)
 optimizer:
   lr: ${paper:lr}      # Adam

@@ -12,7 +12,7 @@ defaults:
   - override /detector: cornell_quick
 
 experiment_name: quickstart
-data:
+view:
   crop_center: image
   crop_size: 300
 trainer:

@@ -10,7 +10,7 @@ defaults:
   - _self_
 
 experiment_name: resnet_gap
-data:
+view:
   crop_center: image   # label-free (no label places the crop); the report adds each checkpoint's GT-centred score
 backbone:
   pool_size: 4

@@ -8,7 +8,7 @@ defaults:
   - _self_
 
 experiment_name: splits
-data:
+view:
   crop_center: image   # label-free (no label places the crop); the report adds each checkpoint's GT-centred score
 hydra:
   sweeper:

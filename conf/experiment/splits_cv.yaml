@@ -10,6 +10,7 @@ defaults:
 experiment_name: splits_cv
 data:
   folds: 5
+view:
   crop_center: image   # label-free (no label places the crop); the report adds each checkpoint's GT-centred score
 hydra:
   sweeper:

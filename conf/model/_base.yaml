@@ -11,10 +11,5 @@ backbone_autocast: auto  # bf16 autocast on CPUs with AVX-512 BF16 / AMX: auto |
 channels_last: true
 optimizer: ${optimizer}
 scheduler: ${oc.select:scheduler,null}   # conf/scheduler/, stepped once per epoch
-# the view: how inputs are made; saved in the checkpoint, read back by every tool
-preprocessing:
-  input_size: ${data.input_size}
-  crop_size: ${data.crop_size}
-  crop_center: ${data.crop_center}
-  border: ${oc.select:data.border,replicate}
-  depth: ${depth.placement}
+# the view (the `view` node, the one the data module gets): saved in the checkpoint, read back by every tool
+preprocessing: ${view}

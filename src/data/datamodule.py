@@ -55,9 +55,8 @@ class GraspDataModule(L.LightningDataModule):
     def __init__(self, source: str = "cornell", root: str | os.PathLike = "", split: str = "sequential",
                  val_fraction: float = 0.1, test_fraction: float = 0.0, folds: int = 1, fold: int = 0,
                  batch_size: int = 128, batches_per_epoch: int = 100, val_batch_size: int = 64,
-                 input_size: int = View.input_size, crop_size: int = View.crop_size,
-                 crop_center: str = View.crop_center, border: str = View.border, num_workers: int = 0,
-                 augmentation: Augmentation | None = None, depth: str = View.depth,
+                 view: View | dict | None = None, num_workers: int = 0,
+                 augmentation: Augmentation | None = None,
                  eval_augment: bool = False, eval_augment_batches: int = 100,
                  eval_augment_batch_size: int = 10, seed: int = 0, max_images: int | None = None,
                  source_options: dict | None = None,
@@ -81,11 +80,10 @@ class GraspDataModule(L.LightningDataModule):
                 raise DataConfigError(f"data.{key} must be a positive integer, got {getattr(self, key)}")
         if self.num_workers < 0:
             raise DataConfigError(f"data.num_workers must be >= 0, got {self.num_workers}")
-        if crop_center == "point":
-            raise DataConfigError("data.crop_center=point needs a point per image; use gt, image or depth "
+        self.view = view if isinstance(view, View) else View.from_dict(view) if view is not None else View()
+        if self.view.crop_center == "point":
+            raise DataConfigError("view.crop_center=point needs a point per image; use gt, image or depth "
                                   "(point is for python -m src.predict)")
-        self.view = View(input_size=input_size, crop_size=crop_size, crop_center=crop_center, depth=depth,
-                         border=border)
         self.source: GraspSource | None = None
         self.stores: dict[str, ImageStore] = {}
         self.sample_indices: dict[str, np.ndarray] = {}

@@ -80,10 +80,10 @@ class View:
             except (TypeError, ValueError):
                 ok = False
             if not ok:
-                raise ConfigError(f"data.{key} must be a positive integer, got {v!r}")
+                raise ConfigError(f"view.{key} must be a positive integer, got {v!r}")
             object.__setattr__(self, key, int(v))
         if self.crop_center not in CROP_CENTERS:
-            raise ConfigError(f"unknown data.crop_center {self.crop_center!r}; choose one of "
+            raise ConfigError(f"unknown view.crop_center {self.crop_center!r}; choose one of "
                               f"{', '.join(CROP_CENTERS)}")
         if self.depth not in DEPTH_PLACEMENTS:
             raise ConfigError(f"unknown depth placement {self.depth!r}; choose one of "

@@ -242,7 +242,7 @@ class _FlipAveraged(nn.Module):
 def no_data_pixels(x: torch.Tensor) -> torch.Tensor:
     """``(B, S, S)``: the view's pixels that hold no data, every channel exactly -1.
 
-    A black border (``data.border=constant``) or the black wedge of a rotated crop is 0 in every
+    A black border (``view.border=constant``) or the black wedge of a rotated crop is 0 in every
     plane, RGB and depth alike, and Eq. 4's min-max maps 0 to exactly -1 wherever 0 is the channel's
     minimum, as it is for such an image. A real pixel at every channel's own minimum at once is rare."""
     return (x == -1).all(1)

@@ -41,25 +41,25 @@ ENCODER_UNET = "encoder_unet"
 #: ``backbone.name`` when there is no image backbone (conf/backbone/none.yaml)
 NO_BACKBONE = "none"
 #: dense network name -> builder ``fn(in_channels, **options) -> nn.Module``
-_NETS: Registry = Registry("dense network")
+DENSE_NETS: Registry = Registry("dense network")
 
 
 def register_dense_net(name: str):
     """Decorator: make a builder ``fn(in_channels, **options) -> nn.Module`` available as a dense network
     trained from scratch (``model/net=<name>``, with ``conf/model/net/<name>.yaml``)."""
-    return _NETS.register(name)
+    return DENSE_NETS.register(name)
 
 
 def list_dense_nets() -> list[str]:
     """The networks trained from scratch (``encoder_unet`` aside)."""
-    return _NETS.names()
+    return DENSE_NETS.names()
 
 
 def net_options(name: str) -> tuple[str, ...]:
     """The options (``model.net.*`` besides ``name``) network ``name`` takes."""
     if name == ENCODER_UNET:
         return ("channels",)
-    params = inspect.signature(_NETS.get_or_raise(name, ConfigError)).parameters.values()
+    params = inspect.signature(DENSE_NETS.get_or_raise(name, ConfigError)).parameters.values()
     return tuple(p.name for p in params if p.name != "in_channels" and p.kind is p.POSITIONAL_OR_KEYWORD)
 
 
@@ -70,7 +70,7 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
     spec = {"name": net} if isinstance(net, str) else dict(net)
     name = str(spec.pop("name", None))
     choices = f"{', '.join(list_dense_nets())} (from scratch, backbone=none) or {ENCODER_UNET} (over an image backbone)"
-    if name != ENCODER_UNET and name not in _NETS:
+    if name != ENCODER_UNET and name not in DENSE_NETS:
         raise ConfigError(f"unknown dense network model.net.name={name!r}; choose model/net= {choices}")
     unknown = sorted(set(spec) - set(net_options(name)))
     if unknown:
@@ -86,7 +86,7 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
         raise ConfigError(f"model/net={name} is trained from scratch and takes no image backbone, but "
                           f"backbone={backbone}; set backbone=none, or model/net={ENCODER_UNET} for a U-Net decoder "
                           f"over {backbone}'s features")
-    return _NETS[name](in_channels=in_channels, **spec)
+    return DENSE_NETS[name](in_channels=in_channels, **spec)
 
 
 def conv_bn(cin: int, cout: int, k: int = 3, stride: int = 1, padding: int | None = None) -> nn.Sequential:

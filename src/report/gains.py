@@ -138,7 +138,7 @@ def compute_gains(group: Group) -> list[Gain]:
         strata: dict[tuple, list[Row]] = {}
         for row in group.rows:
             parts = [(a, v) for a, v in row.key.items() if setting_of(a) not in factors]
-            if "crop_center" not in factors and "data.crop_center" not in row.key:
+            if "crop_center" not in factors and not {"view.crop_center", "data.crop_center"} & set(row.key):
                 parts.append(("crop", row.crop_center))
             strata.setdefault(tuple(parts), []).append(row)
         for stratum, rows in strata.items():

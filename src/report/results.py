@@ -24,14 +24,17 @@ import yaml
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
-from ..record import RECORD_NAME, SETTING_PATHS, SETTINGS
+from ..record import FORMER_PATHS, RECORD_NAME, SETTING_PATHS, SETTINGS
 
 log = logging.getLogger(__name__)
 
 #: an override key -> the setting it changes (config groups and their dotted paths)
 _AXIS_SETTING = {path: name for name, path in SETTING_PATHS.items()}
 _AXIS_SETTING.update({"backbone": "backbone", "depth": "depth", "augmentation": "augmentation",
-                      "experiment": "experiment", "model/net": "net"})
+                      "experiment": "experiment", "model/net": "net",
+                      # the keys before the view node and model.angle / model.output_norm (older sweeps)
+                      "data.crop_center": "crop_center", "data.crop_size": "crop_size", "data.input_size": "input_size",
+                      "angle": "angle", "output_norm": "output_norm"})
 #: settings whose values are replicates, pooled within a row
 REPLICATE_SETTINGS = ("seed", "fold")
 
@@ -135,6 +138,8 @@ def config_settings(cfg_file: Path) -> dict[str, Any]:
     out = {}
     for name, (path, cast) in SETTINGS.items():
         v = OmegaConf.select(cfg, path, default=None, throw_on_resolution_failure=False)
+        if v is None and name in FORMER_PATHS:
+            v = OmegaConf.select(cfg, FORMER_PATHS[name], default=None, throw_on_resolution_failure=False)
         if v is not None:
             out[name] = cast(v)
     return out
@@ -375,7 +380,8 @@ def _rows(name: str, jobs: Sequence[Job], axes: Sequence[str]) -> list[Row]:
     unknown = []
     for j in jobs:
         key = {a: j.overrides.get(a, "") for a in axes}
-        crop = j.settings.get("crop_center", j.overrides.get("data.crop_center"))
+        # (sweeps before the view node swept data.crop_center)
+        crop = j.settings.get("crop_center", j.overrides.get("view.crop_center", j.overrides.get("data.crop_center")))
         if crop is None:          # a job that crashed before writing anything: placed below
             unknown.append((j, key))
             continue

@@ -27,7 +27,7 @@ def _cfg(root, run_dir, cache_dir, *overrides):
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
         cfg = compose(config_name="train", overrides=[
             "data=cornell", f"data.root={root}", "backbone=alexnet", "backbone.pretrained=false",
-            "data.input_size=64", "data.batch_size=8", "data.batches_per_epoch=3", "trainer.max_epochs=2",
+            "view.input_size=64", "data.batch_size=8", "data.batches_per_epoch=3", "trainer.max_epochs=2",
             "augmentation=rotate", "logger=none", "callbacks.image_grid.every_n_epochs=0",
             "trainer.enable_progress_bar=false", "model.backbone_autocast=off", f"cache.dir={cache_dir}",
             "cache.workers=0", *overrides])

@@ -127,7 +127,7 @@ def test_data_summaries_count_every_dropped_rectangle_and_name_the_empty_samples
              rel[samples[2]]: (samples[2].pos.read_text().rstrip("\n") + "\n" + NAN_RECT).encode()}  # 1 dropped
     write.update({rel[s]: b"" for s in samples[20:31]})                              # 11 more without positives
     root = variant_set(synth_root, tmp_path / "set", write=write)
-    dm = GraspDataModule(root=str(root), input_size=64, crop_size=300, batch_size=8, batches_per_epoch=2, seed=0)
+    dm = GraspDataModule(root=str(root), batch_size=8, batches_per_epoch=2, seed=0, view={"input_size": 64, "crop_size": 300})
     with caplog.at_level(logging.INFO, logger="src.data.datamodule"):
         dm.setup("fit")
     empty = [samples[1]] + samples[20:31]
@@ -163,8 +163,7 @@ def test_labels_centred_far_outside_the_image_are_dropped_and_counted(synth_root
     rel = samples[3].pos.relative_to(synth_root).as_posix()
     root = variant_set(synth_root, tmp_path / "set",
                        write={rel: (samples[3].pos.read_text().rstrip("\n") + "\n" + far).encode()})
-    dm = GraspDataModule(root=str(root), input_size=64, crop_size=300, batch_size=8, batches_per_epoch=2, seed=0,
-                         crop_center="gt")
+    dm = GraspDataModule(root=str(root), batch_size=8, batches_per_epoch=2, seed=0, view={"input_size": 64, "crop_size": 300, "crop_center": "gt"})
     with caplog.at_level(logging.INFO, logger="src.data.datamodule"):
         dm.setup("fit")
     name = samples[3].pos.name.replace("cpos.txt", "")
@@ -192,7 +191,7 @@ def test_depth_holes_are_counted_in_the_data_summary(synth_root, tmp_path, caplo
     rel = s.depth_tiff.relative_to(synth_root).as_posix()
     root = variant_set(synth_root, tmp_path / "set", write={rel: buf.tobytes()})
     before = int(cornell.depth_holes(cornell.read_depth_tiff(s.depth_tiff)).sum())
-    dm = GraspDataModule(root=str(root), input_size=64, crop_size=300, batch_size=8, batches_per_epoch=2, seed=0)
+    dm = GraspDataModule(root=str(root), batch_size=8, batches_per_epoch=2, seed=0, view={"input_size": 64, "crop_size": 300})
     with caplog.at_level(logging.INFO, logger="src.data.datamodule"):
         dm.setup("fit")
     name = s.pos.name.replace("cpos.txt", "")

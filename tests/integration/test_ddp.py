@@ -62,7 +62,7 @@ def test_a_ddp_run_on_two_cpu_processes_writes_one_record(synth_root, tmp_path):
     rank 0 alone scores, times and records the run."""
     run_dir = tmp_path / "ddp"
     res = run_cli([*tiny_dense_overrides(synth_root, "ggcnn"), "depth=only1",
-                   "data.input_size=48", "data.batch_size=4", "data.batches_per_epoch=4",
+                   "view.input_size=48", "data.batch_size=4", "data.batches_per_epoch=4",
                    "trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2", "trainer.precision=32-true",
                    "trainer.sync_batchnorm=false", "trainer.enable_progress_bar=false", "record_latency=false",
                    f"hydra.run.dir={run_dir}"], timeout=300)

@@ -13,7 +13,7 @@ import torch
 
 from helpers import CONF_DIR, compose_cfg, tiny_dense_overrides
 
-DENSE = ["depth=only1", "data.input_size=48", "augmentation=rotate",
+DENSE = ["depth=only1", "view.input_size=48", "augmentation=rotate",
          "data.batch_size=8", "data.batches_per_epoch=3", "trainer.max_epochs=2", "optimizer.lr=3e-3"]
 
 
@@ -237,7 +237,7 @@ def test_cornell_quick_trains_on_full_640x480_frames_with_the_label_free_crop(sy
     GT-centred; val/acc_last5 is the mean of the epochs' val/acc."""
     from src.train import train
 
-    cfg = compose_cfg(["experiment=cornell_quick", f"data.root={synth_root}", "data.input_size=32",
+    cfg = compose_cfg(["experiment=cornell_quick", f"data.root={synth_root}", "view.input_size=32",
                        "model.net.channels=4", "data.batch_size=4", "data.batches_per_epoch=2", "trainer.max_epochs=3",
                        "data.val_batch_size=16", "logger=none", "callbacks.image_grid.every_n_epochs=0",
                        "trainer.enable_progress_bar=false", "record_latency=false"], run_dir=tmp_path / "run")

@@ -189,8 +189,7 @@ def test_object_split_keeps_each_hash_on_one_side(tmp_path):
         assert set().union(*sides) == set(objs)
 
     from src.data.datamodule import GraspDataModule
-    dm = GraspDataModule(source="jacquard", root=str(tmp_path), split="object", val_fraction=0.25,
-                         input_size=16, crop_size=32, batch_size=2, batches_per_epoch=1, decode_workers=1)
+    dm = GraspDataModule(source="jacquard", root=str(tmp_path), split="object", val_fraction=0.25, batch_size=2, batches_per_epoch=1, decode_workers=1, view={"input_size": 16, "crop_size": 32})
     dm.setup("fit")
     train = {n.split("/")[0] for n in dm.stores["train"].names}
     val = {n.split("/")[0] for n in dm.stores["val"].names}
@@ -262,7 +261,7 @@ def test_short_training_on_synthetic_jacquard(synth_jacquard, tmp_path):
 
     overrides = [
         "data=synthetic_jacquard", f"data.root={synth_jacquard}", f"data.source_options.images={N_SYNTH}",
-        "data.source_options.seed=0", "backbone=alexnet", "backbone.pretrained=false", "data.input_size=64",
+        "data.source_options.seed=0", "backbone=alexnet", "backbone.pretrained=false", "view.input_size=64",
         "data.batch_size=4", "data.batches_per_epoch=2", "data.val_batch_size=8", "trainer.max_epochs=1",
         "trainer.accelerator=cpu", "trainer.enable_progress_bar=false", "logger=none",
         "callbacks.image_grid.every_n_epochs=0", f"cache.dir={tmp_path / 'cache'}", "threads=2",

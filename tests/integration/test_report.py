@@ -108,7 +108,7 @@ def test_report_plots_are_drawn(sweep):
 
 def test_failed_job_is_listed_and_the_sweep_completes(synth_root, tmp_path):
     sweep_dir = tmp_path / "multirun"
-    res = run_cli(["experiment=paper", *_sweep_args(synth_root, sweep_dir, "data.crop_size=300,0", "seed=0")],
+    res = run_cli(["experiment=paper", *_sweep_args(synth_root, sweep_dir, "view.crop_size=300,0", "seed=0")],
                   multirun=True, timeout=240)
     # every job ran and the report is written; then the failure sets the exit status (tests/integration/test_sweep_faults.py)
     assert res.returncode == 1, res.stderr[-3000:]
@@ -117,8 +117,8 @@ def test_failed_job_is_listed_and_the_sweep_completes(synth_root, tmp_path):
     assert statuses == ["completed", "failed"]
     md = (sweep_dir / "report.md").read_text()
     assert "Failed jobs (1 of 2)" in md
-    assert "data.crop_size must be a positive integer" in md and "data.crop_size=0" in md
-    rows = {r["data.crop_size"]: r for r in read_csv_rows(sweep_dir / "report.csv")}
+    assert "view.crop_size must be a positive integer" in md and "view.crop_size=0" in md
+    rows = {r["view.crop_size"]: r for r in read_csv_rows(sweep_dir / "report.csv")}
     assert rows["0"]["status"] == "0/1 ok, 1 failed" and rows["0"]["val_acc_mean"] == ""
     assert rows["300"]["status"] == "1/1 ok" and rows["300"]["val_acc_mean"] != ""
 
@@ -209,14 +209,14 @@ def test_backbones_paper_columns_test_acc_and_crop_labels(tmp_path):
     for backbone, acc in (("alexnet", 0.84), ("vgg19_bn", 0.80), ("resnet50", 0.60)):
         for crop in ("gt", "image"):
             for seed in (0, 1):
-                fake_job(root, num, {"experiment": "paper_backbones", "backbone": backbone, "data.crop_center": crop,
+                fake_job(root, num, {"experiment": "paper_backbones", "backbone": backbone, "view.crop_center": crop,
                                      "seed": seed},
                          {"experiment": "paper_backbones", "backbone": backbone, "crop_center": crop, "seed": seed},
                          acc - (0.1 if crop == "image" else 0) + 0.01 * seed, test_acc=acc - 0.02)
                 num += 1
     out = R.write_report(root, tmp_path / "out")
     rows = read_csv_rows(tmp_path / "out" / "report.csv")
-    assert [(r["backbone"], r["data.crop_center"]) for r in rows] == [
+    assert [(r["backbone"], r["view.crop_center"]) for r in rows] == [
         (b, c) for b in ("alexnet", "vgg19_bn", "resnet50") for c in ("gt", "image")]
     by = {(r["backbone"], r["crop_center"]): r for r in rows}
     assert by[("resnet50", "image")]["paper_mean"] == "0.546"
@@ -226,7 +226,7 @@ def test_backbones_paper_columns_test_acc_and_crop_labels(tmp_path):
     assert "test mean %" in md and "paper mean %" in md
     assert R.CROP_LABELS["image"] in md and R.CROP_LABELS["gt"] in md
     gains = {(g["gain"], g["stratum"]): g for g in read_csv_rows(tmp_path / "out" / "gains.csv")}
-    assert float(gains[("AlexNet − ResNet50", "data.crop_center=gt")]["gain_pp_mean"]) == pytest.approx(24.0)
+    assert float(gains[("AlexNet − ResNet50", "view.crop_center=gt")]["gain_pp_mean"]) == pytest.approx(24.0)
     if HAS_MPL:
         for png in ("plots/acc_paper_backbones.png", "plots/curves_paper_backbones.png"):
             assert (tmp_path / "out" / png).stat().st_size > 5000

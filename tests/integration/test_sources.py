@@ -120,8 +120,8 @@ def test_short_training_with_the_example(tmp_path, monkeypatch):
     shutil.copy(EXAMPLES / "my_lab.yaml", extra / "my_lab.yaml")   # = copying it into conf/data/
     overrides = [
         f"hydra.searchpath=[file://{extra.parent}]", "data=my_lab", f"data.root={root}",
-        "data.split=object", "data.crop_size=96",
-        "backbone=alexnet", "backbone.pretrained=false", "data.input_size=64", "data.batch_size=4",
+        "data.split=object", "view.crop_size=96",
+        "backbone=alexnet", "backbone.pretrained=false", "view.input_size=64", "data.batch_size=4",
         "data.batches_per_epoch=2", "data.val_batch_size=8", "trainer.max_epochs=1", "trainer.accelerator=cpu",
         "trainer.enable_progress_bar=false", "logger=none", "callbacks.image_grid.every_n_epochs=0",
         f"cache.dir={tmp_path / 'cache'}", "threads=2",

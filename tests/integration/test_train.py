@@ -90,7 +90,7 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
         assert m.hparams.backbone == option and m.head.net[0].in_features == m.feature_dim
     elif group == "data":
         assert dm.source_name == cfg.data.source and dm.batch_size == cfg.data.batch_size
-        assert dm.input_size == cfg.data.input_size and dm.split == cfg.data.split
+        assert dm.input_size == cfg.view.input_size and dm.split == cfg.data.split
     elif group == "augmentation":
         counts = {"none": 1, "rotate": 8, "zoom": 6, "rotate_zoom": 48}
         if option == "random":
@@ -137,7 +137,7 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
         assert opt["lr_scheduler"]["scheduler"].T_max == cfg.trainer.max_epochs
     elif group == "detector":
         # a recipe sets the family, backbone and view; a recipe with a torchvision backbone needs its weights
-        assert cfg.model.family in ("regressor", "dense") and cfg.data.input_size >= 64
+        assert cfg.model.family in ("regressor", "dense") and cfg.view.input_size >= 64
 
 
 def test_paper_defaults():
@@ -260,7 +260,7 @@ def test_no_image_grid_when_disabled(synth_root, tmp_path):
 def test_multirun_writes_one_folder_per_job(synth_root, tmp_path):
     sweep = tmp_path / "sweep"
     res = run_cli(["backbone=alexnet,resnet18", "backbone.pretrained=false", "data=synthetic",
-                   f"data.root={synth_root}", "data.source_options.images=32", "data.input_size=64",
+                   f"data.root={synth_root}", "data.source_options.images=32", "view.input_size=64",
                    "data.batch_size=8", "data.batches_per_epoch=2", "data.val_batch_size=16", "trainer.max_epochs=1",
                    "trainer.enable_progress_bar=false", "logger=tensorboard", "callbacks.image_grid.every_n_epochs=0",
                    "cache=off", "hydra.callbacks.report.enabled=false", f"hydra.sweep.dir={sweep}"],
@@ -407,7 +407,7 @@ def test_frozen_backbone_and_batchnorm_statistics(bn, synth_root, tmp_path):
 # --------------------------------------------------------------------------
 
 LEARN = ["backbone=resnet18", "backbone.pretrained=false", "backbone.pool=spatial", "backbone.pool_size=2",
-         "data.input_size=128", "data.split=image", "data.val_fraction=0.5", "augmentation=rotate_zoom",
+         "view.input_size=128", "data.split=image", "data.val_fraction=0.5", "augmentation=rotate_zoom",
          "eval.augment=true", "eval.batches=10", "eval.batch_size=50",
          "data.batch_size=32", "data.batches_per_epoch=200", "trainer.max_epochs=3", "cache=auto", "seed=0"]
 

@@ -160,7 +160,7 @@ def test_unknown_depth_mode_is_refused(synth_root):
     with pytest.raises(ValueError, match="blue"):
         View(depth="alpha")
     with pytest.raises(ConfigError, match="depth placement 'alpha'"):
-        GraspDataModule(root=str(synth_root), depth="alpha")
+        GraspDataModule(root=str(synth_root), view={"depth": "alpha"})
 
 
 def test_training_views_of_the_set_are_normalised(tiny_dm):
@@ -176,7 +176,7 @@ def test_training_views_of_the_set_are_normalised(tiny_dm):
 
 def test_images_without_positives_are_excluded_and_counted(synth_root, tmp_path, caplog):
     root = variant_set(synth_root, tmp_path / "set", write={"01/pcd0105cpos.txt": b""})
-    dm = GraspDataModule(root=str(root), input_size=INPUT, val_fraction=0.1)
+    dm = GraspDataModule(root=str(root), val_fraction=0.1, view={"input_size": INPUT})
     with caplog.at_level(logging.WARNING, logger="src.data.datamodule"):
         dm.setup()
     names = dm.stores["train"].names + dm.stores["val"].names
@@ -192,8 +192,7 @@ def test_images_without_positives_are_excluded_and_counted(synth_root, tmp_path,
 # --------------------------------------------------------------------------
 
 def test_eval_views_are_unaugmented_with_all_positives(synth_root, paper_augmentation):
-    dm = GraspDataModule(root=str(synth_root), input_size=INPUT, crop_size=CROP, val_batch_size=3, crop_center="gt",
-                         augmentation=paper_augmentation)
+    dm = GraspDataModule(root=str(synth_root), val_batch_size=3, augmentation=paper_augmentation, view={"input_size": INPUT, "crop_size": CROP, "crop_center": "gt"})
     dm.setup()
     store = dm.stores["val"]
     src = dm.source
@@ -218,8 +217,7 @@ def test_eval_views_are_unaugmented_with_all_positives(synth_root, paper_augment
 
 
 def test_augmented_evaluation_uses_the_augmentation_set(synth_root, paper_augmentation):
-    dm = GraspDataModule(root=str(synth_root), input_size=INPUT, augmentation=paper_augmentation,
-                         eval_augment=True, eval_augment_batches=3, eval_augment_batch_size=5)
+    dm = GraspDataModule(root=str(synth_root), augmentation=paper_augmentation, eval_augment=True, eval_augment_batches=3, eval_augment_batch_size=5, view={"input_size": INPUT})
     dm.setup()
     items = dm.eval_items("val")
     assert len(items) == 15 and items == dm.eval_items("val")
@@ -242,7 +240,7 @@ def test_stores_hold_uint8_rgb_and_float16_depth(tiny_dm, synth_root):
             assert rgb.dtype == np.uint8 and rgb.shape == (480, 640, 3)
             assert depth.dtype == np.float16 and depth.shape == (480, 640)
     # decoded on access: the same arrays
-    lazy = GraspDataModule(root=str(synth_root), input_size=INPUT, in_memory="false", crop_center="gt")
+    lazy = GraspDataModule(root=str(synth_root), in_memory="false", view={"input_size": INPUT, "crop_center": "gt"})
     lazy.setup()
     s, ref = lazy.stores["val"], tiny_dm.stores["val"]
     for j in range(len(ref)):
@@ -286,14 +284,12 @@ def test_constant_baseline_is_the_mean_target_scored_on_the_val_loader(tiny_dm, 
 
 def test_rgb_only_root_loads_with_a_placement_that_uses_no_depth(synth_root, tmp_path):
     root = rgb_only_root(synth_root, tmp_path / "rgb")
-    dm = GraspDataModule(root=str(root), input_size=INPUT, crop_size=CROP, crop_center="image", depth="none",
-                         val_fraction=0.1)
+    dm = GraspDataModule(root=str(root), val_fraction=0.1, view={"input_size": INPUT, "crop_size": CROP, "crop_center": "image", "depth": "none"})
     dm.setup()
     assert len(dm.stores["train"]) + len(dm.stores["val"]) == 32
     assert all(d is None for d in dm.stores["train"].depth)
     # the view is the RGB alone: the same as a full root's depth=none view, bit for bit
-    full = GraspDataModule(root=str(synth_root), input_size=INPUT, crop_size=CROP, crop_center="image",
-                           depth="none", val_fraction=0.1)
+    full = GraspDataModule(root=str(synth_root), val_fraction=0.1, view={"input_size": INPUT, "crop_size": CROP, "crop_center": "image", "depth": "none"})
     full.setup()
     a, b = dm.eval_dataset("val")[0], full.eval_dataset("val")[0]
     assert a["x"].shape == (3, INPUT, INPUT)
@@ -303,7 +299,7 @@ def test_rgb_only_root_loads_with_a_placement_that_uses_no_depth(synth_root, tmp
 @pytest.mark.parametrize("depth, center", [("blue", "image"), ("none", "depth")])
 def test_rgb_only_root_names_the_missing_depth_file_when_the_view_needs_depth(synth_root, tmp_path, depth, center):
     root = rgb_only_root(synth_root, tmp_path / "rgb")
-    dm = GraspDataModule(root=str(root), input_size=INPUT, crop_size=CROP, crop_center=center, depth=depth)
+    dm = GraspDataModule(root=str(root), view={"input_size": INPUT, "crop_size": CROP, "crop_center": center, "depth": depth})
     with pytest.raises(FileNotFoundError, match=r"point cloud .*pcd0\d{3}\.txt is missing"):
         dm.setup()
 
@@ -320,10 +316,10 @@ def test_view_border_is_checked_and_a_constant_border_reaches_the_views(synth_ro
     with pytest.raises(ConfigError, match="unknown view border 'mirror'"):
         View(border="mirror")
     # a crop reaching past the 640 x 480 frame: black (0 -> -1 after min-max) there with border=constant
-    kw = dict(root=str(synth_root), input_size=INPUT, crop_size=600, crop_center="image", depth="none")
-    black = GraspDataModule(border="constant", **kw)
+    view = {"input_size": INPUT, "crop_size": 600, "crop_center": "image", "depth": "none"}
+    black = GraspDataModule(root=str(synth_root), view={**view, "border": "constant"})
     black.setup()
-    edge = GraspDataModule(**kw)
+    edge = GraspDataModule(root=str(synth_root), view=view)
     edge.setup()
     xb, xe = black.eval_dataset("val")[0]["x"], edge.eval_dataset("val")[0]["x"]
     # rows 0..2 of a 600-px crop of a 480-px frame, resized to 64, lie above the frame

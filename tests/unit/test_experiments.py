@@ -39,7 +39,7 @@ EXPECTED_AXES = {
     "fair_ablation": ["model.output_norm", "seed"],
     "angle_encoding": ["model.angle", "seed"],
     "resnet_gap": ["backbone", "backbone.bn", "backbone.pool", "seed"],
-    "crop_protocol": ["model.angle", "data.crop_center", "seed"],
+    "crop_protocol": ["model.angle", "view.crop_center", "seed"],
     "improved": ["seed"],
     "splits": ["data.split", "seed"],
     "splits_cv": ["data.split", "data.fold", "seed"],
@@ -53,7 +53,7 @@ PAPER = {
 }
 #: the experiments that stand beside the paper's figures keep its GT-centred crop; the others are label-free
 BESIDE_THE_PAPER = ("paper", "paper_backbones", "paper_ablation", "improved", "crop_protocol")
-LABEL_FREE = {"data.crop_center": "image"}
+LABEL_FREE = {"view.crop_center": "image"}
 #: what an experiment changes on purpose, besides its sweep
 CHANGES = {"fair_ablation": {"model.head.out_activation": "identity", **LABEL_FREE},
            "improved": {"model.angle": "sincos2"}, "splits_cv": {"data.folds": 5, **LABEL_FREE},
@@ -221,7 +221,7 @@ def test_grasp_families_compares_the_families_label_free():
     cfg = _compose(["experiment=grasp_families"])
     axes = sweep_axes(cfg)
     assert list(axes) == ["detector", "seed"] and n_jobs(axes) == 5 * 3
-    assert cfg.data.crop_center == "image"
+    assert cfg.view.crop_center == "image"
     expect = {"paper_regressor": ("regressor", "efficientnet_lite0", None, 1),
               "best_regressor": ("regressor", "efficientnet_lite0", None, 1),
               "lite0_unet": ("dense", "efficientnet_lite0", "encoder_unet", None),
@@ -231,7 +231,7 @@ def test_grasp_families_compares_the_families_label_free():
         job = _compose(["experiment=grasp_families", f"detector={name}", "seed=0"])
         assert job.model.family == family and job.backbone.name == backbone and job.detector_name == name
         assert OmegaConf.select(job, "model.net.name") == net, name
-        assert job.data.crop_center == "image", name
+        assert job.view.crop_center == "image", name
         if k is not None:
             assert job.model.head.hypotheses == k
     best = _compose(["experiment=grasp_families", "detector=best_regressor", "seed=0"])
@@ -246,9 +246,9 @@ def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
     for tier in ("cornell_quick", "cornell_full"):
         cfg = _compose([f"experiment={tier}"])
         assert cfg.experiment_name == tier and cfg.detector_name == tier
-        assert (cfg.data.source, cfg.data.crop_size, cfg.data.crop_center) == ("cornell", 224, "image")
+        assert (cfg.data.source, cfg.view.crop_size, cfg.view.crop_center) == ("cornell", 224, "image")
         assert (cfg.data.split, cfg.data.folds, cfg.data.fold) == ("image", 5, 0)
-        assert cfg.model.family == "dense" and cfg.data.border == "constant"
+        assert cfg.model.family == "dense" and cfg.view.border == "constant"
         assert cfg.model.preprocessing.border == "constant"     # the checkpoint carries it
         job = _compose([f"experiment={tier}", "data.root=/some/crops", "depth=none", "data.split=object"])
         assert (job.data.root, job.depth.placement, job.data.split) == ("/some/crops", "none", "object")
@@ -265,7 +265,7 @@ def test_cornell_benchmark_sweeps_every_recipe_over_both_splits_and_five_folds()
     assert n_jobs(axes) == len(axes["detector"]) * 2 * 5
     for name in axes["detector"]:
         job = _compose(["experiment=cornell_benchmark", f"detector={name}", "data.split=object", "data.fold=3"])
-        assert job.detector_name == name and job.data.crop_center == "image" and job.data.crop_size == 224
+        assert job.detector_name == name and job.view.crop_center == "image" and job.view.crop_size == 224
         assert (job.data.split, job.data.fold, job.data.folds) == ("object", 3, 5)
 
 
@@ -274,8 +274,8 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     decoding, on the embedded synthetic set, label-free, with its own shorter budget."""
     quick, real = _compose(["experiment=quickstart"]), _compose(["experiment=cornell_quick"])
     assert quick.detector_name == "cornell_quick" and quick.data.source == "synthetic"
-    assert quick.data.crop_center == "image" and quick.data.crop_size == 300
-    for key in ("model.family", "backbone.name", "model.net.channels", "model.net.stem_stride", "data.input_size",
-                "data.border", "augmentation.name", "depth.placement", "model.decode.sigma", "optimizer.lr"):
+    assert quick.view.crop_center == "image" and quick.view.crop_size == 300
+    for key in ("model.family", "backbone.name", "model.net.channels", "model.net.stem_stride", "view.input_size",
+                "view.border", "augmentation.name", "depth.placement", "model.decode.sigma", "optimizer.lr"):
         assert _select(quick, key) == _select(real, key), key
     assert quick.trainer.max_epochs < real.trainer.max_epochs

@@ -117,3 +117,26 @@ def test_imports_inside_functions_are_only_the_allowed_ones_each_with_its_reason
                         if not ok:
                             found.append(f"{path.relative_to(REPO)}:{sub.lineno}: {line.strip()}")
     assert found == [], "imports inside functions (move them to the top, or name the reason):\n" + "\n".join(found)
+
+
+def private_imports(path: Path) -> list[str]:
+    """``from <src module> import _name`` in one file: a module reaching into another's private names."""
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module != "__future__" and (node.level or (
+                node.module or "").startswith("src")):
+            out += [f"{path.name}:{node.lineno}: {a.name}" for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")]
+    return out
+
+
+def test_the_private_import_finder_finds_one_written_by_hand(tmp_path):
+    f = tmp_path / "m.py"
+    f.write_text("from __future__ import annotations\nfrom .plan import _labels, plan_image\n"
+                 "from src.x import __version__ as v, _y as y\nfrom os import _exit\n")
+    assert private_imports(f) == ["m.py:2: _labels", "m.py:3: _y"]
+
+
+def test_no_module_imports_a_private_name_of_another():
+    found = [hit for path in sorted(SRC.rglob("*.py")) for hit in private_imports(path)]
+    assert found == [], "private names imported across modules (make them public):\n" + "\n".join(found)

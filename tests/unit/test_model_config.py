@@ -15,8 +15,8 @@ from src.build import build_module
 from src.errors import ConfigError
 from src.inference import load_model
 from src.models.dense import DenseGraspModule
-from src.models.dense_nets import (ENCODER_UNET, build_dense_net, list_dense_nets, net_options,
-                                   register_dense_net, _NETS)
+from src.models.dense_nets import (DENSE_NETS, ENCODER_UNET, build_dense_net, list_dense_nets, net_options,
+                                   register_dense_net)
 from src.renamed import check_config, check_overrides
 
 VIEW = {"input_size": 32, "crop_size": 32, "crop_center": "image", "depth": "blue"}
@@ -95,7 +95,7 @@ def test_a_new_network_is_one_registered_builder():
         assert tuple(model(torch.zeros(2, 3, 32, 32)).shape) == (2, 4, 32, 32)
         assert "tiny" in list_dense_nets() and net_options("tiny") == ("channels",)
     finally:            # registered for this test only
-        del _NETS["tiny"]
+        del DENSE_NETS["tiny"]
 
 
 # ------------------------------------------------------------------ old keys and old checkpoints

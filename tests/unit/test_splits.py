@@ -161,7 +161,7 @@ def test_object_kfold_keeps_objects_whole():
 def test_object_split_on_the_synthetic_set(synth_root):
     from src.data.datamodule import GraspDataModule
 
-    dm = GraspDataModule(root=str(synth_root), split="object", val_fraction=0.25, input_size=32, seed=1)
+    dm = GraspDataModule(root=str(synth_root), split="object", val_fraction=0.25, seed=1, view={"input_size": 32})
     dm.setup()
     src = dm.source
     obj = {src.names[i]: src.object_id(i) for i in range(len(src))}

@@ -1,7 +1,7 @@
 """What the synthetic labels allow: ``python -m src.data.synthetic.ceiling [--images N] [--seed S]``.
 
 The generator labels every graspable mode of each image's object, as Cornell's
-annotators do (:func:`.plan._labels`: each part cut into slots along its extent,
+annotators do (:func:`.plan.draw_labels`: each part cut into slots along its extent,
 one jittered label in each, more repeating a slot up to a real Cornell count),
 but the labels are still a finite sample of the grasps an object has. The rectangle metric then counts a prediction as
 correct only when it matches one of *those* rectangles, so even a detector
@@ -30,7 +30,7 @@ import numpy as np
 from ...grasp import corners_to_grasps, grasps_to_corners, transform_points
 from ...metrics import rectangle_success
 from .objects import FIRST_ID
-from .plan import _labels, _positive, plan_image
+from .plan import draw_labels, site_positive, plan_image
 
 
 def _in_image(grasps: np.ndarray, matrix: np.ndarray) -> np.ndarray:
@@ -45,9 +45,9 @@ def image_ceiling(image_id: int, seed: int = 0, candidates: int = 150, label_set
     geo, m = plan.geometry, plan.matrix
     weights = np.array([s.weight for s in geo.sites], dtype=float)
     weights /= weights.sum()
-    cands = _in_image(np.array([_positive(geo.sites[int(rng.choice(len(weights), p=weights))], rng)
+    cands = _in_image(np.array([site_positive(geo.sites[int(rng.choice(len(weights), p=weights))], rng)
                                 for _ in range(candidates)]), m)
-    draws = [_in_image(_labels(geo, rng)[0], m) for _ in range(label_sets)]
+    draws = [_in_image(draw_labels(geo, rng)[0], m) for _ in range(label_sets)]
     hits = np.stack([rectangle_success(cands, [d] * len(cands)) for d in draws], 1)      # candidate x draw
     actual = corners_to_grasps(plan.pos)
     on_actual = rectangle_success(cands, [actual] * len(cands))

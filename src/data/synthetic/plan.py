@@ -3,7 +3,7 @@
 Labels are computed analytically in the object frame and mapped to the image
 with :mod:`src.grasp`: positives covering every graspable part of the object's
 :class:`~.shapes.Site` list, with an opening a little wider than the part, laid
-out and jittered as measured on real Cornell labels (:func:`_labels`);
+out and jittered as measured on real Cornell labels (:func:`draw_labels`);
 negatives that would collide (opening narrower than the part, closing along a
 long axis, :class:`~.shapes.NegSite`) or miss (off the object).
 """
@@ -58,7 +58,7 @@ def slots(site: Site) -> int:
     return max(1, int(math.ceil(extent - 1e-9)))
 
 
-def _positive(site: Site, rng: np.random.Generator, u: float | None = None) -> np.ndarray:
+def site_positive(site: Site, rng: np.random.Generator, u: float | None = None) -> np.ndarray:
     """One positive grasp ``(x, y, theta, w, h)`` in the object frame; ``u`` in [0, 1) places it along the
     site (a line's length, a rim's arc, a disc's angle range), uniformly when None."""
     u = rng.uniform() if u is None else float(u)
@@ -106,7 +106,7 @@ def _negative(geo: Geometry, rng: np.random.Generator) -> np.ndarray:
                      rng.uniform(10, 28)])
 
 
-def _labels(geo: Geometry, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+def draw_labels(geo: Geometry, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Positives as Cornell's annotators give them: every graspable mode labelled (each site cut into
     :func:`slots` along its extent, one jittered label placed in each), and at least as many labels as a
     real image's count drawn from :data:`CORNELL_POSITIVES`: the extra ones repeat a random slot, with a
@@ -116,7 +116,7 @@ def _labels(geo: Geometry, rng: np.random.Generator) -> tuple[np.ndarray, np.nda
     weights = np.array([s.weight / n for s, _, n in cells], dtype=float)
     chosen = list(range(min(len(cells), n_pos)))
     chosen += [int(i) for i in rng.choice(len(cells), size=n_pos - len(chosen), p=weights / weights.sum())]
-    pos = [_positive(cells[i][0], rng, (cells[i][1] + rng.uniform()) / cells[i][2]) for i in chosen]
+    pos = [site_positive(cells[i][0], rng, (cells[i][1] + rng.uniform()) / cells[i][2]) for i in chosen]
     n_neg = int(rng.choice(_NEG_COUNTS, p=_NEG_P))
     neg = [_negative(geo, rng) for _ in range(n_neg)]
     return np.array(pos), np.array(neg)
@@ -183,7 +183,7 @@ def plan_image(image_id: int, seed: int = 0) -> Plan:
     z_here = d0 + tilt[0] * (cx - CENTRE[0]) / CENTRE[0] + tilt[1] * (cy - CENTRE[1]) / CENTRE[1]
     scale = REF_DEPTH / z_here
     m = chain(scaling(scale), rotation(angle), translation(cx, cy))
-    pos, neg = _labels(geo, stream(seed, STREAM_LABEL, image_id))
+    pos, neg = draw_labels(geo, stream(seed, STREAM_LABEL, image_id))
     to_image = lambda g: transform_points(grasps_to_corners(g), m) if len(g) else np.zeros((0, 4, 2))
     return Plan(image_id, spec, view, geo, m, scale, (cx, cy), angle, d0, tilt, table_name, table_colour,
                 texture, light, to_image(pos), to_image(neg))

@@ -1,0 +1,57 @@
+"""One ``view`` node (conf/view/) is given whole to the data module and to the model: they cannot disagree,
+and the keys it replaced are refused naming it."""
+
+from __future__ import annotations
+
+import pytest
+from omegaconf import OmegaConf
+
+from helpers import compose_cfg
+from src.build import build_datamodule, build_module, view_of
+from src.data.view import View
+from src.errors import ConfigError
+from src.renamed import check_evaluate_overrides, check_overrides
+
+
+@pytest.mark.parametrize("overrides, expect", [
+    ([], {"input_size": 224, "crop_size": 300, "crop_center": "image", "border": "replicate", "depth": "blue"}),
+    (["experiment=paper"], {"input_size": 224, "crop_size": 300, "crop_center": "gt", "border": "replicate"}),
+    (["experiment=cornell_quick", "depth=none"],
+     {"input_size": 112, "crop_size": 224, "crop_center": "image", "border": "constant", "depth": "none"}),
+    (["experiment=quickstart"], {"input_size": 112, "crop_size": 300, "crop_center": "image", "border": "constant"}),
+    (["data=jacquard"], {"crop_size": 1024, "crop_center": "image", "input_size": 224}),
+    (["data=jacquard", "view.crop_size=600", "view.crop_center=gt"], {"crop_size": 600, "crop_center": "gt"}),
+])
+def test_the_data_module_and_the_model_get_the_same_view(overrides, expect):
+    cfg = compose_cfg(overrides + ["backbone.pretrained=false"])
+    view = view_of(cfg)
+    assert {k: getattr(view, k) for k in expect} == expect
+    # the model saves the very node (its checkpoint's `preprocessing`); the data module makes every view with it
+    assert View.from_dict(OmegaConf.to_container(cfg.model.preprocessing, resolve=True)) == view
+    assert build_datamodule(cfg).view == view
+    if not overrides or overrides[0] != "data=jacquard":       # (a Jacquard model is the same code)
+        assert build_module(cfg).view == view
+
+
+def test_the_data_config_has_no_view_keys_left():
+    cfg = compose_cfg([])
+    assert not {"input_size", "crop_size", "crop_center", "border", "depth"} & set(cfg.data)
+
+
+@pytest.mark.parametrize("arg, new", [
+    ("data.input_size=112", "view.input_size=112"),
+    ("data.crop_size=224", "view.crop_size=224"),
+    ("data.crop_center=gt,image", "view.crop_center=gt,image"),
+    ("data.border=constant", "view.border=constant"),
+])
+def test_the_view_keys_that_moved_are_refused_naming_the_view_node(arg, new):
+    with pytest.raises(ConfigError) as info:
+        check_overrides([arg])
+    assert new in str(info.value)
+
+
+def test_evaluate_refuses_view_keys_because_the_view_is_the_checkpoints():
+    for arg in ("view.crop_size=224", "data.input_size=64", "view.border=constant"):
+        with pytest.raises(ConfigError, match="checkpoint's view.*crop_center=gt\\|image\\|depth"):
+            check_evaluate_overrides(["ckpt=x.ckpt", arg])
+    check_evaluate_overrides(["ckpt=x.ckpt", "crop_center=image", "data=cornell", "data.root=/data/view.crop_size=1"])
