@@ -25,6 +25,7 @@ decode:                          # a dense model's decoding, changed for this ev
   jaw_value: null
   mask_no_data: null             # true: no grasp quality where the view holds no data (black borders)
   tta: null                      # none | flip (the view and its mirror image) | flip2 (and the up-down mirror)
+  angle_sigma: null              # > 0: angle and width as quality-weighted means around the peak (px)
 gallery:
   correct: 6                     # tiles of correct predictions (left)
   failures: 6                    # tiles of failures, lowest IoU first (right)

@@ -22,7 +22,9 @@ Decoding (:func:`decode_maps`): the quality map is smoothed with a Gaussian
 (``sigma`` px), peaks are kept by non-maximum suppression (a local maximum in
 a ``(2 d + 1)``-pixel window, ``d = min_distance``, at least ``threshold``)
 and the ``k`` highest become rectangles: the centre is the peak pixel,
-θ = ½·atan2(sin 2θ, cos 2θ), ``w`` = width map × input size, and the jaw size
+θ = ½·atan2(sin 2θ, cos 2θ), ``w`` = width map × input size (with ``angle_sigma`` > 0 both are
+read from the maps averaged around the peak, each pixel weighted by its grasp quality and a Gaussian of
+``angle_sigma`` px, so that the grasp pixels nearby vote and the unsupervised background does not), and the jaw size
 by ``jaw_rule``: ``ratio`` gives ``h = jaw_value · w`` (GG-CNN's ``w / 2`` is
 ``jaw_value = 0.5``), ``fixed`` gives ``h = jaw_value`` pixels. The most
 quality-rich pixel is always a candidate, so there is always a first
@@ -140,7 +142,7 @@ def window_max(q: torch.Tensor, radius: int) -> torch.Tensor:
 
 
 def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance: int = 4,
-                threshold: float = 0.1, jaw_rule: str = "ratio", jaw_value: float = 0.5
+                threshold: float = 0.1, jaw_rule: str = "ratio", jaw_value: float = 0.5, angle_sigma: float = 0.0
                 ) -> tuple[torch.Tensor, torch.Tensor]:
     """``(B, 4, S, S)`` maps (quality in [0, 1], cos 2θ, sin 2θ, width / S) -> ``(grasps (B, k, 5),
     scores (B, k))`` in view pixels, most quality first (see the module docstring)."""
@@ -158,8 +160,14 @@ def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance
     top, idx = score.topk(min(k, size * size), dim=1)
     row, col = torch.div(idx, size, rounding_mode="floor"), idx % size
 
+    rest = maps[:, 1:4].float()
+    if angle_sigma > 0:         # quality-weighted local means of cos 2θ, sin 2θ and width
+        weight = maps[:, 0].float()
+        norm = smooth(weight, angle_sigma).clamp(min=1e-6)
+        rest = torch.stack([smooth(weight * rest[:, c], angle_sigma) / norm for c in range(3)], 1)
+
     def at(channel: int) -> torch.Tensor:
-        return maps[:, channel].float().reshape(b, -1).gather(1, idx)
+        return rest[:, channel - 1].reshape(b, -1).gather(1, idx)
 
     theta = wrap_angle(0.5 * torch.atan2(at(2), at(1)))
     w = at(3).clamp(min=0) * size

@@ -40,6 +40,10 @@ model:
     # the view and its mirror image, averaged: on the five image-wise folds' best checkpoints of this recipe
     # (trained without it) 85.3 % against 83.7 % (evaluate decode.tta=flip; flip2: 84.8 %); twice the forward
     tta: flip
+    # angle and width as quality-weighted means over 4 px around the peak, not the one pixel: on the last
+    # checkpoints of the 10 runs of docs/results.md's table, image-wise 87.3 % against 86.2 %, object-wise
+    # 85.4 against 85.1 % (no fold lower image-wise; evaluate decode.angle_sigma=4)
+    angle_sigma: 4.0
 trainer:
   max_epochs: 9
 optimizer:

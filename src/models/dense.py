@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 QUALITY_LOSSES = ("bce", "mse", "smooth_l1")
 MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
 DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "data",
-                   "jaw_value": 0.5, "mask_no_data": False, "tta": "none"}
+                   "jaw_value": 0.5, "mask_no_data": False, "tta": "none", "angle_sigma": 0.0}
 #: test-time flips (``decode.tta``): the view and its mirror images, whose maps are flipped back and averaged
 TTA_FLIPS = {"none": (), "flip": ((-1,),), "flip2": ((-1,), (-2,))}
 #: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
@@ -277,6 +277,9 @@ def checked_decode(decode: dict) -> dict:
                           f"{', '.join(DENSE_JAW_RULES)}")
     if int(decode["peaks"]) < 1:
         raise ConfigError(f"model.decode.peaks must be >= 1, got {decode['peaks']}")
+    if float(decode.get("angle_sigma", 0.0)) < 0:
+        raise ConfigError(f"model.decode.angle_sigma must be >= 0 (0: the peak pixel's angle and width), got "
+                          f"{decode['angle_sigma']}")
     if decode.get("tta", "none") not in TTA_FLIPS:
         raise ConfigError(f"unknown model.decode.tta {decode['tta']!r}; choose one of {', '.join(TTA_FLIPS)}")
     return decode
@@ -292,7 +295,8 @@ def _decode_args(decode: dict, jaw_ratio: float) -> dict:
     data = decode["jaw_rule"] == "data"
     return {"k": int(decode["peaks"]), "sigma": float(decode["sigma"]), "min_distance": int(decode["min_distance"]),
             "threshold": float(decode["threshold"]), "jaw_rule": "ratio" if data else str(decode["jaw_rule"]),
-            "jaw_value": jaw_ratio if data else float(decode["jaw_value"])}
+            "jaw_value": jaw_ratio if data else float(decode["jaw_value"]),
+            "angle_sigma": float(decode.get("angle_sigma", 0.0))}
 
 
 class _Decode(nn.Module):

@@ -178,7 +178,8 @@ def test_dense_onnx_export_matches_the_python_decoding(tmp_path):
         def forward(self, x):
             return self.raw.expand(x.shape[0], -1, -1, -1) + 0.0 * x.mean()
 
-    model = DenseGraspModule(net="ggcnn", backbone_autocast="off",
+    # angle and width by the quality-weighted vote (decode.angle_sigma), which the graph must carry too
+    model = DenseGraspModule(net="ggcnn", backbone_autocast="off", decode={"angle_sigma": 2.0},
                              preprocessing=View(64, 300, "image", "rgbd4").to_dict()).eval()
     model.net = KnownMaps()
     sess = ort.InferenceSession(str(export_onnx(model, tmp_path / "d.onnx")), providers=["CPUExecutionProvider"])

@@ -161,3 +161,25 @@ def test_overlapping_rectangles_and_padding_match_a_pixel_loop():
         for k in ref:
             np.testing.assert_allclose(t[k][i].numpy(), ref[k], atol=1e-5, err_msg=f"image {i}, map {k}")
     assert t["quality"][0].sum() > 20 and t["quality"][2].sum() == 0
+
+
+def test_angle_sigma_reads_angle_and_width_as_the_grasp_pixels_vote():
+    """decode angle_sigma: the angle and width come from the quality-weighted neighbourhood of the peak, so one
+    wrong pixel at the peak is outvoted, and the background (quality 0, never trained under the masked loss)
+    does not count however wrong it is."""
+    s, t0, t1, w0 = 32, math.radians(20.0), math.radians(60.0), 0.25
+    maps = torch.zeros(1, 4, s, s)
+    maps[0, 1], maps[0, 2], maps[0, 3] = math.cos(-1.0), math.sin(-1.0), 0.9     # background junk
+    block = (slice(13, 20), slice(13, 20))                                         # a 7 x 7 grasp region
+    maps[0, 0][block] = 0.8
+    maps[0, 0, 16, 16] = 1.0                                                      # the peak
+    maps[0, 1][block], maps[0, 2][block], maps[0, 3][block] = math.cos(2 * t0), math.sin(2 * t0), w0
+    maps[0, 1, 16, 16], maps[0, 2, 16, 16] = math.cos(2 * t1), math.sin(2 * t1)   # a wrong angle at the peak
+    raw, _ = decode_maps(maps, k=1, sigma=0.0, jaw_value=0.5)
+    voted, _ = decode_maps(maps, k=1, sigma=0.0, jaw_value=0.5, angle_sigma=2.0)
+    assert tuple(raw[0, 0, :2].tolist()) == tuple(voted[0, 0, :2].tolist()) == (16.0, 16.0)
+    assert math.degrees(raw[0, 0, 2]) == pytest.approx(60.0, abs=1e-4)
+    # the peak's own pixel keeps some weight: the vote lands between, much nearer the region's 20 degrees
+    assert 20.0 < math.degrees(voted[0, 0, 2]) < 23.0
+    # every grasp pixel says w0 and the background's 0.9 has no weight: exactly w0 (x the input size)
+    assert float(voted[0, 0, 3]) == pytest.approx(w0 * s, rel=1e-5) and float(raw[0, 0, 3]) == pytest.approx(w0 * s)

@@ -157,3 +157,8 @@ def test_an_old_dense_checkpoint_loads_as_the_same_network(new, old, tmp_path):
     x = torch.randn(2, model.view.in_channels, size, size)
     with torch.no_grad():
         assert torch.equal(loaded(x), model(x))
+
+
+def test_a_negative_angle_sigma_is_refused_naming_the_key():
+    with pytest.raises(ConfigError, match="model.decode.angle_sigma must be >= 0"):
+        DenseGraspModule(net="ggcnn", preprocessing={**VIEW, "depth": "only1"}, decode={"angle_sigma": -1.0})
