@@ -373,6 +373,7 @@ def gallery_png(*args, **kwargs) -> bytes:
 # --------------------------------------------------------------------------
 
 def _main(cfg) -> None:
+    run_or_exit(renamed.check_config, cfg)     # an old key a data YAML of the user's still carries
     m = run_or_exit(evaluate, cfg)
     lo, hi = m["accuracy_ci95"]
     print(f"accuracy {m['accuracy']:.4f} (95% CI {lo:.3f}-{hi:.3f}) on {m['n_images']} {m['split']} images, "

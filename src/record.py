@@ -70,7 +70,7 @@ SETTINGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
     "freeze": ("backbone.freeze", _bool),
     "bn": ("backbone.bn", _str),
     "pool": ("backbone.pool", _str),
-    "depth": ("depth.placement", _str),
+    "depth": ("view.depth", _str),         # the view's placement (the depth group's unless view.depth is set)
     "augmentation": ("augmentation.name", _str),
     "flip": ("augmentation.flip", _bool),
     "shift": ("augmentation.shift", _float),
@@ -95,7 +95,7 @@ SETTINGS: dict[str, tuple[str, Callable[[Any], Any]]] = {
 
 #: setting name -> the path it had in configs written before the view node and model.angle / model.output_norm
 #: (a report reads old run folders' .hydra/config.yaml through it)
-FORMER_PATHS: dict[str, str] = {"crop_center": "data.crop_center", "crop_size": "data.crop_size",
+FORMER_PATHS: dict[str, str] = {"depth": "depth.placement", "crop_center": "data.crop_center", "crop_size": "data.crop_size",
                                 "input_size": "data.input_size", "angle": "angle", "output_norm": "output_norm"}
 
 #: setting name -> its dotted config path (what a sweep override names)

@@ -26,6 +26,9 @@ RENAMED_KEYS = {
     "backbone.channels": "model.net.channels",
     "backbone.dropout": "model.net.dropout",
     "backbone.stem_stride": "model.net.stem_stride",
+    "model.channels": "model.net.channels",
+    "model.dropout": "model.net.dropout",
+    "model.stem_stride": "model.net.stem_stride",
     "data.input_size": "view.input_size",
     "data.crop_size": "view.crop_size",
     "data.crop_center": "view.crop_center",
@@ -33,10 +36,11 @@ RENAMED_KEYS = {
 }
 #: what ``python -m src.evaluate`` says to a view key: the view is the checkpoint's
 EVALUATE_VIEW_KEYS = ("data.input_size", "data.crop_size", "data.crop_center", "data.border", "view.input_size",
-                      "view.crop_size", "view.crop_center", "view.border")
+                      "view.crop_size", "view.crop_center", "view.border", "view.depth", "view")
 #: old ``backbone=`` choices that are dense networks trained from scratch now
 DENSE_NETS_WERE_BACKBONES = ("grconvnet", "ggcnn", "unet")
 
+SWEEP_PARAMS = "hydra.sweeper.params."
 _OVERRIDE = re.compile(r"^(?:\+\+|\+|~)?(?P<key>[^=~+][^=]*?)(?:@[^=]*)?(?:=(?P<value>.*))?$")
 
 
@@ -53,16 +57,21 @@ def _new_choice(name: str) -> str:
 def check_overrides(args: Iterable[str]) -> None:
     """Refuse command-line overrides that use an old key, naming the new one (before Hydra composes)."""
     for arg in args:
-        if arg.startswith("-") or arg.startswith("hydra."):
+        if arg.startswith("-"):
             continue
         m = _OVERRIDE.match(arg)
         if not m:
             continue
         key, value = m.group("key").strip(), m.group("value")
+        prefix = ""
+        if key.startswith(SWEEP_PARAMS):        # a sweeper's search space names the keys its trials set
+            prefix, key = SWEEP_PARAMS, key[len(SWEEP_PARAMS):]
+        elif key.startswith("hydra."):
+            continue
         if key in RENAMED_KEYS:
             new = RENAMED_KEYS[key]
             raise ConfigError(f"override {arg!r}: the key {key} is now {new}; write "
-                              f"{new}={value if value is not None else '...'}")
+                              f"{prefix}{new}={value if value is not None else '...'}")
         if key == "backbone" and value is not None:
             old = [v for v in _values(value) if v in DENSE_NETS_WERE_BACKBONES]
             if old:

@@ -16,5 +16,6 @@ source_options:
 # order, close to the literature's file order.
 split: object
 val_fraction: 0.1
-# The literature resizes the whole 1024 x 1024 image to the network input (GR-ConvNet: 224): crop the full
-# image around its centre. A tighter view (e.g. crop_size=600 crop_center=gt) shows the object larger.
+# The literature resizes the whole 1024 x 1024 image to the network input (GR-ConvNet: 224): the defaults list
+# picks conf/view/jacquard.yaml, the full image around its centre. A tighter view (e.g. view.crop_size=600
+# view.crop_center=gt) shows the object larger.

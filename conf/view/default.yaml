@@ -6,4 +6,4 @@ input_size: 224        # the network's input, pixels
 crop_size: 300         # the crop of the image it shows, image pixels
 crop_center: image     # image: image centre | depth: object found in depth (both label-free) | gt: mean of the ground-truth centres (literature, optimistic)
 border: replicate      # outside the image: replicate (the nearest pixel) | constant (black, as rotated crops have)
-depth: ${depth.placement}   # where depth goes: the depth group (depth=blue | none | rgbd4 | ...)
+depth: ${oc.select:depth.placement,blue}   # where depth goes: the depth group's (depth=blue | none | rgbd4 | ...)

@@ -127,7 +127,7 @@ class DenseGraspModule(GraspModel):
         if "net" in hp:
             return hp
         old = {k: hp.pop(k) for k in ("channels", "dropout", "stem_stride") if k in hp}
-        name = str(hp.get("backbone"))
+        name = str(hp.get("backbone", "grconvnet"))      # the constructor's default then
         if name in list_dense_nets():
             hp["backbone"] = NO_BACKBONE
         else:

@@ -80,9 +80,12 @@ def test_unknown_networks_and_options_are_refused_with_the_choices():
 def test_every_network_from_scratch_has_its_yaml_and_every_yaml_its_network():
     yamls = {p.stem for p in (CONF_DIR / "model" / "net").glob("*.yaml")}
     assert yamls == set(list_dense_nets()) | {ENCODER_UNET}
-    for name in list_dense_nets():     # each YAML's options are the builder's (composes and builds as it is)
+    for name in [*list_dense_nets(), ENCODER_UNET]:     # each YAML's options are the builder's
         node = OmegaConf.load(CONF_DIR / "model" / "net" / f"{name}.yaml")
-        assert set(node) - {"defaults", "name"} == set(net_options(name)), name
+        assert set(node) - {"defaults", "name"} == set(net_options(name)) and node.name == name, name
+        # a network from scratch sets backbone=none itself; the encoder's decoder leaves the backbone alone
+        overrides = [str(d) for d in node.get("defaults", [])]
+        assert overrides == ([] if name == ENCODER_UNET else ["{'override /backbone@_global_.backbone': 'none'}"]), name
 
 
 def test_a_new_network_is_one_registered_builder():
@@ -108,6 +111,8 @@ def test_a_new_network_is_one_registered_builder():
     ("backbone=grconvnet", "model=dense model/net=grconvnet"),
     ("backbone=alexnet,unet", "model=dense model/net=unet"),
     ("backbone=choice(ggcnn, alexnet)", "model=dense model/net=ggcnn"),
+    ("model.channels=16", "model.net.channels=16"),
+    ("hydra.sweeper.params.angle=choice(sincos,sincos2)", "hydra.sweeper.params.model.angle=choice(sincos,sincos2)"),
 ])
 def test_an_old_command_line_is_refused_naming_the_new_key(arg, new):
     with pytest.raises(ConfigError) as info:
@@ -117,16 +122,22 @@ def test_an_old_command_line_is_refused_naming_the_new_key(arg, new):
 
 def test_current_command_lines_pass_the_old_key_check():
     check_overrides(["-m", "model.angle=sincos2", "backbone=alexnet,resnet50", "model=dense", "model/net=unet",
-                     "model.net.channels=16", "hydra.sweeper.params.angle=x", "experiment=paper_ablation",
+                     "model.net.channels=16", "hydra.run.dir=/tmp/angle=1", "experiment=paper_ablation",
+                     "hydra.sweeper.params.model.angle=choice(sincos,sincos2)",
                      "data.root=/data/angle=1"])
 
 
-def test_an_old_key_merged_in_by_a_yaml_is_refused():
+@pytest.mark.parametrize("node, key, old, new", [
+    (None, "angle", "angle", "model.angle"),                 # a user's `# @package _global_` YAML with `angle:`
+    ("data", "crop_size", "data.crop_size", "view.crop_size"),          # a user's data YAML from before the view
+    ("backbone", "channels", "backbone.channels", "model.net.channels"),   # a detector YAML setting the old width
+])
+def test_an_old_key_merged_in_by_a_yaml_is_refused(node, key, old, new):
     cfg = compose_cfg([])
     check_config(cfg)
     with open_dict(cfg):
-        cfg.angle = "sincos2"           # what a user's own `# @package _global_` YAML with `angle:` merges in
-    with pytest.raises(ConfigError, match="sets angle, which is now model.angle"):
+        (cfg if node is None else cfg[node])[key] = 300
+    with pytest.raises(ConfigError, match=f"sets {old}, which is now {new}"):
         check_config(cfg)
 
 

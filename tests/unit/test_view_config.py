@@ -4,12 +4,11 @@ and the keys it replaced are refused naming it."""
 from __future__ import annotations
 
 import pytest
-from omegaconf import OmegaConf
 
 from helpers import compose_cfg
 from src.build import build_datamodule, build_module, view_of
-from src.data.view import View
 from src.errors import ConfigError
+from src.record import essentials
 from src.renamed import check_evaluate_overrides, check_overrides
 
 
@@ -26,11 +25,9 @@ def test_the_data_module_and_the_model_get_the_same_view(overrides, expect):
     cfg = compose_cfg(overrides + ["backbone.pretrained=false"])
     view = view_of(cfg)
     assert {k: getattr(view, k) for k in expect} == expect
-    # the model saves the very node (its checkpoint's `preprocessing`); the data module makes every view with it
-    assert View.from_dict(OmegaConf.to_container(cfg.model.preprocessing, resolve=True)) == view
+    # the data module makes every view with it, and the model saves the same (its checkpoint's `preprocessing`)
     assert build_datamodule(cfg).view == view
-    if not overrides or overrides[0] != "data=jacquard":       # (a Jacquard model is the same code)
-        assert build_module(cfg).view == view
+    assert build_module(cfg).view == view
 
 
 def test_the_data_config_has_no_view_keys_left():
@@ -51,7 +48,14 @@ def test_the_view_keys_that_moved_are_refused_naming_the_view_node(arg, new):
 
 
 def test_evaluate_refuses_view_keys_because_the_view_is_the_checkpoints():
-    for arg in ("view.crop_size=224", "data.input_size=64", "view.border=constant"):
+    for arg in ("view.crop_size=224", "data.input_size=64", "view.border=constant", "view.depth=none", "view=jacquard"):
         with pytest.raises(ConfigError, match="checkpoint's view.*crop_center=gt\\|image\\|depth"):
             check_evaluate_overrides(["ckpt=x.ckpt", arg])
     check_evaluate_overrides(["ckpt=x.ckpt", "crop_center=image", "data=cornell", "data.root=/data/view.crop_size=1"])
+
+
+def test_the_record_names_the_depth_placement_the_view_used():
+    assert essentials(compose_cfg(["depth=none"]))["depth"] == "none"
+    # view.depth set on its own (the depth group left at blue): the record follows what the model was given
+    cfg = compose_cfg(["view.depth=rgbd4", "backbone.pretrained=false", "backbone=alexnet"])
+    assert essentials(cfg)["depth"] == "rgbd4" == build_module(cfg).view.depth
