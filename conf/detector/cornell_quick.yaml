@@ -11,40 +11,11 @@
 #   python -m src.train -m experiment=cornell_quick data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
 defaults:
-  - override /model: dense
+  - _cornell
   - override /model/net: unet
-  - override /depth: blue
-  - override /augmentation: rotate
-  - override /scheduler: cosine
+  - _self_
 detector_name: cornell_quick
-data:
-  batch_size: 32
-  batches_per_epoch: 143     # 4,576 views: about every training image of a 5-fold split in each rotation
-view:
-  input_size: 112
-  border: constant    # on fold 0 after 3 epochs: 0.734 against 0.570 with replicated borders
 model:
   net:
     channels: 32
     stem_stride: 2      # on fold 0: 0.805 after 9 epochs, as fast per epoch as stride 1 (0.734 after 3) in 40 % of the time
-  # the grasp pixels: the middle half of each rectangle along its opening (GG-CNN: a third). On image-wise
-  # fold 0, label-free last-5 86.7 % against 84.8 % with a third (85.9 % with the whole rectangle), and
-  # 85.0 against 83.6 % before the view moved to torch (docs/results.md, "Real Cornell")
-  quality_fraction: 0.5
-  decode:
-    sigma: 4.0          # fold 0, two checkpoints: 0.836 and 0.852 against 0.734 and 0.805 at sigma 2 (evaluate decode.sigma=)
-    # jaws h = (the training labels' median h / w) x w: 0.595 on the real crops (3,696 labels); on the last
-    # checkpoints of the 5 image-wise / 5 object-wise folds (with flips) h = 0.6 w gave 86.2 / 84.4 % against
-    # 85.1 / 83.3 % for GG-CNN's h = w / 2 (evaluate decode.jaw_rule=ratio decode.jaw_value=...)
-    jaw_rule: data
-    # the view and its mirror image, averaged: on the five image-wise folds' best checkpoints of this recipe
-    # (trained without it) 85.3 % against 83.7 % (evaluate decode.tta=flip; flip2: 84.8 %); twice the forward
-    tta: flip
-    # angle and width as quality-weighted means over 4 px around the peak, not the one pixel: on the last
-    # checkpoints of the 10 runs of docs/results.md's table, image-wise 87.3 % against 86.2 %, object-wise
-    # 85.4 against 85.1 % (no fold lower image-wise; evaluate decode.angle_sigma=4)
-    angle_sigma: 4.0
-trainer:
-  max_epochs: 9
-optimizer:
-  lr: 1.0e-3

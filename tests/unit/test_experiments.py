@@ -253,14 +253,20 @@ def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
         job = _compose([f"experiment={tier}", "data.root=/some/crops", "depth=none", "data.split=object"])
         assert (job.data.root, job.depth.placement, job.data.split) == ("/some/crops", "none", "object")
     quick, full = _compose(["experiment=cornell_quick"]), _compose(["experiment=cornell_full"])
-    assert full.trainer.max_epochs > quick.trainer.max_epochs
+    # the tiers share the views, maps, loss, decoding and budget in epochs (_cornell.yaml); the full one puts a
+    # U-Net decoder on frozen ImageNet Lite0 where the quick one trains a U-Net from scratch
+    for key in ("view", "augmentation", "model.decode", "model.quality_fraction", "model.quality_loss",
+                "data.batches_per_epoch", "trainer.max_epochs", "optimizer.lr"):
+        assert _select(quick, key) == _select(full, key), key
+    assert (quick.model.net.name, quick.backbone.name) == ("unet", "none")
+    assert (full.model.net.name, full.backbone.name, full.backbone.freeze) == ("encoder_unet", "efficientnet_lite0", True)
 
 
 def test_cornell_benchmark_sweeps_every_recipe_over_both_splits_and_five_folds():
     cfg = _compose(["experiment=cornell_benchmark"])
     axes = sweep_axes(cfg)
     assert list(axes) == ["detector", "data.split", "data.fold"]
-    assert set(axes["detector"]) == {p.stem for p in (CONF / "detector").glob("*.yaml")}
+    assert set(axes["detector"]) == {p.stem for p in (CONF / "detector").glob("*.yaml") if not p.stem.startswith("_")}
     assert axes["data.split"] == ["image", "object"] and axes["data.fold"] == [str(k) for k in range(5)]
     assert n_jobs(axes) == len(axes["detector"]) * 2 * 5
     for name in axes["detector"]:
