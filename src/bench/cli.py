@@ -35,6 +35,7 @@ import torch
 from omegaconf import open_dict
 
 from ..build import attach_cache, build_datamodule, build_module, threads_per_job
+from ..errors import run_or_exit
 from ..latency import add_latency_parser
 from ..metrics import rectangle_success
 from ..models.speed import cpu_bf16_supported
@@ -261,6 +262,6 @@ def main(argv: list[str] | None = None) -> int:
     add_head_parser(sub)
 
     args = parser.parse_args(argv)
-    args.func(args)
+    run_or_exit(args.func, args)      # a user error (an old key in --recipe, a wrong root): one error: line
     return 0
 

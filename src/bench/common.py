@@ -13,6 +13,7 @@ import shapely
 import torch
 from hydra import compose, initialize_config_dir
 
+from .. import renamed
 from ..models.speed import cpu_name
 from ..utils import REPO
 
@@ -71,6 +72,10 @@ def positive_int(text: str) -> int:
 
 
 def compose_train(overrides: list[str]):
-    """``conf/train.yaml`` composed with ``overrides`` (Hydra's compose API, no run folder)."""
+    """``conf/train.yaml`` composed with ``overrides`` (Hydra's compose API, no run folder); an old key is
+    refused naming the new one, as ``python -m src.train`` refuses it (:mod:`src.renamed`)."""
+    renamed.check_overrides(overrides)
     with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
-        return compose(config_name="train", overrides=overrides)
+        cfg = compose(config_name="train", overrides=overrides)
+    renamed.check_config(cfg)
+    return cfg

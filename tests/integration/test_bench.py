@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 from torch import nn
 
 from helpers import tiny_dense_overrides
+from src.bench.cli import main
 from src.bench.step import flops_per_view, measure_recipe
 
 
@@ -68,3 +70,12 @@ def test_the_head_floor_counts_every_product_of_a_step_by_hand():
     r = measure_head(10, 4, steps=2)
     assert r["params"] == 10 * 512 + 512 + 512 * 512 + 512 + 512 * 6 + 6
     assert r["floor_ms"] > 0 and r["opt_ms"] > 0 and r["ratio"] == r["step_ms"] / r["floor_ms"]
+
+
+def test_a_recipe_with_an_old_key_is_one_error_naming_the_new_key(capsys):
+    """Issue #20: `bench step --recipe` composes as `python -m src.train` does, and refuses the same old keys."""
+    with pytest.raises(SystemExit) as info:
+        main(["step", "--no-peak", "--steps", "1", "--recipe", "experiment=quickstart backbone=unet"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "error: " in err and "model=dense model/net=unet" in err and "Traceback" not in err
