@@ -19,7 +19,10 @@ Writes, atomically, into ``out`` (default ``<run>/eval/<ckpt>-<split>-<centre>/`
 * ``metrics.json``: accuracy (IoU > 0.25 and angle < 30 degrees) with its 95 %
   Wilson interval, accuracy at IoU 0.20 / 0.25 / 0.30 / 0.35 (angle 30) and at
   angle 10 / 20 / 30 degrees (IoU 0.25), mean best IoU, mean angle error,
-  image count, crop centre, checkpoint;
+  image count, crop centre, checkpoint, top-k accuracy, and the fixed-grasp
+  floor (what one fixed grasp, the mean training target, scores on the same
+  images: the run record's ``val/acc_constant``), scored as a training scores
+  its checkpoint after fit (:func:`src.scoring.score_detector`);
 * ``predictions.csv``: per image, the predicted rectangle in original and in
   view pixels, its best IoU, angle error and success;
 * ``gallery.png``: correct predictions on the left, failures on the right
@@ -59,9 +62,10 @@ from . import renamed
 from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
 from .errors import ConfigError, positive_int, run_or_exit
 from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners, transform_grasps, transform_points
-from .inference import Detector, detect_dataset, to_image
-from .metrics import best_iou_and_angle, pair_scores, success_from_pairs, topk_success
+from .inference import Detector, to_image
+from .metrics import best_iou_and_angle, pair_scores, success_from_pairs
 from .record import RECORD_NAME, write_record
+from .scoring import floor_encoding, score_detector
 from .utils import encode_png, instantiate, writable_folder
 
 log = logging.getLogger("src.evaluate")
@@ -74,6 +78,8 @@ EVAL_CENTERS = ("gt", "image", "depth")
 GT_STATEMENT = ("crop_center=gt centres the crop on the mean of the ground-truth rectangle centres: the "
                 "literature's protocol, optimistic because the labels tell the network where the object is. "
                 "image and depth use no label.")
+FLOOR_STATEMENT = ("what one fixed grasp (the mean training target of the data's training split, in the "
+                   "checkpoint's view) scores on the same images: the accuracy of a model that ignores its input")
 SPLIT_KEYS = ("source", "root", "split", "val_fraction", "test_fraction", "folds", "fold", "max_images")
 
 
@@ -193,17 +199,16 @@ def evaluate(cfg) -> dict[str, Any]:
     if not parts:
         raise EvaluateError(f"there is no {split} split in {data['root']}: set data.{split}_fraction > 0"
                             if split in ("val", "test") else f"no images in split {split}")
-    names, centers, positives, rgbs, found = [], [], [], _Images(), []
+    names, centers, positives, rgbs = [], [], [], _Images()
     for part in parts:
         store = dm.stores[part]
-        found.append(detect_dataset(detector, dm.eval_dataset(part, view), dm.val_batch_size))
         names += list(store.names)
         centers += list(store.centers)
         positives += list(store.positives)
         rgbs.refs += [(store, i) for i in range(len(store))]   # decoded again only for the gallery
-    grasps = np.concatenate([f.grasps for f in found])          # N, K, 5 in view pixels
-    gts = np.concatenate([np.pad(f.gts, ((0, 0), (0, dm.max_gts - f.gts.shape[1]), (0, 0)),
-                                 constant_values=np.nan) for f in found])
+    # the scoring a training does after fit (src.scoring): top-k and the fixed-grasp floor of these images
+    scored = score_detector(detector, dm, parts, view, TOP_K, floor_encoding(detector.model.hparams))
+    grasps, gts = scored.grasps, scored.gts                     # N, K, 5 and N, G, 5 in view pixels
     preds = grasps[:, 0]
     scores = pair_scores(preds, gts)
     success = success_from_pairs(scores)
@@ -218,12 +223,13 @@ def evaluate(cfg) -> dict[str, Any]:
         "accuracy_ci95": [lo, hi], "ci_method": "Wilson score interval, 95 %",
         "criterion": "IoU > 0.25 with some ground truth whose angle differs by < 30 degrees (modulo 180)",
         "rectangles_per_image": int(grasps.shape[1]),
-        "accuracy_top_k": {str(t): float(topk_success(grasps, gts, t).mean())
-                           for t in TOP_K if t <= grasps.shape[1]},
+        "accuracy_top_k": {"1": scored.metrics["acc"], **{k.removeprefix("acc_top"): v for k, v in
+                                                          scored.metrics.items() if k.startswith("acc_top")}},
+        "fixed_grasp_floor": scored.floor and {**scored.floor, "note": FLOOR_STATEMENT},
         "accuracy_by_iou": {f"{t:.2f}": float(success_from_pairs(scores, t, 30.0).mean()) for t in IOU_THRESHOLDS},
         "accuracy_by_angle": {f"{a:g}": float(success_from_pairs(scores, 0.25, a).mean()) for a in ANGLE_THRESHOLDS},
         "mean_best_iou": float(np.nanmean(best_iou)),
-        "loss": float(np.concatenate([f.losses for f in found]).mean()),
+        "loss": float(scored.losses.mean()),
         "loss_note": "mean over images of the loss to the nearest ground truth (training's val/loss)",
         "mean_angle_error_deg": float(np.degrees(np.nanmean(best_angle))),
         "angle_error": "per image, the smallest angle difference to any of its ground truths",
@@ -376,7 +382,8 @@ def _main(cfg) -> None:
     run_or_exit(renamed.check_config, cfg)     # an old key a data YAML of the user's still carries
     m = run_or_exit(evaluate, cfg)
     lo, hi = m["accuracy_ci95"]
-    print(f"accuracy {m['accuracy']:.4f} (95% CI {lo:.3f}-{hi:.3f}) on {m['n_images']} {m['split']} images, "
+    floor = f", one fixed grasp {m['fixed_grasp_floor']['acc']:.4f}" if m["fixed_grasp_floor"] else ""
+    print(f"accuracy {m['accuracy']:.4f} (95% CI {lo:.3f}-{hi:.3f}{floor}) on {m['n_images']} {m['split']} images, "
           f"crop centre {m['crop_center']}; mean best IoU {m['mean_best_iou']:.3f}, mean angle error "
           f"{m['mean_angle_error_deg']:.1f} deg | {Path(m['files']['metrics']).parent}", flush=True)
 

@@ -6,10 +6,13 @@ from __future__ import annotations
 
 import logging
 import math
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
-from omegaconf import DictConfig, OmegaConf
+import numpy as np
+from lightning.pytorch.callbacks import Callback
+from omegaconf import DictConfig
 
 from .inference import Detector, detect_dataset, forward_latency_ms
 from .metrics import fixed_grasp_floor, topk_success
@@ -22,12 +25,12 @@ log = logging.getLogger("src.train")
 LAST_EPOCHS = 5
 
 
-def floor_encoding(cfg: DictConfig) -> tuple[bool, str]:
-    """The target encoding the fixed-grasp floor averages in: the regressor's (``model.output_norm``,
-    ``model.angle``); a family without them (dense) gets the regressor's defaults, (sin t, cos t) normalised,
-    as every floor the project reports was computed."""
-    return (bool(OmegaConf.select(cfg, "model.output_norm", default=True)),
-            str(OmegaConf.select(cfg, "model.angle", default="sincos")))
+def floor_encoding(settings) -> tuple[bool, str]:
+    """The target encoding the fixed-grasp floor averages in: the regressor's (``output_norm``, ``angle`` of
+    ``settings``, the run's ``model`` node or a checkpoint's hyperparameters); a family without them (dense)
+    gets the regressor's defaults, (sin t, cos t) normalised, as every floor the project reports was computed."""
+    settings = settings or {}
+    return (bool(settings.get("output_norm", True)), str(settings.get("angle", "sincos")))
 
 
 def last_epochs_mean(history: list[dict], key: str, n: int = LAST_EPOCHS) -> float:
@@ -42,7 +45,49 @@ LABEL_FREE_CENTER = "image"
 PROTOCOL_PREFIX = {"label_free": "val_labelfree", "gt": "val_gt"}
 
 
-def other_protocol(cfg: DictConfig, dm, best_path: str | None) -> dict[str, Any]:
+def view_floor(dm, parts: Sequence[str], view, encoding: tuple[bool, str], train_view=None) -> dict | None:
+    """What one fixed grasp scores on ``parts`` of ``dm`` seen through ``view``: the mean training target in
+    ``train_view`` (the view the model was trained in; default the data module's), what a head that ignores
+    its input converges to (:func:`src.metrics.fixed_grasp_floor`); None without a training split."""
+    if "train" not in dm.stores:
+        return None
+    evals = [g for p in parts for g in dm.plain_view_grasps(p, view)]
+    return fixed_grasp_floor(dm.plain_view_grasps("train", train_view), evals, dm.input_size, *encoding)
+
+
+@dataclass
+class Scored:
+    """A detector's ranked rectangles on evaluation images, and what they score: ``metrics`` holds ``acc``
+    (top-1), ``acc_top{k}`` and ``acc_constant`` (the fixed-grasp floor of the same images and view)."""
+
+    grasps: np.ndarray       # (N, K, 5) view pixels, most confident first
+    gts: np.ndarray          # (N, G, 5) view pixels, NaN-padded
+    losses: np.ndarray       # (N,) the loss to the nearest ground truth
+    metrics: dict[str, float]
+    floor: dict | None
+
+
+def score_detector(detector: Detector, dm, parts: Sequence[str], view, topk: Sequence[int],
+                   encoding: tuple[bool, str]) -> Scored:
+    """Run ``detector`` over ``parts`` of ``dm`` through ``view`` and score it: the one scoring path of a
+    checkpoint, shared by :class:`PostFitScoring` (after a training) and ``src.evaluate``. The floor's
+    fixed grasp is the mean training target in the view the detector was trained in (``detector.view``)."""
+    found = [detect_dataset(detector, dm.eval_dataset(p, view), dm.val_batch_size) for p in parts]
+    grasps = np.concatenate([f.grasps for f in found])
+    width = max(f.gts.shape[1] for f in found)
+    gts = np.concatenate([np.pad(f.gts, ((0, 0), (0, width - f.gts.shape[1]), (0, 0)), constant_values=np.nan)
+                          for f in found])
+    metrics = {"acc": float(topk_success(grasps, gts, 1).mean())}
+    for k in topk:
+        if 1 < int(k) <= grasps.shape[1]:
+            metrics[f"acc_top{int(k)}"] = float(topk_success(grasps, gts, int(k)).mean())
+    floor = view_floor(dm, parts, view, encoding, detector.view)
+    if floor is not None:
+        metrics["acc_constant"] = floor["acc"]
+    return Scored(grasps, gts, np.concatenate([f.losses for f in found]), metrics, floor)
+
+
+def other_protocol(dm, best_path: str | None, encoding: tuple[bool, str], enabled: bool = True) -> dict[str, Any]:
     """The best checkpoint scored on the validation images under the other crop protocol.
 
     A GT-centred run (the literature's protocol) is also scored with a label-free image-centred
@@ -50,26 +95,45 @@ def other_protocol(cfg: DictConfig, dm, best_path: str | None) -> dict[str, Any]
     both: ``val_labelfree/acc`` (``val_gt/acc``), ``.../acc_top{k}`` and the fixed-grasp floor of
     the same training targets under that protocol, ``.../acc_constant``. Evaluation only.
     """
-    if not best_path or "val" not in dm.stores or dm.eval_augment or not cfg.get("score_other_protocol", True):
+    if not best_path or "val" not in dm.stores or dm.eval_augment or not enabled:
         return {}
     kind = "label_free" if dm.crop_center == "gt" else "gt"
     view = dm.view.replace(crop_center=LABEL_FREE_CENTER if kind == "label_free" else "gt")
     detector = Detector.from_checkpoint(best_path)
-    found = detect_dataset(detector, dm.eval_dataset("val", view), dm.val_batch_size)
+    scored = score_detector(detector, dm, ["val"], view, detector.model.topk, encoding)
     prefix = PROTOCOL_PREFIX[kind]
-    metrics = {f"{prefix}/acc": float(topk_success(found.grasps, found.gts, 1).mean())}
-    for k in detector.model.topk:
-        metrics[f"{prefix}/acc_top{k}"] = float(topk_success(found.grasps, found.gts, k).mean())
-    floor = fixed_grasp_floor(dm.plain_view_grasps("train"), dm.plain_view_grasps("val", view), dm.input_size,
-                              *floor_encoding(cfg))
-    metrics[f"{prefix}/acc_constant"] = floor["acc"]
+    metrics = {f"{prefix}/{k}": v for k, v in scored.metrics.items()}
     log.info("%s scored %s: %s", best_path, "label-free (image-centred crop)" if kind == "label_free"
              else "with the GT-centred crop", ", ".join(f"{k} {v:.3f}" for k, v in metrics.items()))
     return {"protocol": kind, "crop_center": view.crop_center, "checkpoint": best_path, "metrics": metrics}
 
 
+class PostFitScoring(Callback):
+    """After ``trainer.fit``, on rank 0: the fixed-grasp floor of the validation images (the run's own view) and
+    the best checkpoint scored under the other crop protocol (:func:`other_protocol`, through
+    :func:`score_detector`, as ``src.evaluate`` scores a checkpoint). :func:`fit_result` puts both in the
+    record. An interrupted fit is not scored."""
+
+    def __init__(self, encoding: tuple[bool, str], other: bool = True):
+        self.encoding = encoding
+        self.other = other
+        self.floor: dict | None = None
+        self.other_result: dict[str, Any] = {}
+
+    def on_fit_end(self, trainer, pl_module) -> None:
+        if trainer.interrupted or not trainer.is_global_zero:
+            return
+        dm = trainer.datamodule
+        if "val" in dm.stores and not dm.eval_augment:
+            self.floor = view_floor(dm, ["val"], dm.view, self.encoding)
+        # the monitored checkpoint, as train.py picks it
+        ckpt = next((c for c in trainer.checkpoint_callbacks if c.monitor), None)
+        best = (ckpt.best_model_path or None) if ckpt is not None else None
+        self.other_result = other_protocol(dm, best, self.encoding, self.other)
+
+
 def fit_result(cfg: DictConfig, trainer, model, dm, history: list[dict], best_ckpt, tensorboard, run_dir: Path,
-               metrics: dict[str, float], best_path: str | None) -> dict[str, Any]:
+               metrics: dict[str, float], best_path: str | None, scoring: PostFitScoring) -> dict[str, Any]:
     """The completed record's contents after ``trainer.fit`` (and test): every metric of the module
     docstring, the summary line logged, and where the checkpoints are."""
     final = {
@@ -79,13 +143,10 @@ def fit_result(cfg: DictConfig, trainer, model, dm, history: list[dict], best_ck
         "train/loss": metrics.get("train/loss", math.nan),
     }
     final.update({k: v for k, v in metrics.items() if k.startswith(("val/acc_top", "test/"))})
-    baseline = None
-    if "val" in dm.stores and not dm.eval_augment:
-        # what one fixed grasp scores: the floor a trained model must beat (see fixed_grasp_floor)
-        baseline = fixed_grasp_floor(dm.plain_view_grasps("train"), dm.plain_view_grasps("val"), dm.input_size,
-                                     *floor_encoding(cfg))
+    baseline = scoring.floor        # what one fixed grasp scores: the floor a trained model must beat
+    if baseline is not None:
         final["val/acc_constant"] = baseline["acc"]
-    other = other_protocol(cfg, dm, best_path)
+    other = dict(scoring.other_result)
     latency = forward_latency_ms(Detector(model)) if cfg.get("record_latency", True) else None
     final.update(other.pop("metrics", {}))
     best_epoch = None

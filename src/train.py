@@ -31,7 +31,7 @@ from .callbacks import MetricsHistory, TrainingStarted
 from .errors import USER_ERRORS, ConfigError, run_or_exit
 from .inference import resume_point
 from .record import Progress, RunInterrupted, RunRecord, completed_record
-from .scoring import fit_result
+from .scoring import PostFitScoring, fit_result, floor_encoding
 from .utils import quiet_console, writable_folder
 
 log = logging.getLogger("src.train")
@@ -82,7 +82,8 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
     if history is None:
         history = MetricsHistory()
         callbacks.append(history)
-    callbacks.append(TrainingStarted(progress))
+    scoring = PostFitScoring(floor_encoding(cfg.model), bool(cfg.get("score_other_protocol", True)))
+    callbacks += [TrainingStarted(progress), scoring]
     progress.history = history.history
     best_ckpt = next((c for c in callbacks if isinstance(c, ModelCheckpoint) and c.monitor), None)
     for c in callbacks:     # an unwritable checkpoint folder is one error now, not "best.ckpt does not exist" later
@@ -107,7 +108,7 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
         metrics.update({k: float(v) for k, v in (out[0] if out else {}).items()})
     # under DDP the other processes stop here; rank 0 scores, times and records the run
     result = (fit_result(cfg, trainer, model, dm, history.history, best_ckpt, tensorboard, run_dir, metrics,
-                         best_path) if trainer.is_global_zero else {})
+                         best_path, scoring) if trainer.is_global_zero else {})
     dm.release()        # a sweep runs its jobs in one process: let go of this job's decoded images and caches
     return result
 

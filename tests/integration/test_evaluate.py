@@ -169,6 +169,13 @@ def test_the_run_records_its_label_free_score(trained, synth_root, tmp_path):
     val_grasps = [corners_to_grasps(transform_points(p, dm.view.matrix(centre))) for p in val.positives]
     floor = fixed_grasp_floor(dm.plain_view_grasps("train"), val_grasps, 64, True, "sincos")
     assert record["metrics"]["val_labelfree/acc_constant"] == pytest.approx(floor["acc"])
+    # evaluate scores a checkpoint as the training scored it after fit: the same floor, under either crop
+    assert m["fixed_grasp_floor"]["acc"] == pytest.approx(floor["acc"])
+    assert m["fixed_grasp_floor"]["grasp"] == floor["grasp"]
+    gt = evaluate(eval_cfg([f"ckpt={run / 'checkpoints' / 'best.ckpt'}", *data_overrides(synth_root),
+                            f"out={tmp_path / 'gt'}"]))
+    assert gt["crop_center"] == "gt"
+    assert gt["fixed_grasp_floor"]["acc"] == pytest.approx(record["metrics"]["val/acc_constant"])
 
 
 def test_jacquard_output_reads_back_to_the_rectangles(synth_root, tmp_path):
