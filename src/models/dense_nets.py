@@ -74,8 +74,11 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
         raise ConfigError(f"unknown dense network model.net.name={name!r}; choose model/net= {choices}")
     unknown = sorted(set(spec) - set(net_options(name)))
     if unknown:
+        # most often a recipe's option for the network it picked, kept when model/net= swaps the network
+        drop = " ".join(f'"~model.net.{k}"' for k in unknown)
         raise ConfigError(f"model.net={name} has no option {', '.join(unknown)}; its options: "
-                          f"{', '.join(net_options(name)) or 'none'}")
+                          f"{', '.join(net_options(name)) or 'none'} (an option a recipe set for its own network "
+                          f"stays when model/net= swaps it: add {drop} to the command line)")
     if name == ENCODER_UNET:
         if backbone == NO_BACKBONE:
             raise ConfigError(f"model/net={ENCODER_UNET} is a decoder over an image backbone, but backbone=none; "

@@ -77,6 +77,17 @@ def test_unknown_networks_and_options_are_refused_with_the_choices():
     assert net_options("grconvnet") == ("channels", "dropout") and net_options(ENCODER_UNET) == ("channels",)
 
 
+def test_swapping_a_recipes_network_names_the_option_to_drop():
+    """detector=cornell_quick sets model.net.stem_stride for its U-Net; model/net=encoder_unet keeps it (Hydra
+    merges the recipe after the group), so the refusal names the override that removes it, which then works."""
+    swap = ["detector=cornell_quick", "model/net=encoder_unet", "backbone=efficientnet_lite0",
+            "backbone.pretrained=false"]
+    with pytest.raises(ConfigError, match='no option stem_stride.*add "~model.net.stem_stride" to the command'):
+        build_module(compose_cfg(swap))
+    model = build_module(compose_cfg(swap + ["~model.net.stem_stride"]))
+    assert type(model.net).__name__ == "EncoderUNet"
+
+
 def test_every_network_from_scratch_has_its_yaml_and_every_yaml_its_network():
     yamls = {p.stem for p in (CONF_DIR / "model" / "net").glob("*.yaml")}
     assert yamls == set(list_dense_nets()) | {ENCODER_UNET}
