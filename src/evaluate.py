@@ -20,9 +20,11 @@ Writes, atomically, into ``out`` (default ``<run>/eval/<ckpt>-<split>-<centre>/`
   Wilson interval, accuracy at IoU 0.20 / 0.25 / 0.30 / 0.35 (angle 30) and at
   angle 10 / 20 / 30 degrees (IoU 0.25), mean best IoU, mean angle error,
   image count, crop centre, checkpoint, top-k accuracy, and the fixed-grasp
-  floor (what one fixed grasp, the mean training target, scores on the same
-  images: the run record's ``val/acc_constant``), scored as a training scores
-  its checkpoint after fit (:func:`src.scoring.score_detector`);
+  floor (what one fixed grasp, the mean training target in the checkpoint's
+  view, scores on the same images: on the run's validation split, the record's
+  ``val/acc_constant`` at its own crop, ``val_labelfree/acc_constant`` or
+  ``val_gt/acc_constant`` at the other), scored as a training scores its
+  checkpoint after fit (:func:`src.scoring.score_detector`);
 * ``predictions.csv``: per image, the predicted rectangle in original and in
   view pixels, its best IoU, angle error and success;
 * ``gallery.png``: correct predictions on the left, failures on the right

@@ -110,25 +110,26 @@ def other_protocol(dm, best_path: str | None, encoding: tuple[bool, str], enable
 
 class PostFitScoring(Callback):
     """After ``trainer.fit``, on rank 0: the fixed-grasp floor of the validation images (the run's own view) and
-    the best checkpoint scored under the other crop protocol (:func:`other_protocol`, through
-    :func:`score_detector`, as ``src.evaluate`` scores a checkpoint). :func:`fit_result` puts both in the
-    record. An interrupted fit is not scored."""
+    the best checkpoint of ``checkpoint`` (the run's monitored ModelCheckpoint, or None) scored under the other
+    crop protocol (:func:`other_protocol`, through :func:`score_detector`, as ``src.evaluate`` scores a
+    checkpoint). :func:`fit_result` puts both in the record. Under DDP the other ranks go on meanwhile (to
+    ``trainer.test`` where there is a test split, whose first barrier waits for rank 0's scoring)."""
 
-    def __init__(self, encoding: tuple[bool, str], other: bool = True):
+    def __init__(self, encoding: tuple[bool, str], checkpoint=None, other: bool = True):
         self.encoding = encoding
+        self.checkpoint = checkpoint
         self.other = other
         self.floor: dict | None = None
         self.other_result: dict[str, Any] = {}
 
     def on_fit_end(self, trainer, pl_module) -> None:
+        # Lightning calls on_fit_end only after a fit that ran to its end; the interrupted check is a guard
         if trainer.interrupted or not trainer.is_global_zero:
             return
         dm = trainer.datamodule
         if "val" in dm.stores and not dm.eval_augment:
             self.floor = view_floor(dm, ["val"], dm.view, self.encoding)
-        # the monitored checkpoint, as train.py picks it
-        ckpt = next((c for c in trainer.checkpoint_callbacks if c.monitor), None)
-        best = (ckpt.best_model_path or None) if ckpt is not None else None
+        best = (self.checkpoint.best_model_path or None) if self.checkpoint is not None else None
         self.other_result = other_protocol(dm, best, self.encoding, self.other)
 
 

@@ -78,14 +78,12 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
     dm.build_source()                   # a wrong data.root fails here, before any training
     attach_cache(cfg, model, dm)
     callbacks = build_callbacks(cfg)
-    history = next((c for c in callbacks if isinstance(c, MetricsHistory)), None)
-    if history is None:
-        history = MetricsHistory()
-        callbacks.append(history)
-    scoring = PostFitScoring(floor_encoding(cfg.model), bool(cfg.get("score_other_protocol", True)))
-    callbacks += [TrainingStarted(progress), scoring]
+    history = next((c for c in callbacks if isinstance(c, MetricsHistory)), None) or MetricsHistory()
+    callbacks += ([history] if history not in callbacks else []) + [TrainingStarted(progress)]
     progress.history = history.history
     best_ckpt = next((c for c in callbacks if isinstance(c, ModelCheckpoint) and c.monitor), None)
+    scoring = PostFitScoring(floor_encoding(cfg.model), best_ckpt, bool(cfg.get("score_other_protocol", True)))
+    callbacks.append(scoring)
     for c in callbacks:     # an unwritable checkpoint folder is one error now, not "best.ckpt does not exist" later
         if isinstance(c, ModelCheckpoint) and c.dirpath:
             writable_folder(c.dirpath, "checkpoint folder (callbacks.checkpoint.dirpath)")
@@ -106,7 +104,7 @@ def _fit(cfg: DictConfig, run_dir: Path, progress: Progress) -> dict[str, Any]:
     if cfg.get("test", True) and "test" in dm.stores:
         out = trainer.test(model, datamodule=dm, ckpt_path=best_path or None, verbose=False)
         metrics.update({k: float(v) for k, v in (out[0] if out else {}).items()})
-    # under DDP the other processes stop here; rank 0 scores, times and records the run
+    # under DDP the other processes stop here; rank 0 (scored after fit by PostFitScoring) times and records
     result = (fit_result(cfg, trainer, model, dm, history.history, best_ckpt, tensorboard, run_dir, metrics,
                          best_path, scoring) if trainer.is_global_zero else {})
     dm.release()        # a sweep runs its jobs in one process: let go of this job's decoded images and caches

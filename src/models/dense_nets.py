@@ -77,8 +77,8 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
         # most often a recipe's option for the network it picked, kept when model/net= swaps the network
         drop = " ".join(f'"~model.net.{k}"' for k in unknown)
         raise ConfigError(f"model.net={name} has no option {', '.join(unknown)}; its options: "
-                          f"{', '.join(net_options(name)) or 'none'} (an option a recipe set for its own network "
-                          f"stays when model/net= swaps it: add {drop} to the command line)")
+                          f"{', '.join(net_options(name)) or 'none'} (if a recipe set it for its own network, "
+                          f"which model/net= swapped: add {drop} to the command line)")
     if name == ENCODER_UNET:
         if backbone == NO_BACKBONE:
             raise ConfigError(f"model/net={ENCODER_UNET} is a decoder over an image backbone, but backbone=none; "

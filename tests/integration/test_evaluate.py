@@ -175,7 +175,14 @@ def test_the_run_records_its_label_free_score(trained, synth_root, tmp_path):
     gt = evaluate(eval_cfg([f"ckpt={run / 'checkpoints' / 'best.ckpt'}", *data_overrides(synth_root),
                             f"out={tmp_path / 'gt'}"]))
     assert gt["crop_center"] == "gt"
-    assert gt["fixed_grasp_floor"]["acc"] == pytest.approx(record["metrics"]["val/acc_constant"])
+    # the run's own floor, by hand: train and val grasps in views centred on the mean of each image's corners
+    train = dm.stores["train"]
+    by_hand = [[corners_to_grasps(transform_points(p, dm.view.matrix(p.reshape(-1, 2).mean(0))))
+                for p in s.positives] for s in (train, val)]
+    gt_floor = fixed_grasp_floor(*by_hand, 64, True, "sincos")
+    assert record["metrics"]["val/acc_constant"] == pytest.approx(gt_floor["acc"])
+    assert gt["fixed_grasp_floor"]["acc"] == pytest.approx(gt_floor["acc"])
+    assert gt["fixed_grasp_floor"]["grasp"] == gt_floor["grasp"]
 
 
 def test_jacquard_output_reads_back_to_the_rectangles(synth_root, tmp_path):

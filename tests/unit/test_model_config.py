@@ -82,7 +82,7 @@ def test_swapping_a_recipes_network_names_the_option_to_drop():
     merges the recipe after the group), so the refusal names the override that removes it, which then works."""
     swap = ["detector=cornell_quick", "model/net=encoder_unet", "backbone=efficientnet_lite0",
             "backbone.pretrained=false"]
-    with pytest.raises(ConfigError, match='no option stem_stride.*add "~model.net.stem_stride" to the command'):
+    with pytest.raises(ConfigError, match='no option stem_stride.*swapped: add "~model.net.stem_stride" to the command'):
         build_module(compose_cfg(swap))
     model = build_module(compose_cfg(swap + ["~model.net.stem_stride"]))
     assert type(model.net).__name__ == "EncoderUNet"

@@ -34,11 +34,9 @@ class _Untouchable:
         raise AssertionError(f"the callback read datamodule.{name}")
 
 
-@pytest.mark.parametrize("interrupted, rank0", [(True, True), (False, False)])
-def test_post_fit_scoring_skips_an_interrupted_fit_and_other_ranks(interrupted, rank0):
-    trainer = SimpleNamespace(interrupted=interrupted, is_global_zero=rank0, datamodule=_Untouchable(),
-                              checkpoint_callbacks=[])
-    scoring = PostFitScoring((True, "sincos"))
+def test_post_fit_scoring_leaves_other_ranks_to_rank_0():
+    trainer = SimpleNamespace(interrupted=False, is_global_zero=False, datamodule=_Untouchable())
+    scoring = PostFitScoring((True, "sincos"), SimpleNamespace(best_model_path="best.ckpt"))
     scoring.on_fit_end(trainer, None)
     assert scoring.floor is None and scoring.other_result == {}
 
@@ -47,8 +45,7 @@ def test_post_fit_scoring_gives_no_floor_for_augmented_validation():
     """With eval.augment=true the validation views are augmented: no fixed view, so no floor and no second
     protocol (the data module's views are never built: its stores hold placeholders)."""
     dm = SimpleNamespace(stores={"train": object(), "val": object()}, eval_augment=True, crop_center="image")
-    trainer = SimpleNamespace(interrupted=False, is_global_zero=True, datamodule=dm,
-                              checkpoint_callbacks=[SimpleNamespace(monitor="val/acc", best_model_path="x.ckpt")])
-    scoring = PostFitScoring((True, "sincos"))
+    trainer = SimpleNamespace(interrupted=False, is_global_zero=True, datamodule=dm)
+    scoring = PostFitScoring((True, "sincos"), SimpleNamespace(best_model_path="x.ckpt"))
     scoring.on_fit_end(trainer, None)
     assert scoring.floor is None and scoring.other_result == {}
