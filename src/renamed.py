@@ -79,6 +79,32 @@ def check_overrides(args: Iterable[str]) -> None:
                                   f"backbone; write {_new_choice(old[0])} (the backbone becomes none by itself)")
 
 
+def current_overrides(args: Iterable[str]) -> list[str]:
+    """``args`` written with today's keys: each moved key under its new name, and ``backbone=`` naming dense
+    networks as ``model=dense model/net=...`` (what an old sweep's command would be today; a report prints
+    it beside the old one). A ``backbone=`` sweep that mixes image backbones with dense networks cannot be
+    one override and stays as it is (it fails with the message of :func:`check_overrides`)."""
+    out = []
+    for arg in args:
+        m = _OVERRIDE.match(arg)
+        if arg.startswith("-") or not m:
+            out.append(arg)
+            continue
+        sign = arg[:len(arg) - len(arg.lstrip("+~"))]
+        key, value = m.group("key").strip(), m.group("value")
+        prefix = SWEEP_PARAMS if key.startswith(SWEEP_PARAMS) else ""
+        bare = key[len(prefix):]
+        tail = "" if value is None else f"={value}"
+        if bare in RENAMED_KEYS:
+            out.append(f"{sign}{prefix}{RENAMED_KEYS[bare]}{tail}")
+        elif bare == "backbone" and value is not None and not sign and \
+                all(v in DENSE_NETS_WERE_BACKBONES for v in _values(value)):
+            out += [f"{prefix}model=dense", f"{prefix}model/net={value}"]
+        else:
+            out.append(arg)
+    return out
+
+
 def check_evaluate_overrides(args: Iterable[str]) -> None:
     """``python -m src.evaluate`` makes the checkpoint's view; a view key on its command line would be ignored,
     so it is refused, naming what does change the evaluation's view (its crop centre)."""

@@ -19,7 +19,8 @@ from .. import paper
 from .gains import IMPROVED_PIPELINE, PAPER_ROW_PREFERENCE, compute_gains, gain_between, paper_figures
 from ..models.dense_nets import NO_BACKBONE, list_dense_nets
 from .plots import plot_accuracy, plot_curves
-from .results import Group, Job, Row, build_groups, find_jobs, matches, planned_jobs, sweep_commands
+from .results import (Group, Job, Row, build_groups, current_command, find_jobs, matches, planned_jobs,
+                      sweep_commands)
 from .text import (CROP_LABELS, crop_label, data_description, duration, is_synthetic, job_link, md_table, num, pct,
                    pts)
 from ..utils import atomic_write_many, git_commit
@@ -287,7 +288,11 @@ def _preamble(root: Path, jobs: Sequence[Job], command: str | None, sweep_cmd: s
     L: list[str] = [f"# Sweep report: `{root.resolve()}`", ""]
     L += [f"* **Generated:** {now}" + (f" by `{command}`" if command else "")]
     cmds = sweep_commands(root) or ([sweep_cmd] if sweep_cmd else [])
-    L += [f"* **Sweep command:** `{cmd}`" for cmd in cmds]
+    for cmd in cmds:
+        L.append(f"* **Sweep command:** `{cmd}`")
+        today = current_command(cmd)
+        if today:        # an old sweep: keys moved since (src/renamed.py)
+            L.append(f"* **The same sweep with today's keys:** `{today}`")
     if mtimes:
         L.append(f"* **Jobs finished:** {_stamp(min(mtimes))} to {_stamp(max(mtimes))}")
     L.append(f"* **Git commit:** `{commit}`")

@@ -25,6 +25,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
 from ..record import FORMER_PATHS, RECORD_NAME, SETTING_PATHS, SETTINGS
+from ..renamed import current_overrides
 
 log = logging.getLogger(__name__)
 
@@ -253,7 +254,20 @@ def planned_jobs(sweep_dir: Path) -> int | None:
 
 def sweep_command(hydra_overrides: Sequence[str], task_overrides: Sequence[str]) -> str:
     hydra_ov = [o for o in hydra_overrides if not o.startswith("hydra.mode=")]
-    return " ".join(["python -m src.train -m", *(shlex.quote(str(o)) for o in [*hydra_ov, *task_overrides])])
+    return " ".join([SWEEP_PREFIX, *(shlex.quote(str(o)) for o in [*hydra_ov, *task_overrides])])
+
+
+SWEEP_PREFIX = "python -m src.train -m"
+
+
+def current_command(cmd: str) -> str | None:
+    """A sweep command of :func:`sweep_command` written with today's keys (:func:`src.renamed.current_overrides`),
+    or None when it already is."""
+    if not cmd.startswith(SWEEP_PREFIX + " "):
+        return None
+    args = shlex.split(cmd[len(SWEEP_PREFIX):])
+    new = current_overrides(args)
+    return " ".join([SWEEP_PREFIX, *(shlex.quote(a) for a in new)]) if new != args else None
 
 
 def sweep_commands(root: Path) -> list[str]:

@@ -121,3 +121,22 @@ def test_a_sweep_killed_before_some_jobs_counts_them_as_failed(tmp_path, capsys)
 
     report = write_report(sweep, plots=False).read_text()
     assert "3 planned, 1 never started" in report
+
+
+def test_an_old_sweeps_report_also_gives_its_command_with_todays_keys(tmp_path):
+    """A sweep run before keys moved (``backbone=unet``, ``data.input_size``): its report prints the command
+    as it was, and beside it the same sweep as it would be written today."""
+    from src.report.render import write_report
+
+    sweep = tmp_path / "old"
+    job = sweep / "0_seed=0"
+    (job / ".hydra").mkdir(parents=True)
+    (job / ".hydra" / "overrides.yaml").write_text("- seed=0\n")
+    (job / "metrics.json").write_text(json.dumps({"status": "completed", "metrics": {"val/acc": 0.5}}))
+    (sweep / "multirun.yaml").write_text(
+        "hydra:\n  overrides:\n    hydra:\n    - hydra.mode=MULTIRUN\n    task:\n    - backbone=unet\n"
+        "    - data.input_size=96\n    - seed=0\n")
+    report = write_report(sweep, plots=False).read_text()
+    assert "* **Sweep command:** `python -m src.train -m backbone=unet data.input_size=96 seed=0`" in report
+    assert ("* **The same sweep with today's keys:** `python -m src.train -m model=dense model/net=unet "
+            "view.input_size=96 seed=0`") in report

@@ -17,7 +17,7 @@ from src.inference import load_model
 from src.models.dense import DenseGraspModule
 from src.models.dense_nets import (DENSE_NETS, ENCODER_UNET, build_dense_net, list_dense_nets, net_options,
                                    register_dense_net)
-from src.renamed import check_config, check_overrides
+from src.renamed import check_config, check_overrides, current_overrides
 
 VIEW = {"input_size": 32, "crop_size": 32, "crop_center": "image", "depth": "blue"}
 
@@ -136,6 +136,26 @@ def test_current_command_lines_pass_the_old_key_check():
                      "model.net.channels=16", "hydra.run.dir=/tmp/angle=1", "experiment=paper_ablation",
                      "hydra.sweeper.params.model.angle=choice(sincos,sincos2)",
                      "data.root=/data/angle=1"])
+
+
+@pytest.mark.parametrize("old, new", [
+    (["backbone=unet,grconvnet", "angle=sincos2", "seed=0,1"],
+     ["model=dense", "model/net=unet,grconvnet", "model.angle=sincos2", "seed=0,1"]),
+    (["data.crop_size=300", "~output_norm", "+backbone.stem_stride=2"],
+     ["view.crop_size=300", "~model.output_norm", "+model.net.stem_stride=2"]),
+    (["hydra.sweeper.params.data.input_size=96,112", "hydra.run.dir=/tmp/angle=1"],
+     ["hydra.sweeper.params.view.input_size=96,112", "hydra.run.dir=/tmp/angle=1"]),
+    (["backbone=alexnet,unet", "data.root=/data/angle=1"], ["backbone=alexnet,unet", "data.root=/data/angle=1"]),
+])
+def test_an_old_command_line_is_written_with_todays_keys(old, new):
+    """What a report prints beside an old sweep's command: the keys moved by hand; a mixed backbone sweep
+    cannot be one override and stays (and is still refused); every other translation passes the check."""
+    assert current_overrides(old) == new
+    if "backbone=alexnet,unet" in new:
+        with pytest.raises(ConfigError):
+            check_overrides(new)
+    else:
+        check_overrides(new)
 
 
 @pytest.mark.parametrize("node, key, old, new", [
