@@ -26,6 +26,7 @@ decode:                          # a dense model's decoding, changed for this ev
   mask_no_data: null             # true: no grasp quality where the view holds no data (black borders)
   tta: null                      # none | flip (the view and its mirror image) | flip2 (and the up-down mirror)
   angle_sigma: null              # > 0: angle and width as quality-weighted means around the peak (px)
+  rank: null                     # smoothed | raw: the peaks ordered by the raw quality at the peak pixel
 gallery:
   correct: 6                     # tiles of correct predictions (left)
   failures: 6                    # tiles of failures, lowest IoU first (right)

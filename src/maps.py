@@ -21,7 +21,9 @@ one in the label order sets angle and width (as GG-CNN paints them in turn).
 Decoding (:func:`decode_maps`): the quality map is smoothed with a Gaussian
 (``sigma`` px), peaks are kept by non-maximum suppression (a local maximum in
 a ``(2 d + 1)``-pixel window, ``d = min_distance``, at least ``threshold``)
-and the ``k`` highest become rectangles: the centre is the peak pixel,
+and the ``k`` highest become rectangles (``rank="smoothed"``: highest on the smoothed map; ``"raw"``: by
+the network's own quality at the peak pixel, so that a sharp confident peak outranks a broad weak blob
+that smoothing favours; the peaks are found on the smoothed map either way): the centre is the peak pixel,
 θ = ½·atan2(sin 2θ, cos 2θ), ``w`` = width map × input size (with ``angle_sigma`` > 0 both are
 read from the maps averaged around the peak, each pixel weighted by its grasp quality and a Gaussian of
 ``angle_sigma`` px, so that the grasp pixels nearby vote and the unsupervised background does not), and the jaw size
@@ -141,13 +143,19 @@ def window_max(q: torch.Tensor, radius: int) -> torch.Tensor:
     return _running_max(_running_max(x, n, 2), n, 1)
 
 
+#: how decode_maps orders its peaks: by the smoothed quality map, or by the raw quality at the peak pixel
+RANKS = ("smoothed", "raw")
+
+
 def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance: int = 4,
-                threshold: float = 0.1, jaw_rule: str = "ratio", jaw_value: float = 0.5, angle_sigma: float = 0.0
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+                threshold: float = 0.1, jaw_rule: str = "ratio", jaw_value: float = 0.5, angle_sigma: float = 0.0,
+                rank: str = "smoothed") -> tuple[torch.Tensor, torch.Tensor]:
     """``(B, 4, S, S)`` maps (quality in [0, 1], cos 2θ, sin 2θ, width / S) -> ``(grasps (B, k, 5),
-    scores (B, k))`` in view pixels, most quality first (see the module docstring)."""
+    scores (B, k))`` in view pixels, most quality first (``rank``'s quality; see the module docstring)."""
     if jaw_rule not in JAW_RULES:
         raise ValueError(f"unknown jaw rule {jaw_rule!r}; choose one of {', '.join(JAW_RULES)}")
+    if rank not in RANKS:
+        raise ValueError(f"unknown peak ranking {rank!r}; choose one of {', '.join(RANKS)}")
     b, _, size, _ = maps.shape
     q = smooth(maps[:, 0].float(), sigma)
     d = max(0, int(min_distance))
@@ -156,7 +164,8 @@ def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance
     best = flat.argmax(1, keepdim=True)
     peak = ((q >= local_max) & (q >= threshold)).reshape(b, -1)
     peak = peak.scatter(1, best, torch.ones_like(best, dtype=torch.bool))     # the top pixel always counts
-    score = torch.where(peak, flat, torch.full_like(flat, -1.0))
+    order = flat if rank == "smoothed" else maps[:, 0].float().reshape(b, -1)
+    score = torch.where(peak, order, torch.full_like(order, -1.0))
     top, idx = score.topk(min(k, size * size), dim=1)
     row, col = torch.div(idx, size, rounding_mode="floor"), idx % size
 

@@ -34,6 +34,12 @@ model:
     # checkpoints of the 10 runs of docs/results.md's table, image-wise 87.3 % against 86.2 %, object-wise
     # 85.4 against 85.1 % (no fold lower image-wise; evaluate decode.angle_sigma=4)
     angle_sigma: 4.0
+    # the peaks (found on the smoothed map) ranked by the network's raw quality at the peak pixel, not by the
+    # smoothed map, which favours broad weak blobs: on the last checkpoints of the five image-wise runs of
+    # this recipe 89.0 % against 87.3 (every fold at least as high), then checked on runs not used to choose
+    # it: the five object-wise folds 87.1 against 85.4, cornell_full's folds 0 and 1 88.6 against 87.8
+    # (top-5 unchanged; evaluate decode.rank=raw; docs/results.md, "Real Cornell")
+    rank: raw
 trainer:
   max_epochs: 9
 optimizer:

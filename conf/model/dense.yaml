@@ -24,3 +24,4 @@ decode:
   mask_no_data: false    # true: no grasp quality where the view holds no data (every channel -1: black borders)
   tta: none              # none | flip: average with the mirrored view (quality, angle, width) | flip2: and the up-down mirror
   angle_sigma: 0.0       # > 0: angle and width read as quality-weighted Gaussian means (px) around the peak, not the one pixel
+  rank: smoothed         # the peaks' order: smoothed (the smoothed quality map's value) | raw (the network's quality at the peak pixel)

@@ -34,7 +34,7 @@ from torch import nn
 
 from ..data.view import View
 from ..errors import ConfigError
-from ..maps import JAW_RULES, decode_maps, rasterise
+from ..maps import JAW_RULES, RANKS, decode_maps, rasterise
 from .dense_nets import ENCODER_UNET, NO_BACKBONE, EncoderUNet, build_dense_net, list_dense_nets, net_options
 from .family import GraspModel, constructor_args, register_family
 
@@ -43,7 +43,7 @@ log = logging.getLogger(__name__)
 QUALITY_LOSSES = ("bce", "mse", "smooth_l1")
 MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
 DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "data",
-                   "jaw_value": 0.5, "mask_no_data": False, "tta": "none", "angle_sigma": 0.0}
+                   "jaw_value": 0.5, "mask_no_data": False, "tta": "none", "angle_sigma": 0.0, "rank": "smoothed"}
 #: test-time flips (``decode.tta``): the view and its mirror images, whose maps are flipped back and averaged
 TTA_FLIPS = {"none": (), "flip": ((-1,),), "flip2": ((-1,), (-2,))}
 #: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
@@ -280,6 +280,9 @@ def checked_decode(decode: dict) -> dict:
     if float(decode.get("angle_sigma", 0.0)) < 0:
         raise ConfigError(f"model.decode.angle_sigma must be >= 0 (0: the peak pixel's angle and width), got "
                           f"{decode['angle_sigma']}")
+    if decode.get("rank", "smoothed") not in RANKS:
+        raise ConfigError(f"unknown model.decode.rank {decode['rank']!r}; choose one of {', '.join(RANKS)} (how the "
+                          f"peaks are ordered: by the smoothed quality map, or by the raw quality at the peak)")
     if decode.get("tta", "none") not in TTA_FLIPS:
         raise ConfigError(f"unknown model.decode.tta {decode['tta']!r}; choose one of {', '.join(TTA_FLIPS)}")
     return decode
@@ -296,7 +299,7 @@ def _decode_args(decode: dict, jaw_ratio: float) -> dict:
     return {"k": int(decode["peaks"]), "sigma": float(decode["sigma"]), "min_distance": int(decode["min_distance"]),
             "threshold": float(decode["threshold"]), "jaw_rule": "ratio" if data else str(decode["jaw_rule"]),
             "jaw_value": jaw_ratio if data else float(decode["jaw_value"]),
-            "angle_sigma": float(decode.get("angle_sigma", 0.0))}
+            "angle_sigma": float(decode.get("angle_sigma", 0.0)), "rank": str(decode.get("rank", "smoothed"))}
 
 
 class _Decode(nn.Module):

@@ -339,3 +339,5 @@ def test_flip_tta_averages_by_hand_and_export_does_the_same():
         torch.testing.assert_close(model(v), net(v), atol=1e-5, rtol=1e-5)
     with pytest.raises(Exception, match="unknown model.decode.tta 'rot'"):
         DenseGraspModule(**kw, decode={"tta": "rot"})
+    with pytest.raises(Exception, match="unknown model.decode.rank 'mean'; choose one of smoothed, raw"):
+        DenseGraspModule(**kw, decode={"rank": "mean"})

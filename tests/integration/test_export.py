@@ -151,10 +151,11 @@ def test_onnx_export_matches_at_any_image_size(tmp_path):
         close(got.astype(np.float64)[0], python_reference(model, r, d, center)[1][0])
 
 
-def test_dense_onnx_export_matches_the_python_decoding(tmp_path):
-    """The dense decoding (separable smoothing, the running-max peak filter, top-k) exports to ONNX and
-    gives the Python path's rectangles, at two image sizes. The network is replaced by one that answers
-    the maps of two known rectangles, so the peaks are distinct (a random network's are near-ties)."""
+@pytest.mark.parametrize("rank", ["smoothed", "raw"])
+def test_dense_onnx_export_matches_the_python_decoding(tmp_path, rank):
+    """The dense decoding (separable smoothing, the running-max peak filter, top-k by either ranking) exports
+    to ONNX and gives the Python path's rectangles, at two image sizes. The network is replaced by one that
+    answers the maps of two known rectangles, so the peaks are distinct (a random network's are near-ties)."""
     pytest.importorskip("onnx")
     ort = pytest.importorskip("onnxruntime")
     from src.data.view import View
@@ -168,10 +169,11 @@ def test_dense_onnx_export_matches_the_python_decoding(tmp_path):
             rects = torch.tensor([[[20.0, 22.0, 0.5, 24.0, 10.0], [46.0, 40.0, -1.0, 14.0, 6.0]]])
             t = rasterise(rects, 64)
             # a bump at each centre: one clear maximum per rectangle, no plateau for two runtimes to
-            # break a tie differently (one map pixel is ~4.7 image pixels here)
+            # break a tie differently (one map pixel is ~4.7 image pixels here); the second bump lower, so that
+            # the raw quality at the two peaks (rank=raw) differs too
             yy, xx = torch.meshgrid(torch.arange(64.0), torch.arange(64.0), indexing="ij")
-            bump = torch.stack([torch.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / 32.0)
-                                for cx, cy in rects[0, :, :2].tolist()]).amax(0)
+            bump = torch.stack([a * torch.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / 32.0)
+                                for a, (cx, cy) in zip((1.0, 0.8), rects[0, :, :2].tolist())]).amax(0)
             q = (t["quality"] * (0.6 + 0.4 * bump)).clamp(0.02, 0.98)
             self.register_buffer("raw", torch.stack([torch.log(q / (1 - q)), t["cos2"], t["sin2"], t["width"]], 1))
 
@@ -179,7 +181,7 @@ def test_dense_onnx_export_matches_the_python_decoding(tmp_path):
             return self.raw.expand(x.shape[0], -1, -1, -1) + 0.0 * x.mean()
 
     # angle and width by the quality-weighted vote (decode.angle_sigma), which the graph must carry too
-    model = DenseGraspModule(net="ggcnn", backbone_autocast="off", decode={"angle_sigma": 2.0},
+    model = DenseGraspModule(net="ggcnn", backbone_autocast="off", decode={"angle_sigma": 2.0, "rank": rank},
                              preprocessing=View(64, 300, "image", "rgbd4").to_dict()).eval()
     model.net = KnownMaps()
     sess = ort.InferenceSession(str(export_onnx(model, tmp_path / "d.onnx")), providers=["CPUExecutionProvider"])

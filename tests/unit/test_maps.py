@@ -183,3 +183,24 @@ def test_angle_sigma_reads_angle_and_width_as_the_grasp_pixels_vote():
     assert 20.0 < math.degrees(voted[0, 0, 2]) < 23.0
     # every grasp pixel says w0 and the background's 0.9 has no weight: exactly w0 (x the input size)
     assert float(voted[0, 0, 3]) == pytest.approx(w0 * s, rel=1e-5) and float(raw[0, 0, 3]) == pytest.approx(w0 * s)
+
+
+def test_rank_raw_orders_the_peaks_by_the_networks_own_quality():
+    """decode rank: a broad blob of quality 0.6 (9 x 9 px) and one sharp pixel of 0.95. Smoothed with sigma 2 the
+    blob keeps about 0.57 at its centre and the lone pixel falls to 0.95 / (2 pi sigma^2) = 0.038, so rank=smoothed
+    puts the blob first; rank=raw reads the unsmoothed quality at each peak pixel, 0.6 and 0.95, and puts the
+    sharp pixel first. Both find the same two peak pixels."""
+    s = 40
+    maps = torch.zeros(1, 4, s, s)
+    maps[0, 0, 6:15, 6:15] = 0.6                           # the blob, centre (10, 10)
+    maps[0, 0, 30, 28] = 0.95                              # the spike at x = 28, y = 30
+    maps[0, 1] = 1.0                                       # cos 2t = 1: theta 0
+    maps[0, 3] = 0.25
+    smoothed, s_scores = decode_maps(maps, k=2, sigma=2.0, threshold=0.01, rank="smoothed")
+    raw, r_scores = decode_maps(maps, k=2, sigma=2.0, threshold=0.01, rank="raw")
+    assert smoothed[0, :, :2].tolist() == [[10.0, 10.0], [28.0, 30.0]]
+    assert raw[0, :, :2].tolist() == [[28.0, 30.0], [10.0, 10.0]]
+    assert r_scores[0].tolist() == pytest.approx([0.95, 0.6])
+    assert s_scores[0, 0] > s_scores[0, 1]
+    with pytest.raises(ValueError, match="peak ranking"):
+        decode_maps(maps, rank="mean")
