@@ -36,8 +36,8 @@ model:
     angle_sigma: 4.0
     # the peaks (found on the smoothed map) ranked by the network's raw quality at the peak pixel, not by the
     # smoothed map, which favours broad weak blobs: on the last checkpoints of the five image-wise runs of
-    # this recipe 89.0 % against 87.3 (every fold at least as high), then checked on runs not used to choose
-    # it: the five object-wise folds 87.1 against 85.4, cornell_full's folds 0 and 1 88.6 against 87.8
+    # this recipe 89.2 % against 87.3 (every fold at least as high), then checked on runs not used to choose
+    # it: the five object-wise folds 87.3 against 85.4, cornell_full's folds 0 and 1 88.3 / 89.0 against 87.5 / 88.2
     # (top-5 unchanged; evaluate decode.rank=raw; docs/results.md, "Real Cornell")
     rank: raw
 trainer:
