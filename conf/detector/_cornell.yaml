@@ -37,7 +37,7 @@ model:
     # the peaks (found on the smoothed map) ranked by the network's raw quality at the peak pixel, not by the
     # smoothed map, which favours broad weak blobs: on the last checkpoints of the five image-wise runs of
     # this recipe 89.2 % against 87.3 (every fold at least as high), then checked on runs not used to choose
-    # it: the five object-wise folds 87.3 against 85.4, cornell_full's folds 0 and 1 88.3 / 89.0 against 87.5 / 88.2
+    # it: the five object-wise folds 87.3 against 85.4, cornell_full's folds 0 and 1 89.8 / 89.0 against 89.8 / 88.2
     # (top-5 unchanged; evaluate decode.rank=raw; docs/results.md, "Real Cornell")
     rank: raw
 trainer:
