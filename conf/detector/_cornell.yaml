@@ -2,9 +2,10 @@
 # What the real-Cornell recipes share (detector=cornell_quick and cornell_full extend it with their network):
 # 112-px views of the image-centred crop, every training image in 8 rotations (45-degree steps) with black
 # borders (as the rotated crops themselves have), grasp maps (the middle half of each rectangle's opening
-# as grasp pixels), BCE on quality and masked MSE on angle and width, the peak of the smoothed quality map
-# averaged with the mirrored view's, angle and width by the grasp pixels' vote, jaws h = the labels' median
-# h / w times w; Adam with a cosine schedule over 9 epochs of 4,576 views. docs/results.md, "Real Cornell".
+# as grasp pixels), BCE on quality and masked MSE on angle and width; decoding: each view's maps averaged with
+# its mirror image's, peaks found on the smoothed quality map and ranked by the raw quality at the peak, angle
+# and width by the grasp pixels' vote, jaws h = the labels' median h / w times w; Adam with a cosine schedule
+# over 9 epochs of 4,576 views. docs/results.md, "Real Cornell".
 defaults:
   - override /model: dense
   - override /depth: blue

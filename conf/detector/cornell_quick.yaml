@@ -4,8 +4,9 @@
 # a training view) predicting grasp maps (the middle half of each rectangle's opening as grasp pixels),
 # every training image in 8 rotations (45-degree steps) with black borders (as the rotated crops
 # themselves have), BCE on quality and masked MSE on angle and width,
-# the peak of the smoothed quality map averaged with the mirrored view's, jaws h = the labels' median h / w
-# times w; Adam with a cosine schedule over 9 epochs.
+# decoded as _cornell.yaml says (mirror averaging, peaks ranked by the raw quality, the angle vote, jaws h =
+# the labels' median h / w times w); Adam with a cosine schedule over 9 epochs. Label-free, image-wise 5-fold:
+# 86.1 % last-5 as trained (before rank=raw; 89.2 % at the last checkpoints with it), one fixed grasp 8.3 %.
 # Its budget is 15 minutes of training on a 2-core AVX2 CPU (50 views/s there, `python -m src.bench
 # step`: 9 x 4,576 views); experiment=cornell_quick gives it Cornell's data settings. Measured with:
 #   python -m src.train -m experiment=cornell_quick data.root=<Cornell crops> depth=none \
