@@ -82,8 +82,9 @@ def progress_bar(setting, callbacks: list) -> bool:
 
 def build_callbacks(cfg: DictConfig) -> list:
     """Every callback of ``cfg.callbacks`` that has a ``_target_``."""
-    return [instantiate(node) for node in (cfg.get("callbacks") or {}).values()
-            if isinstance(node, DictConfig) and "_target_" in node]
+    built = [instantiate(node) for node in (cfg.get("callbacks") or {}).values()
+             if isinstance(node, DictConfig) and "_target_" in node]
+    return [c for c in built if c is not None]      # a factory may build none (callbacks.ema.decay: 0)
 
 
 def build_loggers(cfg: DictConfig) -> list:

@@ -1,4 +1,5 @@
-"""Training callbacks: the per-epoch history and line, the stop on a non-finite loss, and the TensorBoard image grid."""
+"""Training callbacks: the per-epoch history and line, the stop on a non-finite loss, the TensorBoard image grid,
+and the moving average of the weights."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import time
 import lightning as L
 import numpy as np
 import torch
+from lightning.pytorch.callbacks import WeightAveraging
 
 from .data.datamodule import listing
 from .errors import TrainingDiverged
@@ -200,3 +202,43 @@ class GraspImageLogger(L.Callback):
         pl_module.train(was_training)
         grid = grasp_grid(b["rgb"], b["gts"], preds, maps=maps)
         experiment.add_image("val/predictions", grid, global_step=trainer.global_step, dataformats="HWC")
+
+
+def ema_decay_at(decay: float, n_averaged: int) -> float:
+    """The weight the average keeps at its update number ``n_averaged`` (counted from 0): the plain mean of
+    the weights seen so far while they are fewer than 1 / (1 - decay), then the exponential average."""
+    return min(decay, n_averaged / (n_averaged + 1.0))
+
+
+class WeightEMA(WeightAveraging):
+    """An exponential moving average of the weights (and buffers), updated after every optimizer step:
+    validation, both checkpoints' ``state_dict``, ``trainer.test`` and the model left after fitting all use
+    the average, and a resumed run goes on with the raw weights beside it (Lightning's ``WeightAveraging``
+    keeps them in the checkpoint). Its first updates are the plain mean of the weights so far
+    (:func:`ema_decay_at`), so an early validation does not read a mixture with the random initial weights.
+    ``decay: 0`` (the default in ``conf/callbacks/default.yaml``) builds no callback: see :func:`weight_ema`."""
+
+    def __init__(self, decay: float):
+        if not 0.0 < decay < 1.0:
+            raise ValueError(f"callbacks.ema.decay={decay}: the average's decay must lie in (0, 1) "
+                             "(0.995 keeps about the last 200 steps; 0 turns the average off)")
+        self.decay = float(decay)
+        d = self.decay
+
+        def avg_fn(averaged, current, n_averaged):
+            k = ema_decay_at(d, int(n_averaged))
+            return averaged * k + current * (1.0 - k)
+
+        super().__init__(avg_fn=avg_fn)
+
+    def on_load_checkpoint(self, trainer, pl_module, checkpoint) -> None:
+        # Lightning's callback loads a checkpoint's raw weights into the module whenever its average exists,
+        # so trainer.test(ckpt_path=best) after fitting would score the raw weights. Only a resumed fit wants
+        # them; every other stage keeps the averaged state_dict the checkpoint was loaded with.
+        if trainer.state.fn == "fit":
+            super().on_load_checkpoint(trainer, pl_module, checkpoint)
+
+
+def weight_ema(decay: float = 0.0) -> WeightEMA | None:
+    """``callbacks.ema`` of the configs: the moving average with this decay, or none for ``decay: 0``."""
+    return WeightEMA(decay) if decay else None

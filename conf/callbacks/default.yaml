@@ -27,3 +27,6 @@ image_grid:              # a grid of validation views in TensorBoard: ground tru
   _target_: src.callbacks.GraspImageLogger
   every_n_epochs: 5      # 0 disables it
   n: 8
+ema:                     # validation, checkpoints and the final model use a moving average of the weights
+  _target_: src.callbacks.weight_ema
+  decay: 0.0             # 0: off; 0.995 averages about the last 200 optimizer steps (a plain mean before 200)

@@ -38,7 +38,8 @@ def test_measure_recipe_times_the_parts_of_a_real_step(synth_root):
     r = measure_recipe(overrides, steps=1)
     assert r["batch"] == 4 and r["input"] == 64 and r["params"] > 1000
     assert r["data_ms"] > 0 and r["fb_ms"] > 0 and r["step_ms"] > 0
-    assert 0 < r["wait"] < 1 and r["views_s"] == 4 / (r["step_ms"] / 1e3)
+    # the share is data over step, both timed alone: under load it can pass 1, so only its definition is checked
+    assert r["wait"] == pytest.approx(r["data_ms"] / r["step_ms"]) and r["views_s"] == 4 / (r["step_ms"] / 1e3)
     # the strided stem: a quarter of the full-resolution network's FLOPs, give or take the first layer
     full = measure_recipe(overrides[:-2] + ["model.net.stem_stride=1", "data.batch_size=4"], steps=1)
     assert 0.2 < r["gflop_view"] / full["gflop_view"] < 0.3
