@@ -14,6 +14,10 @@ quality_loss: bce        # bce (on the quality logit) | mse | smooth_l1 (on the 
 loss: mse                # on cos 2t, sin 2t and width: mse | smooth_l1
 masked: true             # angle and width losses on the grasp pixels only (true) or on every pixel
 quality_fraction: 0.333333   # the middle part of each rectangle along its opening that is a grasp pixel (GG-CNN: a third)
+loss_weights:            # each loss times its weight (1 each: the plain sum of GG-CNN and GR-ConvNet)
+  quality: 1.0           # the quality map's loss (every pixel)
+  angle: 1.0             # cos 2t and sin 2t (on the grasp pixels when masked)
+  width: 1.0             # the opening width
 decode:
   peaks: 5               # rectangles per view, most quality first (top-1 and top-k accuracy)
   sigma: 2.0             # Gaussian smoothing of the quality map, pixels

@@ -14,7 +14,8 @@ regressor's; only the head, the loss and the decoding differ:
   or ``mse`` / ``smooth_l1`` on the quality itself, as GR-ConvNet does), plus
   ``loss`` (``mse`` | ``smooth_l1``) on cos 2θ, sin 2θ and width, on the
   grasp pixels only with ``masked=true`` (elsewhere they mean nothing) or on
-  every pixel;
+  every pixel; each of the three (quality, angle, width) times its
+  ``loss_weights`` entry (1 each by default);
 * **decoding**: :func:`src.maps.decode_maps` (smoothing, peaks by non-maximum
   suppression, ``peaks`` rectangles, the jaw size by ``jaw_rule``: ``data``,
   the default, measures the median jaw / opening ratio of the training labels
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import logging
+import math
 
 import numpy as np
 import torch
@@ -57,7 +59,8 @@ class DenseGraspModule(GraspModel):
     def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
                  freeze: bool = False, preprocessing: dict | None = None,
                  quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
-                 quality_fraction: float = 1 / 3, decode: dict | None = None, optimizer: dict | None = None,
+                 quality_fraction: float = 1 / 3, loss_weights: dict | None = None, decode: dict | None = None,
+                 optimizer: dict | None = None,
                  scheduler: dict | None = None,
                  backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
                  backbone_autocast: str = "auto", channels_last: bool = True, topk: tuple | list = (5,),
@@ -71,10 +74,11 @@ class DenseGraspModule(GraspModel):
         if not 0 < quality_fraction <= 1:
             raise ConfigError(f"model.quality_fraction must be in (0, 1], got {quality_fraction}")
         decode = checked_decode({**DECODE_DEFAULTS, **(decode or {})})
+        loss_weights = checked_loss_weights({**LOSS_WEIGHT_DEFAULTS, **(loss_weights or {})})
         optimizer = self.default_optimizer(optimizer)
         view = View.from_dict(preprocessing) if preprocessing is not None else View()
         net = {"name": net} if isinstance(net, str) else dict(net or {"name": "unet"})
-        self.save_hyperparameters({**args, "net": net, "decode": decode, "optimizer": optimizer, "preprocessing": view.to_dict(),
+        self.save_hyperparameters({**args, "net": net, "decode": decode, "loss_weights": loss_weights, "optimizer": optimizer, "preprocessing": view.to_dict(),
                                    "topk": list(topk), "family": self.family})
         self.net = build_dense_net(net, view.in_channels, backbone, pretrained=pretrained, freeze=freeze)
         self.channels_last = bool(channels_last)
@@ -162,8 +166,10 @@ class DenseGraspModule(GraspModel):
 
     # ---------------------------------------------------------------- loss
     def per_sample_loss(self, raw: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
-        """``(B,)``: the quality loss plus the angle and width losses of each view."""
+        """``(B,)``: the quality loss plus the angle (cos 2θ and sin 2θ) and width losses of each view, each
+        times its ``loss_weights`` entry."""
         hp = self.hparams
+        w = hp.loss_weights
         raw = raw.float()
         t = rasterise(gts, raw.shape[-1], hp.quality_fraction)
         q = t["quality"]
@@ -174,9 +180,10 @@ class DenseGraspModule(GraspModel):
         lq = lq.flatten(1).mean(1)
         weight = q if hp.masked else torch.ones_like(q)
         norm = weight.flatten(1).sum(1).clamp(min=1.0)
-        rest = sum(self.map_loss(raw[:, c], t[name], reduction="none") for c, name in
-                   ((1, "cos2"), (2, "sin2"), (3, "width")))
-        return lq + (rest * weight).flatten(1).sum(1) / norm
+        angle = self.map_loss(raw[:, 1], t["cos2"], reduction="none") + self.map_loss(raw[:, 2], t["sin2"],
+                                                                                      reduction="none")
+        rest = w["angle"] * angle + w["width"] * self.map_loss(raw[:, 3], t["width"], reduction="none")
+        return w["quality"] * lq + (rest * weight).flatten(1).sum(1) / norm
 
     def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
         return self.per_sample_loss(raw, batch["gts"]).mean()
@@ -265,6 +272,29 @@ class _MaskNoData(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return mask_no_data(self.net(x), x, self.quality_loss)
+
+
+#: the weights of the three losses (model.loss_weights): 1 each is the plain sum GG-CNN and GR-ConvNet train with
+LOSS_WEIGHT_DEFAULTS = {"quality": 1.0, "angle": 1.0, "width": 1.0}
+
+
+def checked_loss_weights(weights: dict) -> dict:
+    """``model.loss_weights``, checked: the three known keys, each a finite number >= 0, not all 0."""
+    unknown = sorted(set(weights) - set(LOSS_WEIGHT_DEFAULTS))
+    if unknown:
+        raise ConfigError(f"unknown model.loss_weights key(s) {', '.join(unknown)}; known: "
+                          f"{', '.join(LOSS_WEIGHT_DEFAULTS)}")
+    out = {}
+    for k, v in weights.items():
+        try:
+            out[k] = float(v)
+        except (TypeError, ValueError):
+            raise ConfigError(f"model.loss_weights.{k} must be a number, got {v!r}") from None
+        if not math.isfinite(out[k]) or out[k] < 0:
+            raise ConfigError(f"model.loss_weights.{k} must be a finite number >= 0, got {v!r}")
+    if not any(out.values()):
+        raise ConfigError("model.loss_weights are all 0: nothing would be learned; give one a weight > 0")
+    return out
 
 
 def checked_decode(decode: dict) -> dict:

@@ -110,8 +110,11 @@ def test_depth_tiff_reader(spec, garbage):
         assert np.isfinite(filled).all() and (filled > 0).all() and (filled <= cornell.MAX_DEPTH_M).all()
 
 
+# the reader takes any image shape: a 24 x 32 one parses, bounds-checks and fills exactly as 480 x 640 does,
+# and fills its holes in a fraction of the time (250 examples: 1 s, not 9)
+PCD_SHAPE = (24, 32)
 pcd_row = st.tuples(st.floats(-2e3, 2e3, width=32), st.floats(-2e3, 2e3, width=32), st.floats(-2e3, 3e3, width=32),
-                    st.integers(-5, 640 * 480 + 5))
+                    st.integers(-5, PCD_SHAPE[0] * PCD_SHAPE[1] + 5))
 
 
 @FUZZ
@@ -128,11 +131,11 @@ def test_pcd_reader(rows, points, width, junk, data):
     body = [f"{x} {y} {z} 4.2e+06 {i}" for x, y, z, i in rows] + list(junk)
     path = _write("pcd0100.txt", "\n".join(header + body).encode("utf-8", "replace"))
     try:
-        depth = cornell.read_pcd_depth(path)
+        depth = cornell.read_pcd_depth(path, PCD_SHAPE)
     except RectgraspError as exc:
         _check_error(exc, path)
         return
-    assert depth.shape == cornell.IMAGE_SHAPE and np.isfinite(depth).all() and (depth > 0).all()
+    assert depth.shape == PCD_SHAPE and np.isfinite(depth).all() and (depth > 0).all()
 
 
 grasp_field = st.one_of(number, st.floats(-500, 500).map(lambda v: f"{v:.2f}"))
