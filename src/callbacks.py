@@ -37,7 +37,9 @@ class MetricsHistory(L.Callback):
         if epoch < 0 or any(r["epoch"] == epoch for r in self.history):
             return
         row = {"epoch": epoch, "step": int(trainer.global_step)}
-        for k in self.KEYS:
+        # and a family's loss terms (the dense family's train/loss_quality, val/loss_angle, ...)
+        terms = sorted(k for k in trainer.callback_metrics if k.startswith(("train/loss_", "val/loss_")))
+        for k in (*self.KEYS, *terms):
             v = trainer.callback_metrics.get(k)
             if v is not None:
                 row[k] = float(v)

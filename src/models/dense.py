@@ -50,11 +50,14 @@ DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1
 TTA_FLIPS = {"none": (), "flip": ((-1,),), "flip2": ((-1,), (-2,))}
 #: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
 DENSE_JAW_RULES = (*JAW_RULES, "data")
+#: the weights of the three losses (model.loss_weights): 1 each is the plain sum GG-CNN and GR-ConvNet train with
+LOSS_WEIGHT_DEFAULTS = {"quality": 1.0, "angle": 1.0, "width": 1.0}
 
 
 @register_family("dense")
 class DenseGraspModule(GraspModel):
     checkpoint_prefixes = ("net.",)
+    loss_term_names = tuple(LOSS_WEIGHT_DEFAULTS)       # quality, angle, width: train/loss_quality, ...
 
     def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
                  freeze: bool = False, preprocessing: dict | None = None,
@@ -165,11 +168,10 @@ class DenseGraspModule(GraspModel):
         return self.maps(raw)[:, 0]
 
     # ---------------------------------------------------------------- loss
-    def per_sample_loss(self, raw: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
-        """``(B,)``: the quality loss plus the angle (cos 2θ and sin 2θ) and width losses of each view, each
-        times its ``loss_weights`` entry."""
+    def _loss_maps(self, raw: torch.Tensor, gts: torch.Tensor):
+        """Per view: the quality loss ``(B,)``; per pixel: the angle and width losses ``(B, S, S)``, the
+        pixels' weight (the grasp pixels when masked) and its sum per view."""
         hp = self.hparams
-        w = hp.loss_weights
         raw = raw.float()
         t = rasterise(gts, raw.shape[-1], hp.quality_fraction)
         q = t["quality"]
@@ -177,19 +179,36 @@ class DenseGraspModule(GraspModel):
             lq = F.binary_cross_entropy_with_logits(raw[:, 0], q, reduction="none")
         else:
             lq = MAP_LOSSES[hp.quality_loss](raw[:, 0], q, reduction="none")
-        lq = lq.flatten(1).mean(1)
         weight = q if hp.masked else torch.ones_like(q)
-        norm = weight.flatten(1).sum(1).clamp(min=1.0)
         angle = self.map_loss(raw[:, 1], t["cos2"], reduction="none") + self.map_loss(raw[:, 2], t["sin2"],
                                                                                       reduction="none")
-        rest = w["angle"] * angle + w["width"] * self.map_loss(raw[:, 3], t["width"], reduction="none")
-        return w["quality"] * lq + (rest * weight).flatten(1).sum(1) / norm
+        width = self.map_loss(raw[:, 3], t["width"], reduction="none")
+        return lq.flatten(1).mean(1), angle, width, weight, weight.flatten(1).sum(1).clamp(min=1.0)
+
+    def per_sample_loss(self, raw: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
+        """``(B,)``: the quality loss plus the angle (cos 2θ and sin 2θ) and width losses of each view, each
+        times its ``loss_weights`` entry."""
+        return self._loss_and_terms(raw, gts, terms=False)[0]
+
+    def _loss_and_terms(self, raw: torch.Tensor, gts: torch.Tensor, terms: bool):
+        w = self.hparams.loss_weights
+        lq, angle, width, weight, norm = self._loss_maps(raw, gts)
+        rest = w["angle"] * angle + w["width"] * width
+        loss = w["quality"] * lq + (rest * weight).flatten(1).sum(1) / norm
+        if not terms:
+            return loss, {}
+        with torch.no_grad():
+            return loss, {"quality": lq.detach(), "angle": (angle * weight).flatten(1).sum(1) / norm,
+                          "width": (width * weight).flatten(1).sum(1) / norm}
 
     def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
         return self.per_sample_loss(raw, batch["gts"]).mean()
 
     def eval_loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
         return self.per_sample_loss(raw, batch["gts"])
+
+    def eval_loss_and_terms(self, raw: torch.Tensor, batch: dict) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        return self._loss_and_terms(raw, batch["gts"], terms=True)
 
     # ----------------------------------------------------------- optimiser
     def param_groups(self):
@@ -272,10 +291,6 @@ class _MaskNoData(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return mask_no_data(self.net(x), x, self.quality_loss)
-
-
-#: the weights of the three losses (model.loss_weights): 1 each is the plain sum GG-CNN and GR-ConvNet train with
-LOSS_WEIGHT_DEFAULTS = {"quality": 1.0, "angle": 1.0, "width": 1.0}
 
 
 def checked_loss_weights(weights: dict) -> dict:

@@ -75,6 +75,9 @@ class GraspModel(L.LightningModule):
     family = "base"
     #: state-dict key prefixes every checkpoint of the family has (checked before loading)
     checkpoint_prefixes: tuple[str, ...] = ()
+    #: the named terms of the family's loss, logged unweighted beside train/loss and val/loss as
+    #: ``train/loss_<term>`` and ``val/loss_<term>`` (:meth:`loss_terms`); none by default
+    loss_term_names: tuple[str, ...] = ()
 
     # ------------------------------------------------------------- set-up
     def setup_shared(self, hypotheses: int, iou_threshold: float, angle_threshold: float, topk,
@@ -89,6 +92,7 @@ class GraspModel(L.LightningModule):
         self.test_acc_topk = nn.ModuleDict({str(k): RectangleAccuracy(iou_threshold, angle_threshold, k)
                                             for k in self.topk})
         self.val_loss = MeanMetric()
+        self.val_loss_terms = nn.ModuleDict({k: MeanMetric() for k in self.loss_term_names})
         self.val_acc_best = MaxMetric()
         self.autocast = resolve_autocast(backbone_autocast)
 
@@ -173,10 +177,23 @@ class GraspModel(L.LightningModule):
         return self.detect(x)[0][:, 0]
 
     # --------------------------------------------------------------- steps
+    def eval_loss_and_terms(self, raw: torch.Tensor, batch: dict) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+        """:meth:`eval_loss` ``(B,)`` and each of :attr:`loss_term_names`' per-view values ``(B,)``, unweighted
+        and without gradient (a family with named terms computes both at once; none by default)."""
+        return self.eval_loss(raw, batch), {}
+
     def training_step(self, batch, batch_idx):
-        loss = self.loss(self.raw_outputs(batch), batch)
+        raw = self.raw_outputs(batch)
+        n = len(batch["grasp"])
+        if self.loss_term_names:
+            per_view, terms = self.eval_loss_and_terms(raw, batch)
+            loss = per_view.mean()
+        else:
+            loss, terms = self.loss(raw, batch), {}
         self.log("train/loss", loss, on_step=False, on_epoch=True, prog_bar=True,
-                 batch_size=len(batch["grasp"]), sync_dist=True)     # under DDP: the mean over processes
+                 batch_size=n, sync_dist=True)     # under DDP: the mean over processes
+        for name, value in terms.items():
+            self.log(f"train/loss_{name}", value.mean(), on_step=False, on_epoch=True, batch_size=n, sync_dist=True)
         return loss
 
     def _eval_step(self, batch, acc: RectangleAccuracy, acc_topk: nn.ModuleDict) -> torch.Tensor:
@@ -189,7 +206,10 @@ class GraspModel(L.LightningModule):
 
     def validation_step(self, batch, batch_idx):
         raw = self._eval_step(batch, self.val_acc, self.val_acc_topk)
-        self.val_loss.update(self.eval_loss(raw, batch))
+        per_view, terms = self.eval_loss_and_terms(raw, batch)
+        self.val_loss.update(per_view)
+        for name, value in terms.items():
+            self.val_loss_terms[name].update(value)
 
     def on_validation_epoch_end(self):
         # the metrics' compute() already sums their counts over DDP processes (torchmetrics), so every
@@ -201,6 +221,10 @@ class GraspModel(L.LightningModule):
             self.log(f"val/acc_top{k}", metric.compute(), sync_dist=True)
             metric.reset()
         self.log("val/loss", self.val_loss.compute(), sync_dist=True)
+        for name, metric in self.val_loss_terms.items():
+            if metric.update_count:
+                self.log(f"val/loss_{name}", metric.compute(), sync_dist=True)
+            metric.reset()
         self.log("val/acc_best", self.val_acc_best.compute(), prog_bar=True, sync_dist=True)
         self.val_acc.reset()
         self.val_loss.reset()

@@ -83,6 +83,11 @@ def test_dense_training_records_and_checkpoints(dense_run):
                 "val_labelfree/acc_top5", "val_labelfree/acc_constant"):
         assert math.isfinite(m[key]), key
     assert m["val/acc_top5"] >= m["val/acc"]
+    # each epoch's loss terms: the dense loss is their sum (loss_weights 1 each)
+    for row in record["history"]:
+        for part in ("train", "val"):
+            terms = [row[f"{part}/loss_{t}"] for t in ("quality", "angle", "width")]
+            assert sum(terms) == pytest.approx(row[f"{part}/loss"], rel=1e-4), (part, row)
     assert record["config"]["family"] == "dense" and (record["config"]["backbone"], record["config"]["net"]) == ("none", "ggcnn")
     assert record["latency_ms"]["batch1_forward_median"] > 0 and record["model"]["parameters"] > 5e4
     ck = torch.load(run / "checkpoints" / "best.ckpt", map_location="cpu", weights_only=True)

@@ -35,6 +35,16 @@ def test_the_loss_is_the_weighted_sum_of_its_three_parts(weights):
     assert loss.shape == (1,) and float(loss) == pytest.approx(by_hand, rel=1e-6)
 
 
+def test_the_logged_terms_are_the_unweighted_parts_and_weight_to_the_loss():
+    weights = {"quality": 2.0, "angle": 0.5, "width": 3.0}
+    loss, terms = _model(loss_weights=weights).eval_loss_and_terms(torch.zeros(1, 4, S, S), {"gts": _one_grasp(12.0)})
+    assert set(terms) == {"quality", "angle", "width"}
+    assert float(terms["quality"]) == pytest.approx(math.log(2), rel=1e-6)
+    assert float(terms["angle"]) == pytest.approx(1.0, rel=1e-6)
+    assert float(terms["width"]) == pytest.approx((12.0 / S) ** 2, rel=1e-6)
+    assert float(loss) == pytest.approx(sum(weights[k] * float(v) for k, v in terms.items()), rel=1e-6)
+
+
 def test_the_weights_are_saved_with_the_model_and_the_defaults_fill_the_rest():
     model = _model(loss_weights={"width": 0.25})
     assert model.hparams.loss_weights == {"quality": 1.0, "angle": 1.0, "width": 0.25}
