@@ -198,7 +198,7 @@ class DenseGraspModule(GraspModel):
         if not terms:
             return loss, {}
         with torch.no_grad():
-            return loss, {"quality": lq.detach(), "angle": (angle * weight).flatten(1).sum(1) / norm,
+            return loss, {"quality": lq, "angle": (angle * weight).flatten(1).sum(1) / norm,
                           "width": (width * weight).flatten(1).sum(1) / norm}
 
     def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:

@@ -76,7 +76,7 @@ class GraspModel(L.LightningModule):
     #: state-dict key prefixes every checkpoint of the family has (checked before loading)
     checkpoint_prefixes: tuple[str, ...] = ()
     #: the named terms of the family's loss, logged unweighted beside train/loss and val/loss as
-    #: ``train/loss_<term>`` and ``val/loss_<term>`` (:meth:`loss_terms`); none by default
+    #: ``train/loss_<term>`` and ``val/loss_<term>`` (:meth:`eval_loss_and_terms`); none by default
     loss_term_names: tuple[str, ...] = ()
 
     # ------------------------------------------------------------- set-up

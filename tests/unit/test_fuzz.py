@@ -111,7 +111,7 @@ def test_depth_tiff_reader(spec, garbage):
 
 
 # the reader takes any image shape: a 24 x 32 one parses, bounds-checks and fills exactly as 480 x 640 does,
-# and fills its holes in a fraction of the time (250 examples: 1 s, not 9)
+# and fills its holes in a fraction of the time (250 examples: 0.7 s here, against 3.2 s at 480 x 640)
 PCD_SHAPE = (24, 32)
 pcd_row = st.tuples(st.floats(-2e3, 2e3, width=32), st.floats(-2e3, 2e3, width=32), st.floats(-2e3, 3e3, width=32),
                     st.integers(-5, PCD_SHAPE[0] * PCD_SHAPE[1] + 5))
