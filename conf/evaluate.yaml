@@ -24,7 +24,7 @@ decode:                          # a dense model's decoding, changed for this ev
   jaw_rule: null                 # data | ratio | fixed
   jaw_value: null
   mask_no_data: null             # true: no grasp quality where the view holds no data (black borders)
-  tta: null                      # none | flip (the view and its mirror image) | flip2 (and the up-down mirror)
+  tta: null                      # none | flip (the view and its mirror image) | flip2 (and the up-down mirror) | rot4 | d4
   angle_sigma: null              # > 0: angle and width as quality-weighted means around the peak (px)
   rank: null                     # smoothed | raw: the peaks ordered by the raw quality at the peak pixel
 gallery:

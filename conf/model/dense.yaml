@@ -26,6 +26,6 @@ decode:
   jaw_rule: data         # data: h = (the training labels' median h / w) * w | ratio: h = jaw_value * w (GG-CNN: 0.5) | fixed: h = jaw_value px
   jaw_value: 0.5         # for ratio and fixed (and data's value before fitting)
   mask_no_data: false    # true: no grasp quality where the view holds no data (every channel -1: black borders)
-  tta: none              # none | flip: average with the mirrored view (quality, angle, width) | flip2: and the up-down mirror
+  tta: none              # none | flip: average with the mirrored view (quality, angle, width) | flip2: and the up-down mirror | rot4: the 4 quarter turns | d4: all 8 symmetries of the square
   angle_sigma: 0.0       # > 0: angle and width read as quality-weighted Gaussian means (px) around the peak, not the one pixel
   rank: smoothed         # the peaks' order: smoothed (the smoothed quality map's value) | raw (the network's quality at the peak pixel)

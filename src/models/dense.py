@@ -46,8 +46,12 @@ QUALITY_LOSSES = ("bce", "mse", "smooth_l1")
 MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
 DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "data",
                    "jaw_value": 0.5, "mask_no_data": False, "tta": "none", "angle_sigma": 0.0, "rank": "smoothed"}
-#: test-time flips (``decode.tta``): the view and its mirror images, whose maps are flipped back and averaged
-TTA_FLIPS = {"none": (), "flip": ((-1,),), "flip2": ((-1,), (-2,))}
+#: test-time augmentation (``decode.tta``): the views besides the plain one, each as (quarter turns, mirrored
+#: left-right first), whose maps are put back (:func:`put_back`) and averaged. flip2's second view, a left-right
+#: mirror turned a half turn, is the up-down mirror; d4 is the square's eight symmetries
+TTA_VIEWS = {"none": (), "flip": ((0, True),), "flip2": ((0, True), (2, True)),
+             "rot4": ((1, False), (2, False), (3, False)),
+             "d4": ((1, False), (2, False), (3, False), (0, True), (1, True), (2, True), (3, True))}
 #: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
 DENSE_JAW_RULES = (*JAW_RULES, "data")
 #: the weights of the three losses (model.loss_weights): 1 each is the plain sum GG-CNN and GR-ConvNet train with
@@ -99,9 +103,9 @@ class DenseGraspModule(GraspModel):
         ``decode.mask_no_data`` no quality where the view holds no data (:func:`no_data_pixels`)."""
         if self.channels_last and x.dim() == 4:
             x = x.contiguous(memory_format=torch.channels_last)
-        tta = () if self.training else TTA_FLIPS[self.hparams.decode.get("tta", "none")]
+        tta = () if self.training else TTA_VIEWS[self.hparams.decode.get("tta", "none")]
         with self.autocast_context(x.device):
-            out = flip_averaged(self.net, x, tta)
+            out = tta_averaged(self.net, x, tta)
         out = out.float().contiguous()
         if self.hparams.decode.get("mask_no_data", False):
             out = mask_no_data(out, x, self.hparams.quality_loss)
@@ -225,44 +229,64 @@ class DenseGraspModule(GraspModel):
     # -------------------------------------------------------------- export
     def export_parts(self) -> tuple[nn.Module, nn.Module]:
         net = copy.deepcopy(self.net).eval().float().to(memory_format=torch.contiguous_format)
-        if TTA_FLIPS[self.hparams.decode.get("tta", "none")]:
-            net = _FlipAveraged(net, TTA_FLIPS[self.hparams.decode["tta"]])
+        if TTA_VIEWS[self.hparams.decode.get("tta", "none")]:
+            net = _TTAveraged(net, TTA_VIEWS[self.hparams.decode["tta"]])
         if self.hparams.decode.get("mask_no_data", False):
             net = _MaskNoData(net, self.hparams.quality_loss)
         return net, _Decode(self.hparams.quality_loss, _decode_args(self.hparams.decode, float(self.jaw_ratio)))
 
 
-def unflip(raw: torch.Tensor, dims: tuple[int, ...]) -> torch.Tensor:
-    """The raw maps of a view mirrored along ``dims`` (-1: left-right, -2: up-down), put back in the
-    view's frame: every map flipped back, and sin 2θ negated, since either mirror turns θ into -θ
-    (cos 2θ is even in θ; a mirror along both axes is a half turn and keeps θ)."""
-    out = raw.flip(dims)
-    if len(dims) % 2:
-        out = torch.cat([out[:, :2], -out[:, 2:3], out[:, 3:]], 1)
-    return out
+def quarter_turns(x: torch.Tensor, k: int) -> torch.Tensor:
+    """``x`` turned by ``k`` quarter turns in its last two dims, as ``torch.rot90(x, k, (-2, -1))``
+    (counter-clockwise on screen: the pixel at column c, row r goes to column r, row S - 1 - c), written
+    as transposes and flips so that ONNX export takes it."""
+    for _ in range(k % 4):
+        x = x.transpose(-2, -1).flip(-2)
+    return x
 
 
-def flip_averaged(net: nn.Module, x: torch.Tensor, flips: tuple = ()) -> torch.Tensor:
-    """``net(x)``, averaged with its outputs on ``x`` mirrored along each of ``flips`` (put back by
-    :func:`unflip`): test-time augmentation. Quality is averaged as logits, the angle as its
+def tta_view(x: torch.Tensor, turns: int, mirror: bool) -> torch.Tensor:
+    """A square view under one symmetry of the square: mirrored left-right (when ``mirror``), then turned
+    by ``turns`` quarter turns (:func:`quarter_turns`)."""
+    return quarter_turns(x.flip(-1) if mirror else x, turns)
+
+
+def put_back(raw: torch.Tensor, turns: int, mirror: bool) -> torch.Tensor:
+    """The raw maps of :func:`tta_view` ``(x, turns, mirror)``, put back in the view's frame: turned back,
+    un-mirrored, and the angle mapped back. A mirror turns θ into -θ (sin 2θ negated, cos 2θ even); a quarter
+    turn adds ±90° to θ, so 180° to 2θ, and negates both cos 2θ and sin 2θ whichever its direction; quality
+    and width are scalars and keep their values."""
+    out = quarter_turns(raw, -turns)
+    if mirror:
+        out = out.flip(-1)
+    odd = turns % 2 == 1
+    cos_sign, sin_sign = (-1.0 if odd else 1.0), (-1.0 if odd != bool(mirror) else 1.0)
+    if cos_sign == sin_sign == 1.0:
+        return out
+    return torch.cat([out[:, :1], cos_sign * out[:, 1:2], sin_sign * out[:, 2:3], out[:, 3:]], 1)
+
+
+def tta_averaged(net: nn.Module, x: torch.Tensor, views: tuple = ()) -> torch.Tensor:
+    """``net(x)``, averaged with its outputs on each of ``views`` (``(turns, mirror)`` pairs, put back
+    by :func:`put_back`): test-time augmentation. Quality is averaged as logits, the angle as its
     (cos 2θ, sin 2θ) vector, the width as a number."""
     out = net(x)
-    if not flips:
+    if not views:
         return out
-    for dims in flips:
-        out = out + unflip(net(x.flip(dims)), dims)
-    return out / (1 + len(flips))
+    for turns, mirror in views:
+        out = out + put_back(net(tta_view(x, turns, mirror)), turns, mirror)
+    return out / (1 + len(views))
 
 
-class _FlipAveraged(nn.Module):
-    """The network under :func:`flip_averaged` (what ``forward`` does with ``decode.tta``, for export)."""
+class _TTAveraged(nn.Module):
+    """The network under :func:`tta_averaged` (what ``forward`` does with ``decode.tta``, for export)."""
 
-    def __init__(self, net: nn.Module, flips: tuple):
+    def __init__(self, net: nn.Module, views: tuple):
         super().__init__()
-        self.net, self.flips = net, tuple(flips)
+        self.net, self.views = net, tuple(views)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return flip_averaged(self.net, x, self.flips)      # traced by export, so Python's loop is fine
+        return tta_averaged(self.net, x, self.views)      # traced by export, so Python's loop is fine
 
 
 def no_data_pixels(x: torch.Tensor) -> torch.Tensor:
@@ -328,8 +352,8 @@ def checked_decode(decode: dict) -> dict:
     if decode.get("rank", "smoothed") not in RANKS:
         raise ConfigError(f"unknown model.decode.rank {decode['rank']!r}; choose one of {', '.join(RANKS)} (how the "
                           f"peaks are ordered: by the smoothed quality map, or by the raw quality at the peak)")
-    if decode.get("tta", "none") not in TTA_FLIPS:
-        raise ConfigError(f"unknown model.decode.tta {decode['tta']!r}; choose one of {', '.join(TTA_FLIPS)}")
+    if decode.get("tta", "none") not in TTA_VIEWS:
+        raise ConfigError(f"unknown model.decode.tta {decode['tta']!r}; choose one of {', '.join(TTA_VIEWS)}")
     return decode
 
 

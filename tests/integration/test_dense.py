@@ -289,12 +289,14 @@ def test_no_data_pixels_get_no_quality_and_export_does_the_same():
     torch.testing.assert_close(exported, b, atol=1e-5, rtol=1e-5)
 
 
-def test_unflip_puts_a_mirrored_views_maps_back_by_hand():
-    """The maps of a grasp rasterised in the mirrored view, put back by ``unflip``, are the maps of the
-    grasp itself: a left-right mirror sends (x, y, θ) to (S - 1 - x, y, -θ), an up-down one to
-    (x, S - 1 - y, -θ), and both at once to (S - 1 - x, S - 1 - y, θ)."""
+def test_put_back_returns_each_symmetric_views_maps_by_hand():
+    """The maps of a grasp rasterised in a mirrored or turned view, put back by ``put_back``, are the maps
+    of the grasp itself, for all eight symmetries of the square. By hand (x right, y down): a left-right
+    mirror sends (x, y, θ) to (S - 1 - x, y, -θ); a quarter turn (``torch.rot90``'s direction) sends the
+    pixel at column x, row y to column y, row S - 1 - x, and the grasp's direction (cos θ, sin θ) to
+    (sin θ, -cos θ), so θ to θ - 90°. ``tta_view`` mirrors first, then turns."""
     from src.maps import rasterise
-    from src.models.dense import unflip
+    from src.models.dense import put_back, tta_view
 
     s = 32
     g = torch.tensor([[[10.0, 14.0, math.radians(25.0), 12.0, 6.0]]])
@@ -303,31 +305,47 @@ def test_unflip_puts_a_mirrored_views_maps_back_by_hand():
         t = rasterise(gr, s, 1.0)
         return torch.stack([t["quality"], t["cos2"], t["sin2"], t["width"]], 1)
 
+    def by_hand(x, y, th, turns, mirror):
+        if mirror:
+            x, th = s - 1 - x, -th
+        for _ in range(turns):
+            x, y, th = y, s - 1 - x, th - math.pi / 2
+        return x, y, th
+
     x, y, th, w, h = g[0, 0].tolist()
-    mirrored = {(-1,): (s - 1 - x, y, -th), (-2,): (x, s - 1 - y, -th), (-2, -1): (s - 1 - x, s - 1 - y, th)}
     ref = maps(g)
     assert ref[:, 0].sum() > 20 and ref[:, 2].abs().max() > 0.5      # a real rectangle, a real sin 2θ
-    for dims, (mx, my, mth) in mirrored.items():
-        back = unflip(maps(torch.tensor([[[mx, my, mth, w, h]]])), dims)
-        torch.testing.assert_close(back, ref, atol=1e-5, rtol=0)
+    for turns in range(4):
+        for mirror in (False, True):
+            mx, my, mth = by_hand(x, y, th, turns, mirror)
+            view = maps(torch.tensor([[[mx, my, mth, w, h]]]))
+            # the view's quality map is the reference's own, moved as tta_view moves pixels
+            torch.testing.assert_close(view[:, :1], tta_view(ref[:, :1], turns, mirror), atol=1e-5, rtol=0)
+            torch.testing.assert_close(put_back(view, turns, mirror), ref, atol=1e-5, rtol=0)
 
 
 def test_flip_tta_averages_by_hand_and_export_does_the_same():
-    """A mirror-equivariant network (a 1x1 convolution) sees no difference between θ and -θ: with
-    ``decode.tta=flip`` quality, cos 2θ and width are its own and sin 2θ averages to 0; with ``flip2``
-    sin 2θ is (s - s - s) / 3 = -s / 3. Export's network gives the same maps; training ignores tta."""
-    from src.models.dense import DenseGraspModule, flip_averaged
+    """A network that commutes with every symmetry of the square (a 1x1 convolution) sees no difference
+    between θ and -θ, or θ and θ + 90°: with ``decode.tta=flip`` quality, cos 2θ and width are its own and
+    sin 2θ averages to 0; with ``flip2`` sin 2θ is (s - s - s) / 3 = -s / 3; with ``rot4`` (quarter turns
+    negate both) cos 2θ and sin 2θ are (v - v + v - v) / 4 = 0, and with ``d4`` too. Export's network gives
+    the same maps; training ignores tta."""
+    from src.models.dense import TTA_VIEWS, DenseGraspModule, tta_averaged
 
     torch.manual_seed(0)
     conv = torch.nn.Conv2d(3, 4, 1)
     x = torch.rand(2, 3, 16, 16)
     with torch.no_grad():
         plain = conv(x)
-        one, two = flip_averaged(conv, x, ((-1,),)), flip_averaged(conv, x, ((-1,), (-2,)))
-    for out in (one, two):
-        torch.testing.assert_close(out[:, [0, 1, 3]], plain[:, [0, 1, 3]], atol=1e-6, rtol=1e-6)
-    torch.testing.assert_close(one[:, 2], torch.zeros_like(one[:, 2]), atol=1e-6, rtol=0)
-    torch.testing.assert_close(two[:, 2], -plain[:, 2] / 3, atol=1e-6, rtol=1e-6)
+        out = {name: tta_averaged(conv, x, TTA_VIEWS[name]) for name in ("flip", "flip2", "rot4", "d4")}
+    for o in out.values():
+        torch.testing.assert_close(o[:, [0, 3]], plain[:, [0, 3]], atol=1e-6, rtol=1e-6)
+    for name in ("flip", "flip2"):
+        torch.testing.assert_close(out[name][:, 1], plain[:, 1], atol=1e-6, rtol=1e-6)
+    torch.testing.assert_close(out["flip"][:, 2], torch.zeros_like(plain[:, 2]), atol=1e-6, rtol=0)
+    torch.testing.assert_close(out["flip2"][:, 2], -plain[:, 2] / 3, atol=1e-6, rtol=1e-6)
+    for name in ("rot4", "d4"):
+        torch.testing.assert_close(out[name][:, 1:3], torch.zeros_like(plain[:, 1:3]), atol=1e-6, rtol=0)
 
     kw = dict(net={"name": "unet", "channels": 4}, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
                                                          "depth": "none"}, backbone_autocast="off")
@@ -342,6 +360,18 @@ def test_flip_tta_averages_by_hand_and_export_does_the_same():
         torch.testing.assert_close(exported(v), expect, atol=1e-5, rtol=1e-5)
         model.train()
         torch.testing.assert_close(model(v), net(v), atol=1e-5, rtol=1e-5)
+        # d4, independently: torch.rot90 turns, each turn back adding 180° to 2θ, each mirror negating sin 2θ
+        d4 = DenseGraspModule(**kw, decode={"tta": "d4"}).eval()
+        d4.net.load_state_dict(net.state_dict())
+        total = torch.zeros_like(net(v))
+        for k in range(4):
+            for m in (False, True):
+                o = torch.rot90(d4.net(torch.rot90(v.flip(-1) if m else v, k, (-2, -1))), -k, (-2, -1))
+                o = o.flip(-1) if m else o
+                sign = torch.tensor([1.0, (-1.0) ** k, (-1.0) ** (k + m), 1.0]).view(1, 4, 1, 1)
+                total += o * sign
+        torch.testing.assert_close(d4(v), total / 8, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(d4.export_parts()[0](v), total / 8, atol=1e-5, rtol=1e-5)
     with pytest.raises(Exception, match="unknown model.decode.tta 'rot'"):
         DenseGraspModule(**kw, decode={"tta": "rot"})
     with pytest.raises(Exception, match="unknown model.decode.rank 'mean'; choose one of smoothed, raw"):

@@ -24,7 +24,7 @@ def g(x=100.0, y=100.0, theta=0.0, w=40.0, h=20.0):
     return [x, y, theta, w, h]
 
 
-def raster_iou(a, b, step=0.05):
+def raster_iou(a, b, step=0.1):
     """IoU of two grasps (x, y, theta, w, h) by counting cell centres of a fine grid."""
     reach = max(a[3], a[4], b[3], b[4])         # no corner is farther than this from its centre
     lo = np.minimum(a[:2], b[:2]) - reach
