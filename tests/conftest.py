@@ -52,7 +52,8 @@ def full_run(synth_root, tmp_path_factory):
 
 def pytest_collection_modifyitems(config, items):
     """Every test under ``tests/integration/`` is ``slow`` (it trains or runs a command line), so that
-    ``pytest -m "not slow"`` is the quick loop of the unit tests."""
+    ``pytest -m "not slow"`` is the quick loop of the unit tests (a unit test that takes over 0.8 s alone
+    is marked ``slow`` where it is defined)."""
     integration = Path(__file__).parent / "integration"
     for item in items:
         if integration in Path(str(item.fspath)).parents:

@@ -155,6 +155,7 @@ def generator_truth(scene, grasp) -> tuple[np.ndarray, float, float, float]:
         nominal * height / z_table
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_synthetic_scenes_centre_and_width_within_5_mm():
     """Every positive rectangle of 16 scenes, placed in the camera frame from the depth the generator
     wrote (noisy, quantised, with holes): the centre within 5 mm of the generator's truth (measured: at
@@ -187,6 +188,7 @@ def test_synthetic_scenes_centre_and_width_within_5_mm():
     assert max(as_z_err) > 0.005                      # without the conversion some are off by more
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_predict_writes_the_metric_grasp(tmp_path, capsys):
     """``python -m src.predict ... camera=cam.yaml``: a checkpoint that outputs the scene's own positive
     rectangles gives them back in metres, within 5 mm of the generator's truth, from a Euclidean float

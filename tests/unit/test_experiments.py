@@ -112,6 +112,7 @@ def test_experiment_composes_and_expands(name):
             assert _select(cfg, key) == value, (name, key)
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 @pytest.mark.parametrize("name", sorted(EXPECTED_JOBS))
 def test_every_swept_value_composes(name):
     """One job per value of each axis (the others at their first value) composes, with that value."""
@@ -216,6 +217,7 @@ def test_paper_augmentation_is_its_rotations_by_its_zooms():
     assert (len(aug.angles), len(aug.zooms)) == (paper.ROTATIONS, paper.ZOOMS)
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_grasp_families_compares_the_families_label_free():
     """experiment=grasp_families: one job per detector recipe and seed; each recipe composes into its family."""
     cfg = _compose(["experiment=grasp_families"])
@@ -262,6 +264,7 @@ def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
     assert (full.model.net.name, full.backbone.name, full.backbone.freeze) == ("encoder_unet", "efficientnet_lite0", True)
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_cornell_benchmark_sweeps_every_recipe_over_both_splits_and_five_folds():
     cfg = _compose(["experiment=cornell_benchmark"])
     axes = sweep_axes(cfg)

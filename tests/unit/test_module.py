@@ -107,6 +107,7 @@ def test_feature_dim_matches_a_forward_pass_at_224(name, pool, k):
     assert f.shape == (2, dim)
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 @pytest.mark.parametrize("name", ["vgg19_bn", "resnet50", "mobilenet_v3_large", "efficientnet_b0", "convnext_tiny"])
 def test_feature_dim_of_the_other_backbones(name):
     module, dim = build_backbone(name, pretrained=False)

@@ -47,6 +47,7 @@ def _z_and_table(depth: np.ndarray):
 # determinism
 # --------------------------------------------------------------------------
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_same_seed_same_bytes_and_stable_prefix(dataset, tmp_path):
     root, _ = dataset
     a = _files(_gen(tmp_path / "a", images=6, seed=0))
@@ -67,6 +68,7 @@ def test_different_seed_differs(dataset, tmp_path):
         assert other[name] != full[name], name
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_workers_do_not_change_files(dataset, tmp_path):
     root, _ = dataset
     par = _files(_gen(tmp_path / "p", images=2, seed=0, workers=2))
@@ -161,6 +163,7 @@ def test_point_cloud_path_agrees_with_rendered_depth(dataset):
     assert abs(measured - top) < 0.006
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_depth_tiffs_of_the_generator_are_what_prepare_reads_from_the_cloud(dataset, tmp_path):
     # depth_tiffs=True (what the synthetic source asks for) writes, beside each point-cloud-only sample's cloud,
     # the tiff that parsing the cloud gives (read_pcd_depth, prepare's step), to the bit; other files unchanged

@@ -41,6 +41,7 @@ def test_refuses_foreign_folder_but_takes_empty_one(tmp_path):
     assert S.is_complete(empty, 1, 0)
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_a_synthetic_set_of_other_parameters_is_replaced_only_when_asked(tmp_path):
     # issue #21: `--out <an existing set> --images 4` used to delete the set in it and exit 0; a set of
     # other parameters may be one a user works with, so replacing it takes --force (replace=True) now
@@ -111,6 +112,7 @@ def _mtimes(root: Path) -> dict:
     return {p: p.stat().st_mtime_ns for p in root.rglob("*")}
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_synthetic_source_generates_on_first_use_only(tmp_path):
     root = tmp_path / "set"
     src = build_source("synthetic", root, images=12, seed=0, progress=False)
@@ -133,6 +135,7 @@ def test_synthetic_source_generates_on_first_use_only(tmp_path):
     assert _mtimes(root) == before and S.is_complete(root, 12, 0)
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_synthetic_jacquard_source(tmp_path):
     root = tmp_path / "jq"
     src = build_source("synthetic_jacquard", root, images=3, seed=0, depth_kind="stereo", progress=False)
