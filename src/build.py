@@ -101,7 +101,7 @@ def attach_cache(cfg: DictConfig, model, dm) -> None:
     device = torch.device("cuda" if use_cuda else "cpu")
     cuda_bf16 = use_cuda and "bf16" in str(cfg.trainer.get("precision", ""))
     precision = "bf16" if (cuda_bf16 or (model.autocast and not use_cuda)) else "fp32"
-    model.backbone.to(device)
+    model.encoder_and_rest()[0].to(device)          # the frozen encoder whose features are cached
 
     def features_fn(x):
         x = x.to(device, non_blocking=True)

@@ -30,6 +30,7 @@ import argparse
 import contextlib
 import math
 import os
+import sys
 import time
 
 import numpy as np
@@ -223,7 +224,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m src.latency")
     sub = parser.add_subparsers(dest="command", required=True)
     add_latency_parser(sub)
-    args = parser.parse_args(["latency", *(argv if argv is not None else __import__("sys").argv[1:])])
+    args = parser.parse_args(["latency", *(argv if argv is not None else sys.argv[1:])])
     args.func(args)
     return 0
 

@@ -4,6 +4,7 @@ family: ???
 backbone: ${backbone.name}         # the image backbone (conf/backbone/), or none
 pretrained: ${backbone.pretrained}
 freeze: ${backbone.freeze}
+backbone_lr_mult: ${oc.select:backbone.lr_mult,0.1}   # the encoder's learning rate over the rest's, when backbone.freeze=false
 topk: [5]                # also log val/acc_top{k} for these k (when the model gives k rectangles)
 iou_threshold: 0.25
 angle_threshold: 30.0

@@ -9,7 +9,6 @@ defaults:
   - _self_
 _target_: src.models.dense.DenseGraspModule
 family: dense
-backbone_lr_mult: ${oc.select:backbone.lr_mult,0.1}   # encoder_unet with backbone.freeze=false
 quality_loss: bce        # bce (on the quality logit) | mse | smooth_l1 (on the quality, as GR-ConvNet)
 loss: mse                # on cos 2t, sin 2t and width: mse | smooth_l1
 masked: true             # angle and width losses on the grasp pixels only (true) or on every pixel

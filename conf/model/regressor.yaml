@@ -8,7 +8,6 @@ family: regressor
 bn: ${oc.select:backbone.bn,eval}
 pool: ${oc.select:backbone.pool,native}
 pool_size: ${oc.select:backbone.pool_size,4}
-backbone_lr_mult: ${oc.select:backbone.lr_mult,0.1}
 head:
   hidden: 512
   dropout: 0.5

@@ -64,16 +64,11 @@ class DenseGraspModule(GraspModel):
     loss_term_names = tuple(LOSS_WEIGHT_DEFAULTS)       # quality, angle, width: train/loss_quality, ...
 
     def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
-                 freeze: bool = False, preprocessing: dict | None = None,
-                 quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
+                 freeze: bool = False, quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
                  quality_fraction: float = 1 / 3, loss_weights: dict | None = None, decode: dict | None = None,
-                 optimizer: dict | None = None,
-                 scheduler: dict | None = None,
-                 backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
-                 backbone_autocast: str = "auto", channels_last: bool = True, topk: tuple | list = (5,),
-                 family: str = "dense"):
-        args = constructor_args(locals())
-        super().__init__()
+                 **shared):
+        """The dense family's own arguments; ``shared``: every family's (:data:`~.family.SHARED_DEFAULTS`)."""
+        own = constructor_args(locals())
         if quality_loss not in QUALITY_LOSSES:
             raise ConfigError(f"unknown model.quality_loss {quality_loss!r}; choose one of {', '.join(QUALITY_LOSSES)}")
         if loss not in MAP_LOSSES:
@@ -82,20 +77,18 @@ class DenseGraspModule(GraspModel):
             raise ConfigError(f"model.quality_fraction must be in (0, 1], got {quality_fraction}")
         decode = checked_decode({**DECODE_DEFAULTS, **(decode or {})})
         loss_weights = checked_loss_weights({**LOSS_WEIGHT_DEFAULTS, **(loss_weights or {})})
-        optimizer = self.default_optimizer(optimizer)
+        preprocessing = shared.get("preprocessing")
         view = View.from_dict(preprocessing) if preprocessing is not None else View()
         net = {"name": net} if isinstance(net, str) else dict(net or {"name": "unet"})
-        self.save_hyperparameters({**args, "net": net, "decode": decode, "loss_weights": loss_weights, "optimizer": optimizer, "preprocessing": view.to_dict(),
-                                   "topk": list(topk), "family": self.family})
+        super().__init__(own, shared, int(decode["peaks"]), net=net, decode=decode, loss_weights=loss_weights,
+                         preprocessing=view.to_dict())
         self.net = build_dense_net(net, view.in_channels, backbone, pretrained=pretrained, freeze=freeze)
-        self.channels_last = bool(channels_last)
         if self.channels_last:
             self.net.to(memory_format=torch.channels_last)
         self.map_loss = MAP_LOSSES[loss]
         # the jaw / opening ratio of jaw_rule=data, measured on the training labels when fitting starts
         # (saved with the weights); jaw_value until then
         self.register_buffer("jaw_ratio", torch.tensor(float(decode["jaw_value"])))
-        self.setup_shared(int(decode["peaks"]), iou_threshold, angle_threshold, topk, backbone_autocast, optimizer)
 
     # ------------------------------------------------------------- forward
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -118,11 +111,11 @@ class DenseGraspModule(GraspModel):
     def decode(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return decode_maps(self.maps(raw), **_decode_args(self.hparams.decode, float(self.jaw_ratio)))
 
-    def on_fit_start(self):
-        dm = getattr(self.trainer, "datamodule", None)
-        if self.hparams.decode["jaw_rule"] != "data" or dm is None or "train" not in getattr(dm, "stores", {}):
+    def fit_to_training_labels(self, grasps: list) -> None:
+        """``decode.jaw_rule=data``: the jaw ratio is the training labels' median h / w."""
+        if self.hparams.decode["jaw_rule"] != "data" or not grasps:
             return
-        g = np.concatenate([np.asarray(p).reshape(-1, 5) for p in dm.plain_view_grasps("train")])
+        g = np.concatenate([np.asarray(p).reshape(-1, 5) for p in grasps])
         g = g[np.isfinite(g).all(1) & (g[:, 3] > 0)]
         if len(g):
             self.jaw_ratio.fill_(float(np.median(g[:, 4] / g[:, 3])))
@@ -215,16 +208,12 @@ class DenseGraspModule(GraspModel):
         return self._loss_and_terms(raw, batch["gts"], terms=True)
 
     # ----------------------------------------------------------- optimiser
-    def param_groups(self):
+    def encoder_and_rest(self):
         net = self.net
         if isinstance(net, EncoderUNet):
             decoder = [p for n, p in net.named_parameters() if not n.startswith("encoder.")]
-            groups = [{"params": decoder}]
-            if not net.freeze:
-                lr = self.hparams.optimizer.get("lr", 1e-3) * self.hparams.backbone_lr_mult
-                groups.append({"params": list(net.encoder.parameters()), "lr": lr})
-            return groups
-        return [{"params": list(net.parameters())}]
+            return net.encoder, decoder, bool(net.freeze)
+        return None, list(net.parameters()), True
 
     # -------------------------------------------------------------- export
     def export_parts(self) -> tuple[nn.Module, nn.Module]:

@@ -17,6 +17,12 @@ interface:
 * :meth:`GraspModel.export_parts`: the network and the decoding as two
   traceable modules, for :mod:`src.export`.
 
+A family's constructor names its own arguments and passes every family's
+(:data:`SHARED_DEFAULTS`) through ``**shared`` to :meth:`GraspModel.__init__`,
+which checks and stores them; :meth:`GraspModel.encoder_and_rest` gives the
+optimiser's parameter groups, :meth:`GraspModel.fit_to_training_labels` the
+training labels when fitting starts.
+
 The base class holds what the families share: the :class:`~src.data.view.View`
 saved as the ``preprocessing`` hyper-parameter, the top-1 / top-k rectangle
 metric and its logging, the optimiser built from its ``_target_`` dict, bf16
@@ -65,8 +71,25 @@ def family_class(name: str | None) -> type["GraspModel"]:
 
 
 def constructor_args(scope: dict) -> dict:
-    """A constructor's arguments (its ``locals()``), minus ``self`` and ``__class__``."""
-    return {k: v for k, v in scope.items() if k not in ("self", "__class__")}
+    """A constructor's own arguments (its ``locals()``), minus ``self``, ``__class__`` and ``shared``."""
+    return {k: v for k, v in scope.items() if k not in ("self", "__class__", "shared")}
+
+
+#: the constructor arguments every family takes (``conf/model/_base.yaml``'s keys less the backbone's, whose
+#: defaults differ by family), with their defaults when a model is built from Python. A family's signature
+#: names its own arguments and takes these as ``**shared``; :class:`GraspModel` checks, stores and applies them
+SHARED_DEFAULTS: dict[str, Any] = {
+    "preprocessing": None,          # the View's dict (src.data.view), saved so a checkpoint rebuilds its inputs
+    "optimizer": None,              # a _target_ dict (default: Adam, lr 5e-4)
+    "scheduler": None,              # a _target_ dict, stepped once per epoch, or None
+    "backbone_lr_mult": 0.1,        # the encoder's learning rate over the rest's, when it is trained
+    "iou_threshold": 0.25,          # the rectangle metric
+    "angle_threshold": 30.0,
+    "topk": (5,),                   # also log val/acc_top{k}
+    "backbone_autocast": "auto",    # bf16 autocast on CPUs with bf16 units: auto | on | off
+    "channels_last": True,
+    "family": None,                 # the family's registered name (set by the class)
+}
 
 
 class GraspModel(L.LightningModule):
@@ -80,11 +103,27 @@ class GraspModel(L.LightningModule):
     loss_term_names: tuple[str, ...] = ()
 
     # ------------------------------------------------------------- set-up
-    def setup_shared(self, hypotheses: int, iou_threshold: float, angle_threshold: float, topk,
-                     backbone_autocast: str | bool, optimizer: dict | None) -> None:
-        """Metrics, speed settings and the optimiser spec; call after ``save_hyperparameters``."""
+    def __init__(self, own: dict, shared: dict, hypotheses: int, **resolved):
+        """Checks and stores the hyper-parameters, and builds what every family shares.
+
+        ``own``: the family's own constructor arguments (:func:`constructor_args`); ``shared``: its
+        ``**shared`` (:data:`SHARED_DEFAULTS`' keys); ``resolved``: hyper-parameters the family has put in
+        their stored form (its view's dict as ``preprocessing``, its settings with their defaults filled
+        in), which replace the values given; ``hypotheses``: the rectangles the model gives per view.
+        A family checks its own arguments before calling this, and builds its modules after."""
+        unknown = sorted(set(shared) - set(SHARED_DEFAULTS))
+        if unknown:
+            raise ConfigError(f"unknown model key(s) {', '.join(unknown)} for the {self.family} family; its own are "
+                              f"{', '.join(own)}, and every family's {', '.join(SHARED_DEFAULTS)}")
+        super().__init__()
+        shared = {**SHARED_DEFAULTS, **shared, "optimizer": self.default_optimizer(shared.get("optimizer"))}
+        shared["topk"] = list(shared["topk"] or ())
+        self.save_hyperparameters({**own, **shared, **resolved, "family": self.family})
+        hp = self.hparams
+        iou_threshold, angle_threshold = hp.iou_threshold, hp.angle_threshold
+        self.channels_last = bool(hp.channels_last)
         self.hypotheses = int(hypotheses)
-        self.topk = sorted({int(k) for k in (topk or ()) if 1 < int(k) <= self.hypotheses})
+        self.topk = sorted({int(k) for k in hp.topk if 1 < int(k) <= self.hypotheses})
         self.val_acc = RectangleAccuracy(iou_threshold, angle_threshold)
         self.test_acc = RectangleAccuracy(iou_threshold, angle_threshold)
         self.val_acc_topk = nn.ModuleDict({str(k): RectangleAccuracy(iou_threshold, angle_threshold, k)
@@ -94,7 +133,7 @@ class GraspModel(L.LightningModule):
         self.val_loss = MeanMetric()
         self.val_loss_terms = nn.ModuleDict({k: MeanMetric() for k in self.loss_term_names})
         self.val_acc_best = MaxMetric()
-        self.autocast = resolve_autocast(backbone_autocast)
+        self.autocast = resolve_autocast(hp.backbone_autocast)
 
     @staticmethod
     def default_optimizer(optimizer: dict | None) -> dict:
@@ -156,9 +195,32 @@ class GraspModel(L.LightningModule):
         whose :meth:`encoder_frozen` says yes; with :attr:`features` and :attr:`feature_dim`."""
         raise NotImplementedError(f"the {self.family} family has no feature cache")
 
+    def encoder_and_rest(self) -> tuple[nn.Module | None, list[nn.Parameter], bool]:
+        """``(encoder, the other parameters the optimiser trains, is the encoder frozen)``: the image encoder
+        (None for a network without one) and the rest, for :meth:`param_groups`. By default: no encoder,
+        every parameter that requires a gradient."""
+        return None, [p for p in self.parameters() if p.requires_grad], True
+
     def param_groups(self) -> list[dict[str, Any]]:
-        """Parameter groups for the optimiser (default: every trainable parameter)."""
-        return [{"params": [p for p in self.parameters() if p.requires_grad]}]
+        """Parameter groups for the optimiser: the rest at the optimiser's learning rate, and a trained
+        encoder at ``backbone_lr_mult`` times it (:meth:`encoder_and_rest`)."""
+        encoder, rest, frozen = self.encoder_and_rest()
+        groups = [{"params": list(rest)}]
+        if encoder is not None and not frozen:
+            lr = self.hparams.optimizer.get("lr", 1e-3) * self.hparams.backbone_lr_mult
+            groups.append({"params": list(encoder.parameters()), "lr": lr})
+        return groups
+
+    def fit_to_training_labels(self, grasps: list) -> None:
+        """Called once when fitting starts, with the training split's ground truths in the model's plain
+        view (``(M, 5)`` arrays, one per image; :meth:`on_fit_start`), for a family that measures
+        something on them (the dense family's jaw ratio). Nothing by default."""
+
+    def on_fit_start(self):
+        # the one place a model reads its datamodule: the training labels, for fit_to_training_labels
+        dm = getattr(self.trainer, "datamodule", None)
+        if dm is not None and "train" in getattr(dm, "stores", {}) and hasattr(dm, "plain_view_grasps"):
+            self.fit_to_training_labels(dm.plain_view_grasps("train"))
 
     # ---------------------------------------------------------- inference
     def autocast_context(self, device: torch.device):

@@ -63,14 +63,10 @@ class GraspModule(GraspModel):
     def __init__(self, backbone: str = "alexnet", pretrained: bool = False, freeze: bool = True,
                  bn: str = "eval", pool: str = "native", pool_size: int = 4, in_channels: int | None = None,
                  head: dict | None = None, output_norm: bool = True, angle: str = "sincos",
-                 input_size: int | None = None, loss: str = "mse", optimizer: dict | None = None,
-                 scheduler: dict | None = None,
-                 backbone_lr_mult: float = 0.1, iou_threshold: float = 0.25, angle_threshold: float = 30.0,
-                 backbone_autocast: str = "auto", channels_last: bool = True,
-                 preprocessing: dict | None = None, assign: str = "random", others_weight: float = 0.05,
-                 confidence_weight: float = 1.0, topk: tuple | list = (5,), family: str = "regressor"):
-        args = constructor_args(locals())
-        super().__init__()
+                 input_size: int | None = None, loss: str = "mse", assign: str = "random",
+                 others_weight: float = 0.05, confidence_weight: float = 1.0, **shared):
+        """The regressor's own arguments; ``shared``: every family's (:data:`~.family.SHARED_DEFAULTS`)."""
+        own = constructor_args(locals())
         if backbone == "none":
             raise ConfigError("the regressor family reads an image backbone's features, but backbone=none; name one "
                               "(backbone=efficientnet_lite0, alexnet, ...), or train a network from scratch with "
@@ -85,27 +81,23 @@ class GraspModule(GraspModel):
             raise ConfigError(f"unknown model.assign {assign!r}; choose one of {', '.join(ASSIGNMENTS)}")
         if others_weight < 0 or confidence_weight < 0:
             raise ConfigError("model.others_weight and model.confidence_weight must be >= 0")
-        optimizer = self.default_optimizer(optimizer)
         head = {**HEAD_DEFAULTS, **(head or {})}
         unknown = sorted(set(head) - set(HEAD_DEFAULTS))
         if unknown:
             raise ConfigError(f"unknown model.head key(s) {', '.join(unknown)}; known: {', '.join(HEAD_DEFAULTS)}")
         # how inputs were made: evaluation and prediction rebuild the same view from the checkpoint alone
-        view = self._view_from(preprocessing, input_size)
+        view = self._view_from(shared.get("preprocessing"), input_size)
         in_channels = view.in_channels if in_channels is None else int(in_channels)
-        self.save_hyperparameters({**args, "head": head, "optimizer": optimizer, "preprocessing": view.to_dict(),
-                                   "input_size": view.input_size, "in_channels": in_channels,
-                                   "topk": list(topk), "family": self.family})
+        super().__init__(own, shared, head["hypotheses"], head=head, preprocessing=view.to_dict(),
+                         input_size=view.input_size, in_channels=in_channels)
         self.backbone, self.feature_dim = build_backbone(backbone, pretrained, pool, pool_size, in_channels)
         self.head = GraspHead(self.feature_dim, **head)
         self.freeze = bool(freeze)
         if self.freeze:
             self.backbone.requires_grad_(False)
-        self.channels_last = bool(channels_last)
         if self.channels_last:
             self.backbone.to(memory_format=torch.channels_last)
         self.loss_fn = LOSSES[loss]
-        self.setup_shared(head["hypotheses"], iou_threshold, angle_threshold, topk, backbone_autocast, optimizer)
         # Lightning (>= 2.2) no longer calls .train() when fitting starts: apply the
         # frozen-backbone modes now, so a fresh module (and a feature-cache build)
         # never runs the backbone's BatchNorm / drop-connect in training mode
@@ -234,12 +226,8 @@ class GraspModule(GraspModel):
         return err.min(1).values
 
     # ----------------------------------------------------------- optimiser
-    def param_groups(self):
-        groups = [{"params": self.head.parameters()}]
-        if not self.freeze:
-            base_lr = self.hparams.optimizer.get("lr", 1e-3)
-            groups.append({"params": self.backbone.parameters(), "lr": base_lr * self.hparams.backbone_lr_mult})
-        return groups
+    def encoder_and_rest(self):
+        return self.backbone, list(self.head.parameters()), self.freeze
 
     # -------------------------------------------------------------- export
     def export_parts(self) -> tuple[nn.Module, nn.Module]:

@@ -35,3 +35,25 @@ def test_progress_bar_setting():
         progress_bar("sometimes", [])
     assert epoch_line(2, 25, {"train/loss": 0.41234, "val/acc": 0.828, "val/acc_best": 0.84375}, 41.24) == \
         "epoch 3/25 | train/loss 0.412 | val/acc 0.828 (best 0.844) | 41.2 s"
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+def test_auto_gives_tqdms_bar_on_a_terminal_and_none_in_a_file_with_rich_installed_or_not(terminal, monkeypatch):
+    """``auto`` on a terminal: a live tqdm bar, which the Trainer uses as its bar even where ``rich`` is
+    importable (Lightning would pick its rich bar); in a file: no bar at all (EpochLine prints instead).
+    Checked with rich importable and with it made unimportable."""
+    import lightning as L
+    from lightning.pytorch.callbacks import TQDMProgressBar
+
+    from src.build import progress_bar
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: terminal)
+    for rich_importable in (True, False):
+        if not rich_importable:
+            monkeypatch.setitem(sys.modules, "rich", None)      # `import rich` now raises ImportError
+        callbacks: list = []
+        enabled = progress_bar("auto", callbacks)
+        assert enabled is terminal and [type(c) for c in callbacks] == ([TQDMProgressBar] if terminal else [])
+        trainer = L.Trainer(callbacks=callbacks, enable_progress_bar=enabled, logger=False, accelerator="cpu",
+                            enable_checkpointing=False, enable_model_summary=False)
+        assert type(trainer.progress_bar_callback) is (TQDMProgressBar if terminal else type(None))

@@ -38,12 +38,16 @@ def resolve(mod: str, node: ast.ImportFrom) -> list[str]:
         target = ".".join(base + ([node.module] if node.module else []))
     else:
         target = node.module or ""
-    out = [target]
+    out, from_target = [], False
     for alias in node.names:
         sub = f"{target}.{alias.name}"
         if (SRC.parent / Path(*sub.split("."))).with_suffix(".py").is_file() or \
                 (SRC.parent / Path(*sub.split(".")) / "__init__.py").is_file():
             out.append(sub)
+        else:
+            from_target = True          # a name defined in the module (or the package's __init__) itself
+    if from_target:
+        out.insert(0, target)
     return [t for t in out if t == "src" or t.startswith("src.")]
 
 
@@ -63,13 +67,14 @@ def import_graph() -> dict[str, set[str]]:
 
 def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     """Every cycle found by a depth-first search (each reported once, from where it was entered).
-    Importing a package runs its ``__init__``, so a module depends on each parent package too."""
+    Importing a package runs its ``__init__``, so a module depends on each parent package too; those
+    implied edges to the module's own packages are left out (they are being imported already when the
+    module runs), but an import that names its own package (``from . import name_in_init``) is kept."""
     def deps(m):
-        out = set(graph.get(m, ()))
-        for d in list(out):
-            parts = d.split(".")
-            out.update(".".join(parts[:k]) for k in range(2, len(parts)) if ".".join(parts[:k]) in graph)
-        return {d for d in out if d in graph and d != m and not m.startswith(d + ".")}
+        explicit = set(graph.get(m, ()))
+        implied = {".".join(d.split(".")[:k]) for d in explicit for k in range(2, len(d.split(".")))}
+        implied = {d for d in implied if not m.startswith(d + ".")}
+        return {d for d in explicit | implied if d in graph and d != m}
 
     found, state, stack = [], {}, []
 
@@ -94,6 +99,10 @@ def test_the_cycle_finder_finds_a_cycle_written_by_hand():
     g = {"src.a": {"src.b"}, "src.b": {"src.c"}, "src.c": {"src.a"}, "src.d": {"src.a"}}
     assert cycles(g) == [["src.a", "src.b", "src.c", "src.a"]]
     assert cycles({"src.a": {"src.b"}, "src.b": set()}) == []
+    # a package whose __init__ imports its submodule a, and a importing a name from that __init__: a cycle;
+    # a importing its sibling b is not one (src.p is implied by b, and is a's own package)
+    assert cycles({"src.p": {"src.p.a"}, "src.p.a": {"src.p"}}) == [["src.p", "src.p.a", "src.p"]]
+    assert cycles({"src.p": {"src.p.a"}, "src.p.a": {"src.p.b"}, "src.p.b": set()}) == []
 
 
 def test_src_has_no_import_cycle():
@@ -117,6 +126,28 @@ def test_imports_inside_functions_are_only_the_allowed_ones_each_with_its_reason
                         if not ok:
                             found.append(f"{path.relative_to(REPO)}:{sub.lineno}: {line.strip()}")
     assert found == [], "imports inside functions (move them to the top, or name the reason):\n" + "\n".join(found)
+
+
+def dynamic_imports_by_name(source: str) -> list[int]:
+    """Lines of ``__import__("x")`` and ``importlib.import_module("x")`` calls with a literal name: an
+    import statement in disguise, which the two checks above would not see. A call on a name the user gives
+    (``data.source=package.module.Class``) is not one."""
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant):
+            f = node.func
+            name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+            if name in ("__import__", "import_module"):
+                out.append(node.lineno)
+    return out
+
+
+def test_no_module_is_imported_by_a_literal_name_at_run_time():
+    assert dynamic_imports_by_name('import importlib\nm = importlib.import_module("src.grasp")\n'
+                                   'def f():\n    return __import__("sys").argv\n') == [2, 4]
+    assert dynamic_imports_by_name("import importlib\ndef f(name):\n    return importlib.import_module(name)\n") == []
+    found = [f"{p.relative_to(REPO)}:{n}" for p in sorted(SRC.rglob("*.py")) for n in dynamic_imports_by_name(p.read_text())]
+    assert found == []
 
 
 def private_imports(path: Path) -> list[str]:

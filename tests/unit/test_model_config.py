@@ -204,3 +204,42 @@ def test_an_old_dense_checkpoint_loads_as_the_same_network(new, old, tmp_path):
 def test_a_negative_angle_sigma_is_refused_naming_the_key():
     with pytest.raises(ConfigError, match="model.decode.angle_sigma must be >= 0"):
         DenseGraspModule(net="ggcnn", preprocessing={**VIEW, "depth": "only1"}, decode={"angle_sigma": -1.0})
+
+
+def test_the_shared_keys_are_the_base_yamls_and_each_family_takes_them_once():
+    """``conf/model/_base.yaml`` and ``SHARED_DEFAULTS`` name the same keys (the backbone's three aside,
+    whose defaults differ by family), and no family lists one of them again in its signature or YAML."""
+    import inspect
+
+    from src.models.family import SHARED_DEFAULTS
+    from src.models.module import GraspModule
+
+    base = set(OmegaConf.load(CONF_DIR / "model" / "_base.yaml")) - {"backbone", "pretrained", "freeze"}
+    assert base == set(SHARED_DEFAULTS)
+    for cls, yaml in ((GraspModule, "regressor"), (DenseGraspModule, "dense")):
+        own = set(inspect.signature(cls.__init__).parameters) - {"self", "shared"}
+        assert not own & set(SHARED_DEFAULTS), cls
+        assert not (set(OmegaConf.load(CONF_DIR / "model" / f"{yaml}.yaml")) - {"family"}) & set(SHARED_DEFAULTS), yaml
+    m = DenseGraspModule(preprocessing=VIEW, iou_threshold=0.4, topk=[3], backbone_lr_mult=0.3)
+    assert (m.hparams.iou_threshold, m.hparams.topk, m.hparams.backbone_lr_mult, m.hparams.family) == (0.4, [3], 0.3, "dense")
+    assert m.val_acc.iou_threshold == 0.4 and m.topk == [3] and m.hparams.channels_last is True
+
+
+def test_an_unknown_model_key_is_refused_naming_it():
+    with pytest.raises(ConfigError, match="unknown model key.s. iou_treshold for the dense family"):
+        DenseGraspModule(preprocessing=VIEW, iou_treshold=0.4)
+
+
+def test_a_trained_encoder_gets_its_own_learning_rate_and_a_frozen_one_none():
+    """param_groups, written once for both families: the rest at lr, a trained encoder at lr x
+    backbone_lr_mult (0.5 x 0.2 = 0.1 by hand), a frozen encoder in no group."""
+    opt = {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 0.5}
+    kw = dict(net={"name": ENCODER_UNET}, backbone="alexnet", preprocessing=VIEW, optimizer=opt, backbone_lr_mult=0.2)
+    tuned, frozen = DenseGraspModule(**kw, freeze=False), DenseGraspModule(**kw, freeze=True)
+    groups = tuned.param_groups()
+    assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(0.1) and "lr" not in groups[0]
+    enc = {id(p) for p in tuned.net.encoder.parameters()}
+    assert {id(p) for p in groups[1]["params"]} == enc
+    assert {id(p) for p in groups[0]["params"]} == {id(p) for p in tuned.parameters()} - enc
+    assert len(frozen.param_groups()) == 1
+    assert not {id(p) for p in frozen.param_groups()[0]["params"]} & {id(p) for p in frozen.net.encoder.parameters()}

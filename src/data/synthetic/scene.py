@@ -17,7 +17,7 @@ import cv2
 import numpy as np
 
 from ...grasp import invert, transform_points
-from ..cornell import inpaint_depth
+from ..io import inpaint_depth
 from .camera import BASELINE, CENTRE, DISPARITY_K, FOCAL, REF_DEPTH, H, W, pixel_grid
 from .objects import STREAM_RENDER, stream
 from .plan import Plan, plan_image

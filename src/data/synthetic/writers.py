@@ -24,7 +24,8 @@ import numpy as np
 from ...grasp import chain, corners_to_grasps, scaling, transform_points, translation, warp_image
 from ...utils import atomic_write_bytes, encode_png
 from .. import jacquard
-from ..cornell import fill_cloud_holes, points_depth, write_depth_tiff, write_pcd, write_rectangles
+from ..cornell import fill_cloud_holes, points_depth, write_pcd, write_rectangles
+from ..io import write_depth_tiff
 from .camera import CENTRE, FOCAL, H, W, pixel_grid
 from .objects import STREAM_STEREO, stream
 from .plan import Plan
