@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import (AXIS_CORNERS, AXIS_GRASP, DEG30_CORNERS, DEG30_GRASP, KINDS, S3, as_kind, check_kind,
-                     corners_by_edges, random_grasps, to_np)
+from geometry_cases import (AXIS_CORNERS, AXIS_GRASP, DEG30_CORNERS, DEG30_GRASP, KINDS, S3, as_kind, check_kind,
+                            corners_by_edges, random_grasps, to_np)
 from src import grasp as G
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import KINDS, as_kind
+from geometry_cases import KINDS, as_kind
 from src.metrics import (RectangleAccuracy, best_iou_and_angle, pair_scores, rectangle_success,
                          success_from_pairs)
 
