@@ -101,7 +101,11 @@ def attach_cache(cfg: DictConfig, model, dm) -> None:
     device = torch.device("cuda" if use_cuda else "cpu")
     cuda_bf16 = use_cuda and "bf16" in str(cfg.trainer.get("precision", ""))
     precision = "bf16" if (cuda_bf16 or (model.autocast and not use_cuda)) else "fp32"
-    model.encoder_and_rest()[0].to(device)          # the frozen encoder whose features are cached
+    encoder = model.encoder_and_rest()[0]          # the frozen encoder whose features are cached
+    if encoder is None:
+        raise ConfigError(f"the {model.family} family says its encoder is frozen (encoder_frozen) but names no "
+                          f"encoder (encoder_and_rest); set cache=off")
+    encoder.to(device)
 
     def features_fn(x):
         x = x.to(device, non_blocking=True)

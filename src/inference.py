@@ -101,6 +101,8 @@ def load_model(path: str | Path, device: str = "cpu") -> GraspModel:
         hp["pretrained"] = False
         model = cls(**hp)
         model.load_state_dict(cls.upgrade_state_dict(dict(ckpt["state_dict"]), hp))
+    except ConfigError as exc:          # a setting the checkpoint holds that this version refuses: name the file
+        raise CheckpointError(f"checkpoint {path}: {exc}") from None
     except RectgraspError:
         raise
     except Exception as exc:

@@ -111,11 +111,18 @@ class DenseGraspModule(GraspModel):
     def decode(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return decode_maps(self.maps(raw), **_decode_args(self.hparams.decode, float(self.jaw_ratio)))
 
-    def fit_to_training_labels(self, grasps: list) -> None:
+    def fit_to_training_labels(self, grasps) -> None:
         """``decode.jaw_rule=data``: the jaw ratio is the training labels' median h / w."""
-        if self.hparams.decode["jaw_rule"] != "data" or not grasps:
+        if self.hparams.decode["jaw_rule"] != "data":
             return
-        g = np.concatenate([np.asarray(p).reshape(-1, 5) for p in grasps])
+        if grasps is None:
+            log.warning("jaw_rule=data: fitting without a datamodule, so no training labels to measure the jaw "
+                        "ratio on; jaw = %.3f x opening (model.decode.jaw_value)", float(self.jaw_ratio))
+            return
+        labels = grasps()
+        if not labels:
+            return
+        g = np.concatenate([np.asarray(p).reshape(-1, 5) for p in labels])
         g = g[np.isfinite(g).all(1) & (g[:, 3] > 0)]
         if len(g):
             self.jaw_ratio.fill_(float(np.median(g[:, 4] / g[:, 3])))

@@ -211,16 +211,27 @@ class GraspModel(L.LightningModule):
             groups.append({"params": list(encoder.parameters()), "lr": lr})
         return groups
 
-    def fit_to_training_labels(self, grasps: list) -> None:
-        """Called once when fitting starts, with the training split's ground truths in the model's plain
-        view (``(M, 5)`` arrays, one per image; :meth:`on_fit_start`), for a family that measures
-        something on them (the dense family's jaw ratio). Nothing by default."""
+    def fit_to_training_labels(self, grasps: Callable[[], list] | None) -> None:
+        """Called once when fitting starts (:meth:`on_fit_start`), for a family that measures something on
+        the training labels (the dense family's jaw ratio): ``grasps()`` gives the training split's ground
+        truths in the model's plain view (``(M, 5)`` arrays, one per image), computed only if called;
+        None when fitting has no datamodule with a training split (dataloaders given directly). Nothing by
+        default."""
 
     def on_fit_start(self):
         # the one place a model reads its datamodule: the training labels, for fit_to_training_labels
         dm = getattr(self.trainer, "datamodule", None)
-        if dm is not None and "train" in getattr(dm, "stores", {}) and hasattr(dm, "plain_view_grasps"):
-            self.fit_to_training_labels(dm.plain_view_grasps("train"))
+        if dm is None or "train" not in getattr(dm, "stores", {}):
+            self.fit_to_training_labels(None)
+            return
+
+        def grasps():
+            if not hasattr(dm, "plain_view_grasps"):
+                raise ConfigError(f"the {self.family} family measures its settings on the training labels, but "
+                                  f"{type(dm).__name__} has no plain_view_grasps(part) to give them")
+            return dm.plain_view_grasps("train")
+
+        self.fit_to_training_labels(grasps)
 
     # ---------------------------------------------------------- inference
     def autocast_context(self, device: torch.device):

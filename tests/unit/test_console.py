@@ -39,21 +39,23 @@ def test_progress_bar_setting():
 
 @pytest.mark.parametrize("terminal", [True, False])
 def test_auto_gives_tqdms_bar_on_a_terminal_and_none_in_a_file_with_rich_installed_or_not(terminal, monkeypatch):
-    """``auto`` on a terminal: a live tqdm bar, which the Trainer uses as its bar even where ``rich`` is
-    importable (Lightning would pick its rich bar); in a file: no bar at all (EpochLine prints instead).
-    Checked with rich importable and with it made unimportable."""
+    """``auto`` on a terminal: a live tqdm bar, which the Trainer uses as its bar whether Lightning sees rich
+    installed (it would pick its rich bar for a plain ``enable_progress_bar=True``, checked below) or not;
+    in a file: no bar at all (EpochLine prints instead)."""
     import lightning as L
-    from lightning.pytorch.callbacks import TQDMProgressBar
+    from lightning.pytorch.callbacks import RichProgressBar, TQDMProgressBar
+    from lightning.pytorch.trainer.connectors import callback_connector
 
     from src.build import progress_bar
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: terminal)
-    for rich_importable in (True, False):
-        if not rich_importable:
-            monkeypatch.setitem(sys.modules, "rich", None)      # `import rich` now raises ImportError
+    kw = dict(logger=False, accelerator="cpu", enable_checkpointing=False, enable_model_summary=False)
+    for rich in (True, False):
+        monkeypatch.setattr(callback_connector, "_RICH_AVAILABLE", rich)    # what Lightning reads to choose
+        assert type(L.Trainer(enable_progress_bar=True, **kw).progress_bar_callback) is (
+            RichProgressBar if rich else TQDMProgressBar)                    # Lightning's own choice
         callbacks: list = []
         enabled = progress_bar("auto", callbacks)
         assert enabled is terminal and [type(c) for c in callbacks] == ([TQDMProgressBar] if terminal else [])
-        trainer = L.Trainer(callbacks=callbacks, enable_progress_bar=enabled, logger=False, accelerator="cpu",
-                            enable_checkpointing=False, enable_model_summary=False)
+        trainer = L.Trainer(callbacks=callbacks, enable_progress_bar=enabled, **kw)
         assert type(trainer.progress_bar_callback) is (TQDMProgressBar if terminal else type(None))

@@ -214,8 +214,13 @@ def test_the_shared_keys_are_the_base_yamls_and_each_family_takes_them_once():
     from src.models.family import SHARED_DEFAULTS
     from src.models.module import GraspModule
 
-    base = set(OmegaConf.load(CONF_DIR / "model" / "_base.yaml")) - {"backbone", "pretrained", "freeze"}
+    yaml = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "model" / "_base.yaml"), resolve=False)
+    base = set(yaml) - {"backbone", "pretrained", "freeze"}
     assert base == set(SHARED_DEFAULTS)
+    # the same defaults where the YAML gives a value, not an interpolation of another group's
+    literal = {k: v for k, v in yaml.items() if k in base and not (isinstance(v, str) and "${" in v) and v != "???"}
+    assert set(literal) == {"topk", "iou_threshold", "angle_threshold", "backbone_autocast", "channels_last"}
+    assert {k: (list(v) if isinstance(v, tuple) else v) for k, v in SHARED_DEFAULTS.items() if k in literal} == literal
     for cls, yaml in ((GraspModule, "regressor"), (DenseGraspModule, "dense")):
         own = set(inspect.signature(cls.__init__).parameters) - {"self", "shared"}
         assert not own & set(SHARED_DEFAULTS), cls
@@ -225,21 +230,79 @@ def test_the_shared_keys_are_the_base_yamls_and_each_family_takes_them_once():
     assert m.val_acc.iou_threshold == 0.4 and m.topk == [3] and m.hparams.channels_last is True
 
 
-def test_an_unknown_model_key_is_refused_naming_it():
+def test_an_unknown_model_key_is_refused_naming_it(tmp_path):
+    """From the configuration: a ConfigError naming the key; from a checkpoint that holds one (a setting
+    this version does not know): a CheckpointError naming the file and the key."""
+    from src.errors import CheckpointError
+
     with pytest.raises(ConfigError, match="unknown model key.s. iou_treshold for the dense family"):
         DenseGraspModule(preprocessing=VIEW, iou_treshold=0.4)
+    model = DenseGraspModule(net={"name": "unet", "channels": 4}, preprocessing=VIEW)
+    path = tmp_path / "stale.ckpt"
+    torch.save({"state_dict": model.state_dict(), "hyper_parameters": {**dict(model.hparams), "old_knob": 1},
+                "pytorch-lightning_version": lightning.__version__, "epoch": 0, "global_step": 0}, path)
+    with pytest.raises(CheckpointError, match=f"checkpoint {path}: unknown model key.s. old_knob"):
+        load_model(path)
 
 
-def test_a_trained_encoder_gets_its_own_learning_rate_and_a_frozen_one_none():
+def test_the_jaw_ratio_is_measured_on_the_labels_the_datamodule_gives_and_only_when_asked(caplog):
+    """fit_to_training_labels: jaw_rule=data takes the median h / w of the labels it is given (by hand:
+    h / w = 0.5, 0.6 and 0.9 -> 0.6; a NaN row and a zero width ignored); another jaw rule never asks for
+    them; fitting without a datamodule keeps jaw_value, with a warning; a datamodule that cannot give them
+    is a ConfigError naming what is missing."""
+    import numpy as np
+    from types import SimpleNamespace
+
+    labels = [np.array([[10, 10, 0.1, 20, 10], [5, 5, 0.0, 10, 6]]),
+              np.array([[1, 2, 0.3, 30, 27], [np.nan, 1, 0, 9, 9], [3, 3, 0.0, 0.0, 4]])]
+    data = DenseGraspModule(preprocessing=VIEW)
+    data.fit_to_training_labels(lambda: labels)
+    assert float(data.jaw_ratio) == pytest.approx(0.6)
+
+    def never():
+        raise AssertionError("the labels were read for a rule that does not use them")
+
+    ratio = DenseGraspModule(preprocessing=VIEW, decode={"jaw_rule": "ratio", "jaw_value": 0.4})
+    ratio.fit_to_training_labels(never)
+    assert float(ratio.jaw_ratio) == pytest.approx(0.4)
+    alone = DenseGraspModule(preprocessing=VIEW, decode={"jaw_value": 0.45})
+    with caplog.at_level("WARNING"):
+        alone.fit_to_training_labels(None)
+    assert float(alone.jaw_ratio) == pytest.approx(0.45) and "no training labels" in caplog.text
+    odd = DenseGraspModule(preprocessing=VIEW)
+    odd.trainer = SimpleNamespace(datamodule=SimpleNamespace(stores={"train": object()}))
+    with pytest.raises(ConfigError, match="SimpleNamespace has no plain_view_grasps"):
+        odd.on_fit_start()
+
+
+@pytest.mark.parametrize("family", ["dense", "regressor"])
+def test_a_trained_encoder_gets_its_own_learning_rate_and_a_frozen_one_none(family):
     """param_groups, written once for both families: the rest at lr, a trained encoder at lr x
-    backbone_lr_mult (0.5 x 0.2 = 0.1 by hand), a frozen encoder in no group."""
+    backbone_lr_mult (0.5 x 0.2 = 0.1 by hand), a frozen encoder in no group; a network from scratch is one
+    group of every parameter."""
+    from src.models.module import GraspModule
+
     opt = {"_target_": "torch.optim.Adam", "_partial_": True, "lr": 0.5}
-    kw = dict(net={"name": ENCODER_UNET}, backbone="alexnet", preprocessing=VIEW, optimizer=opt, backbone_lr_mult=0.2)
-    tuned, frozen = DenseGraspModule(**kw, freeze=False), DenseGraspModule(**kw, freeze=True)
+    kw = dict(backbone="alexnet", preprocessing=VIEW, optimizer=opt, backbone_lr_mult=0.2)
+    if family == "dense":
+        def build(freeze):
+            return DenseGraspModule(net={"name": ENCODER_UNET}, freeze=freeze, **kw)
+
+        def encoder(m):
+            return m.net.encoder
+    else:
+        def build(freeze):
+            return GraspModule(freeze=freeze, **kw)
+
+        def encoder(m):
+            return m.backbone
+    tuned, frozen = build(False), build(True)
     groups = tuned.param_groups()
     assert len(groups) == 2 and groups[1]["lr"] == pytest.approx(0.1) and "lr" not in groups[0]
-    enc = {id(p) for p in tuned.net.encoder.parameters()}
+    enc = {id(p) for p in encoder(tuned).parameters()}
     assert {id(p) for p in groups[1]["params"]} == enc
     assert {id(p) for p in groups[0]["params"]} == {id(p) for p in tuned.parameters()} - enc
     assert len(frozen.param_groups()) == 1
-    assert not {id(p) for p in frozen.param_groups()[0]["params"]} & {id(p) for p in frozen.net.encoder.parameters()}
+    assert not {id(p) for p in frozen.param_groups()[0]["params"]} & {id(p) for p in encoder(frozen).parameters()}
+    scratch = DenseGraspModule(preprocessing=VIEW).param_groups()
+    assert len(scratch) == 1 and len(scratch[0]["params"]) == len(list(DenseGraspModule(preprocessing=VIEW).parameters()))
