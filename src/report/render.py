@@ -104,7 +104,7 @@ def _row_csv(group: Group, row: Row, all_axes: Sequence[str], extra: Sequence[C.
 
 
 def _row_name(g: Group, r: Row) -> str:
-    return g.name + (f": {r.label(g.axes)}" if g.axes else "")
+    return g.name + (f": {r.label(g.axes)}" if g.axes else (f": {r.plain_label}" if r.plain_label != g.name else ""))
 
 
 def _summary_section(groups: Sequence[Group]) -> list[str]:
@@ -128,7 +128,7 @@ def _summary_section(groups: Sequence[Group]) -> list[str]:
         acc = r.stats("val/acc")
         backbone = r.settings.get("backbone", "?")
         figures = paper.TABLE2.get(backbone) if pipeline.startswith("paper") else None
-        config = r.label(g.axes) if g.axes else "—"
+        config = r.label(g.axes) if g.axes else (r.plain_label if r.plain_label != g.name else "—")
         table.append([pipeline, backbone, g.name, config, crop_label(r.crop_center), len(r.ok_jobs),
                       pct(acc["mean"]), pct(acc["std"]), pct(acc["min"]), pct(acc["max"]),
                       " / ".join(f"{x:.1f}" for x in figures) if figures else "–"])
@@ -182,7 +182,7 @@ def _config_table(g: Group) -> list[str]:
     table = []
     for r in g.rows:
         acc, best = r.stats("val/acc"), r.stats("val/acc_best")
-        cells = [*(r.key.get(a, "") or "(default)" for a in g.axes)] if g.axes else [g.name]
+        cells = [*(r.key.get(a, "") or "(default)" for a in g.axes)] if g.axes else [r.plain_label]
         cells += [crop_label(r.crop_center), len(r.ok_jobs), pct(acc["mean"]), pct(acc["std"]),
                   pct(acc["min"]), pct(acc["max"])]
         cells += shown("accuracy", r) + [pct(best["mean"])] + shown("floor", r)

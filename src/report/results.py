@@ -314,10 +314,17 @@ class Row:
         return stats([v for v in (j.value(metric) for j in self.jobs) if v is not None])
 
     def label(self, axes: Sequence[str]) -> str:
-        return ", ".join(f"{a}={self.key.get(a, '')}" for a in axes) if axes else self.group
+        return ", ".join(f"{a}={self.key.get(a, '')}" for a in axes) if axes else self.plain_label
 
     def short_label(self, axes: Sequence[str]) -> str:
-        return " / ".join(self.key.get(a, "") or "default" for a in axes) if axes else self.group
+        return " / ".join(self.key.get(a, "") or "default" for a in axes) if axes else self.plain_label
+
+    @property
+    def plain_label(self) -> str:
+        """A row of a group with no axis: the detector recipe its jobs share (``detector=unet`` run under
+        ``experiment=cornell_quick`` is a unet row, not a cornell_quick one), else the group's name."""
+        recipes = {j.settings.get("detector") for j in self.jobs}
+        return str(next(iter(recipes))) if len(recipes) == 1 and None not in recipes else self.group
 
     @property
     def status(self) -> str:

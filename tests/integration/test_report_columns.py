@@ -171,3 +171,19 @@ def test_weights_note_tells_random_image_backbones_from_nets_trained_from_scratc
     assert "Random backbone weights" not in md and "**Trained from scratch by design:** grconvnet" in md
     md = note({"resnet50": True})
     assert "Random backbone weights" not in md and "from scratch" not in md
+
+
+def test_a_row_without_axes_is_named_by_the_recipe_its_jobs_share(tmp_path):
+    """``experiment=cornell_quick detector=unet data.fold=0,1``: the folds are replicates, so the group has no
+    axis, and its one row is the unet recipe's, not the experiment's; jobs of no recipe keep the group's name."""
+    root = tmp_path / "unet"
+    for fold in (0, 1):
+        fake_job(root, fold, {"experiment": "cornell_quick", "detector": "unet", "data.fold": fold},
+                 {"experiment": "cornell_quick", "detector": "unet", "fold": fold, "folds": 5}, 0.5 + 0.1 * fold)
+    plain = tmp_path / "plain"
+    fake_job(plain, 0, {"experiment": "paper", "seed": 0}, {"experiment": "paper", "seed": 0}, 0.4)
+    for folder, group, label in ((root, "cornell_quick", "unet"), (plain, "paper", "paper")):
+        out = tmp_path / f"out_{group}"
+        assert main([str(folder), "--out", str(out), "--no-plots"]) == 0
+        rows = _md_table((out / "report.md").read_text(), group)
+        assert [r["configuration"] for r in rows] == [label]
