@@ -8,7 +8,9 @@ import json
 import logging
 import os
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import cv2
@@ -16,6 +18,7 @@ import numpy as np
 from hydra.errors import InstantiationException
 from hydra.utils import instantiate as hydra_instantiate
 from omegaconf import OmegaConf
+from tqdm import tqdm
 
 from . import paper
 from .errors import OutputError, output_error
@@ -203,6 +206,42 @@ def instantiate(node, **kwargs):
         if isinstance(cause, Exception):
             raise cause from None
         raise
+
+
+class LiveBar:
+    """The one progress bar of the long loops that run outside a Trainer (generating the synthetic set, building
+    the feature cache, preparing a Cornell folder): tqdm's live bar on a terminal; in a file (nohup, SLURM,
+    CI) no carriage-return frames, only one line when the loop ends (``<desc>: <n> <unit> in <t> s``), as
+    training prints one line per epoch there (:class:`src.callbacks.EpochLine`). ``enabled=False``: nothing
+    at all. A context manager; ``update`` and ``set_postfix`` as tqdm's."""
+
+    def __init__(self, total: int, desc: str, unit: str, enabled: bool = True, **tqdm_kwargs):
+        self.enabled, self.live = bool(enabled), bool(enabled) and sys.stderr.isatty()
+        self.desc, self.unit, self.n, self._t0, self._closed = desc, unit, 0, time.perf_counter(), False
+        self._bar = tqdm(total=total, desc=desc, unit=unit, disable=not self.live, dynamic_ncols=True,
+                         **tqdm_kwargs)
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        self._bar.update(n)
+
+    def set_postfix(self, *args, **kwargs) -> None:
+        self._bar.set_postfix(*args, **kwargs)
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._bar.close()
+        if self.enabled and not self.live:
+            print(f"{self.desc}: {self.n} {self.unit} in {time.perf_counter() - self._t0:.1f} s", file=sys.stderr,
+                  flush=True)
+
+    def __enter__(self) -> "LiveBar":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 class _DropAdverts(logging.Filter):

@@ -42,12 +42,11 @@ from typing import Any, Sequence
 import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
-from tqdm import tqdm
 
 from ..errors import ConfigError
 from .sampling import pad_grasps, train_targets
 from .transforms import Augmentation
-from ..utils import atomic_write_json, file_lock, process_alive
+from ..utils import LiveBar, atomic_write_json, file_lock, process_alive
 from .view import NORMALISATION, View
 
 log = logging.getLogger(__name__)
@@ -180,8 +179,7 @@ def build_features(features_fn, store, variants, view: View, out: np.ndarray, ba
                         persistent_workers=False, prefetch_factor=4 if num_workers else None)
     flat = out.reshape(-1, out.shape[-1])
     pos = 0
-    with torch.inference_mode(), tqdm(total=len(ds), desc="feature cache", unit="img",
-                                      disable=not progress, leave=False) as bar:
+    with torch.inference_mode(), LiveBar(len(ds), "feature cache", "img", progress, leave=False) as bar:
         for x in loader:
             f = features_fn(x).float().cpu().numpy()
             flat[pos:pos + len(f)] = f

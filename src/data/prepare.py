@@ -24,11 +24,11 @@ from pathlib import Path
 from typing import Sequence
 
 import cv2
-from tqdm import tqdm
 
 from . import cornell
 from .cornell import CornellSample
 from .io import DataFormatError
+from ..utils import LiveBar
 
 log = logging.getLogger(__name__)
 
@@ -238,8 +238,7 @@ def prepare(root: str | os.PathLike, overwrite: bool = False, workers: int = 1,
     workers = max(1, min(int(workers), len(samples)))
     results: dict[int, SampleResult] = {}
     counts = {"written": 0, "failed": 0}
-    with tqdm(total=len(samples), desc="prepare", unit="sample", disable=not progress,
-              dynamic_ncols=True) as bar:
+    with LiveBar(len(samples), "prepare", "sample", progress) as bar:
         def done(res: SampleResult) -> None:
             results[res.id] = res
             counts["written"] += res.tiff == "written"

@@ -59,3 +59,30 @@ def test_auto_gives_tqdms_bar_on_a_terminal_and_none_in_a_file_with_rich_install
         assert enabled is terminal and [type(c) for c in callbacks] == ([TQDMProgressBar] if terminal else [])
         trainer = L.Trainer(callbacks=callbacks, enable_progress_bar=enabled, **kw)
         assert type(trainer.progress_bar_callback) is (TQDMProgressBar if terminal else type(None))
+
+
+@pytest.mark.parametrize("terminal", [True, False])
+def test_the_long_loops_bar_is_live_on_a_terminal_and_one_line_in_a_file(terminal, monkeypatch):
+    """LiveBar (the synthetic set, the feature cache, prepare): on a terminal tqdm draws its bar (carriage
+    returns); in a file no frame at all, and one line at the end naming what was done: 3 updates of 2 and one
+    of 1 are ``7 img``; disabled, nothing either way."""
+    import io
+
+    from src.utils import LiveBar
+
+    for enabled in (True, False):
+        err = io.StringIO()
+        err.isatty = lambda: terminal
+        monkeypatch.setattr(sys, "stderr", err)
+        with LiveBar(7, "synthetic", "img", enabled, mininterval=0) as bar:
+            for n in (2, 2, 2, 1):
+                bar.update(n)
+            bar.set_postfix({"failed": 0}, refresh=False)
+        out = err.getvalue()
+        if not enabled:
+            assert out == ""
+        elif terminal:
+            assert "\r" in out and "7/7" in out
+        else:
+            assert "\r" not in out and out.splitlines() == [out.strip()]
+            assert out.startswith("synthetic: 7 img in ") and out.strip().endswith(" s")

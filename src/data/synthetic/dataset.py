@@ -12,7 +12,6 @@ from pathlib import Path
 
 import cv2
 import torch
-from tqdm import tqdm
 
 from ...errors import RectgraspError
 from .objects import MAX_IMAGES, image_ids
@@ -20,7 +19,7 @@ from .plan import Plan
 from .scene import render
 from .stats import (GENERATOR, GENERATOR_VERSION, METADATA, cornell_metadata, cornell_stats, jacquard_metadata,
                     jacquard_stats, params)
-from ...utils import atomic_write_bytes, atomic_write_json, file_lock, process_alive
+from ...utils import LiveBar, atomic_write_bytes, atomic_write_json, file_lock, process_alive
 from .writers import write_jacquard_scene, write_scene, z_lines
 
 FORMATS = ("cornell", "jacquard")  # layouts the generator writes
@@ -141,7 +140,7 @@ def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = D
     try:
         ids = list(image_ids(images))
         jobs = [(str(tmp), seed, i, format, bool(depth_tiffs)) for i in ids]
-        bar = _progress(len(ids), progress)
+        bar = LiveBar(len(ids), "synthetic", "img", progress)
         done: dict[int, Plan] = {}
         if workers > 1:
             with mp.get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
@@ -181,20 +180,6 @@ def _replace(tmp: Path, out: Path) -> None:
     os.replace(tmp, out)
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
-
-
-class _NoBar:
-    def update(self, n: int = 1) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
-def _progress(total: int, enabled: bool):
-    if not enabled:
-        return _NoBar()
-    return tqdm(total=total, desc="synthetic", unit="img", dynamic_ncols=True)
 
 
 def ensure_synthetic(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = DEFAULT_SEED,
