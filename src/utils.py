@@ -210,16 +210,18 @@ def instantiate(node, **kwargs):
 
 class LiveBar:
     """The one progress bar of the long loops that run outside a Trainer (generating the synthetic set, building
-    the feature cache, preparing a Cornell folder): tqdm's live bar on a terminal; in a file (nohup, SLURM,
-    CI) no carriage-return frames, only one line when the loop ends (``<desc>: <n> <unit> in <t> s``), as
-    training prints one line per epoch there (:class:`src.callbacks.EpochLine`). ``enabled=False``: nothing
-    at all. A context manager; ``update`` and ``set_postfix`` as tqdm's."""
+    the feature cache, preparing a Cornell folder): tqdm's live bar when stderr is a terminal; in a file
+    (nohup, SLURM, CI) no carriage-return frames, only one line on stderr when the loop ends (``<desc>: <n>
+    <unit> in <t> s``, or ``stopped after <n>/<total>``). ``enabled=False``: nothing at all. A context
+    manager; ``update`` and ``set_postfix`` as tqdm's."""
 
     def __init__(self, total: int, desc: str, unit: str, enabled: bool = True, **tqdm_kwargs):
-        self.enabled, self.live = bool(enabled), bool(enabled) and sys.stderr.isatty()
-        self.desc, self.unit, self.n, self._t0, self._closed = desc, unit, 0, time.perf_counter(), False
-        self._bar = tqdm(total=total, desc=desc, unit=unit, disable=not self.live, dynamic_ncols=True,
-                         **tqdm_kwargs)
+        terminal = getattr(sys.stderr, "isatty", lambda: False)()
+        self.enabled, self.live = bool(enabled), bool(enabled) and terminal
+        self.desc, self.unit, self.total, self.n = desc, unit, int(total), 0
+        self._t0, self._closed = time.perf_counter(), False
+        self._bar = tqdm(total=total, desc=desc, unit=unit, disable=not self.live,
+                         **{"dynamic_ncols": True, **tqdm_kwargs})
 
     def update(self, n: int = 1) -> None:
         self.n += n
@@ -228,20 +230,22 @@ class LiveBar:
     def set_postfix(self, *args, **kwargs) -> None:
         self._bar.set_postfix(*args, **kwargs)
 
-    def close(self) -> None:
+    def close(self, stopped: bool = False) -> None:
         if self._closed:
             return
         self._closed = True
         self._bar.close()
         if self.enabled and not self.live:
-            print(f"{self.desc}: {self.n} {self.unit} in {time.perf_counter() - self._t0:.1f} s", file=sys.stderr,
-                  flush=True)
+            took = f"in {time.perf_counter() - self._t0:.1f} s"
+            line = (f"{self.desc}: stopped after {self.n}/{self.total} {self.unit} {took}" if stopped else
+                    f"{self.desc}: {self.n} {self.unit} {took}")
+            print(line, file=sys.stderr, flush=True)
 
     def __enter__(self) -> "LiveBar":
         return self
 
-    def __exit__(self, *exc) -> None:
-        self.close()
+    def __exit__(self, exc_type, *exc) -> None:
+        self.close(stopped=exc_type is not None)
 
 
 class _DropAdverts(logging.Filter):

@@ -5,8 +5,8 @@
 # image-wise 5-fold): a U-Net from scratch predicting grasp quality, angle and width maps on 112-px RGD
 # views (depth in blue, as the real crops store it), 8 rotations, the crop placed by no label (the image
 # centre; 300 px of the 640 x 480 synthetic frames, where the objects stand), 5 epochs of 4,576 views.
-# The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 96 px, continuous
-# rotations and zooms).
+# The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 128 px, continuous
+# rotations and zooms; 58.6 % label-free on the same real folds).
 defaults:
   - override /data: synthetic
   - override /detector: cornell_quick

@@ -323,8 +323,8 @@ class Row:
     def plain_label(self) -> str:
         """A row of a group with no axis: the detector recipe its jobs share (``detector=unet`` run under
         ``experiment=cornell_quick`` is a unet row, not a cornell_quick one), else the group's name."""
-        recipes = {j.settings.get("detector") for j in self.jobs}
-        return str(next(iter(recipes))) if len(recipes) == 1 and None not in recipes else self.group
+        recipes = {j.settings["detector"] for j in self.jobs if j.settings.get("detector")}
+        return str(next(iter(recipes))) if len(recipes) == 1 else self.group
 
     @property
     def status(self) -> str:

@@ -86,3 +86,19 @@ def test_the_long_loops_bar_is_live_on_a_terminal_and_one_line_in_a_file(termina
         else:
             assert "\r" not in out and out.splitlines() == [out.strip()]
             assert out.startswith("synthetic: 7 img in ") and out.strip().endswith(" s")
+
+
+def test_a_loop_stopped_by_an_error_says_so_in_a_file(monkeypatch):
+    """An exception through LiveBar's ``with`` (a worker's error, Ctrl-C): the one line says how far it got."""
+    import io
+
+    from src.utils import LiveBar
+
+    err = io.StringIO()
+    err.isatty = lambda: False
+    monkeypatch.setattr(sys, "stderr", err)
+    with pytest.raises(KeyboardInterrupt):
+        with LiveBar(10, "feature cache", "img") as bar:
+            bar.update(3)
+            raise KeyboardInterrupt
+    assert err.getvalue().startswith("feature cache: stopped after 3/10 img in ")

@@ -140,19 +140,18 @@ def generate(out: str | os.PathLike, images: int = DEFAULT_IMAGES, seed: int = D
     try:
         ids = list(image_ids(images))
         jobs = [(str(tmp), seed, i, format, bool(depth_tiffs)) for i in ids]
-        bar = LiveBar(len(ids), "synthetic", "img", progress)
         done: dict[int, Plan] = {}
-        if workers > 1:
-            with mp.get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
-                for plan in pool.imap_unordered(_work, jobs, chunksize=2):
+        with LiveBar(len(ids), "synthetic", "img", progress) as bar:
+            if workers > 1:
+                with mp.get_context("spawn").Pool(workers, initializer=_init_worker) as pool:
+                    for plan in pool.imap_unordered(_work, jobs, chunksize=2):
+                        done[plan.image_id] = plan
+                        bar.update(1)
+            else:
+                for job in jobs:
+                    plan = _work(job)
                     done[plan.image_id] = plan
                     bar.update(1)
-        else:
-            for job in jobs:
-                plan = _work(job)
-                done[plan.image_id] = plan
-                bar.update(1)
-        bar.close()
         plans = [done[i] for i in ids]
         if format == "jacquard":
             stats = jacquard_stats(plans, seed)
