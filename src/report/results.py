@@ -363,7 +363,11 @@ class Group:
 
     @property
     def title(self) -> str:
-        return self.name
+        """The group's name, and the recipe its jobs share when it is not the group's own and the rows are
+        named by their axes (``experiment=cornell_quick detector=unet data.split=image,object``)."""
+        recipes = {j.settings["detector"] for j in self.jobs if j.settings.get("detector")}
+        recipe = next(iter(recipes)) if len(recipes) == 1 else None
+        return f"{self.name}, recipe {recipe}" if self.axes and recipe and recipe != self.name else self.name
 
     @property
     def slug(self) -> str:

@@ -187,3 +187,11 @@ def test_a_row_without_axes_is_named_by_the_recipe_its_jobs_share(tmp_path):
         assert main([str(folder), "--out", str(out), "--no-plots"]) == 0
         rows = _md_table((out / "report.md").read_text(), group)
         assert [r["configuration"] for r in rows] == [label]
+    # with an axis (the split), the rows are named by it and the recipe goes into the group's title
+    split = tmp_path / "split"
+    for num, sp in enumerate(("image", "object")):
+        fake_job(split, num, {"experiment": "cornell_quick", "detector": "unet", "data.split": sp},
+                 {"experiment": "cornell_quick", "detector": "unet", "split": sp}, 0.5)
+    assert main([str(split), "--out", str(tmp_path / "out_split"), "--no-plots"]) == 0
+    rows = _md_table((tmp_path / "out_split" / "report.md").read_text(), "cornell_quick, recipe unet")
+    assert [r["data.split"] for r in rows] == ["image", "object"]
