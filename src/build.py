@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import logging
 import os
-import sys
 from pathlib import Path
 
 import hydra
@@ -20,7 +19,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from .data.cache import resolve_cache
 from .data.view import View
 from .errors import ConfigError, positive_int
-from .utils import instantiate
+from .utils import instantiate, stderr_is_terminal
 
 log = logging.getLogger("src.train")
 
@@ -74,7 +73,7 @@ def progress_bar(setting, callbacks: list) -> bool:
     if isinstance(setting, str):
         if setting.lower() != "auto":
             raise ConfigError(f"trainer.enable_progress_bar must be true, false or auto, got {setting!r}")
-        setting = sys.stderr.isatty()
+        setting = stderr_is_terminal()
     if setting and not any(isinstance(c, ProgressBar) for c in callbacks):
         callbacks.append(TQDMProgressBar())
     return bool(setting)

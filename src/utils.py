@@ -208,6 +208,12 @@ def instantiate(node, **kwargs):
         raise
 
 
+def stderr_is_terminal() -> bool:
+    """Whether progress goes to a terminal (a live bar) or to a file (nohup, SLURM, CI: one line per step
+    of work); the one test the trainer's ``enable_progress_bar=auto`` and :class:`LiveBar` share."""
+    return bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+
 class LiveBar:
     """The one progress bar of the long loops that run outside a Trainer (generating the synthetic set, building
     the feature cache, preparing a Cornell folder): tqdm's live bar when stderr is a terminal; in a file
@@ -216,8 +222,7 @@ class LiveBar:
     manager; ``update`` and ``set_postfix`` as tqdm's."""
 
     def __init__(self, total: int, desc: str, unit: str, enabled: bool = True, **tqdm_kwargs):
-        terminal = getattr(sys.stderr, "isatty", lambda: False)()
-        self.enabled, self.live = bool(enabled), bool(enabled) and terminal
+        self.enabled, self.live = bool(enabled), bool(enabled) and stderr_is_terminal()
         self.desc, self.unit, self.total, self.n = desc, unit, int(total), 0
         self._t0, self._closed = time.perf_counter(), False
         self._bar = tqdm(total=total, desc=desc, unit=unit, disable=not self.live,

@@ -104,7 +104,8 @@ def _row_csv(group: Group, row: Row, all_axes: Sequence[str], extra: Sequence[C.
 
 
 def _row_name(g: Group, r: Row) -> str:
-    return g.name + (f": {r.label(g.axes)}" if g.axes else (f": {r.plain_label}" if r.plain_label != g.name else ""))
+    note = r.label(g.axes) if g.axes else r.recipe_note
+    return g.name + (f": {note}" if note else "")
 
 
 def _summary_section(groups: Sequence[Group]) -> list[str]:
@@ -128,7 +129,7 @@ def _summary_section(groups: Sequence[Group]) -> list[str]:
         acc = r.stats("val/acc")
         backbone = r.settings.get("backbone", "?")
         figures = paper.TABLE2.get(backbone) if pipeline.startswith("paper") else None
-        config = r.label(g.axes) if g.axes else (r.plain_label if r.plain_label != g.name else "—")
+        config = r.label(g.axes) if g.axes else (r.recipe_note or "—")
         table.append([pipeline, backbone, g.name, config, crop_label(r.crop_center), len(r.ok_jobs),
                       pct(acc["mean"]), pct(acc["std"]), pct(acc["min"]), pct(acc["max"]),
                       " / ".join(f"{x:.1f}" for x in figures) if figures else "–"])

@@ -323,8 +323,12 @@ class Row:
     def plain_label(self) -> str:
         """A row of a group with no axis: the detector recipe its jobs share (``detector=unet`` run under
         ``experiment=cornell_quick`` is a unet row, not a cornell_quick one), else the group's name."""
-        recipes = {j.settings["detector"] for j in self.jobs if j.settings.get("detector")}
-        return str(next(iter(recipes))) if len(recipes) == 1 else self.group
+        return shared_recipe(self.jobs) or self.group
+
+    @property
+    def recipe_note(self) -> str | None:
+        """:attr:`plain_label` where it says more than the group's name (the recipe), else None."""
+        return self.plain_label if self.plain_label != self.group else None
 
     @property
     def status(self) -> str:
@@ -365,13 +369,18 @@ class Group:
     def title(self) -> str:
         """The group's name, and the recipe its jobs share when it is not the group's own and the rows are
         named by their axes (``experiment=cornell_quick detector=unet data.split=image,object``)."""
-        recipes = {j.settings["detector"] for j in self.jobs if j.settings.get("detector")}
-        recipe = next(iter(recipes)) if len(recipes) == 1 else None
+        recipe = shared_recipe(self.jobs)
         return f"{self.name}, recipe {recipe}" if self.axes and recipe and recipe != self.name else self.name
 
     @property
     def slug(self) -> str:
         return re.sub(r"[^A-Za-z0-9_.-]+", "_", self.name).strip("_") or "sweep"
+
+
+def shared_recipe(jobs: Sequence[Job]) -> str | None:
+    """The detector recipe (``detector=``) every job that names one shares, or None (none, or several)."""
+    recipes = {str(j.settings["detector"]) for j in jobs if j.settings.get("detector")}
+    return next(iter(recipes)) if len(recipes) == 1 else None
 
 
 def _group_name(job: Job, root: Path | None) -> str:
