@@ -244,3 +244,30 @@ class WeightEMA(WeightAveraging):
 def weight_ema(decay: float = 0.0) -> WeightEMA | None:
     """``callbacks.ema`` of the configs: the moving average with this decay, or none for ``decay: 0``."""
     return WeightEMA(decay) if decay else None
+
+
+class _DropAdverts(logging.Filter):
+    """Drops Lightning's advertisement of its cloud logger ("Tip: ... litlogger ...")."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "litlogger" not in record.getMessage()
+
+
+def quiet_console() -> None:
+    """One line per log message, and no adverts.
+
+    Lightning gives its loggers console handlers of their own when it is imported; under Hydra, whose
+    handlers sit on the root logger, every Lightning INFO line was then printed twice (once bare, once
+    through Hydra's format). Lightning's handlers are removed so that its messages reach the console
+    once, through the root logger's handlers, where a filter also drops the litlogger tip. Call it
+    after Hydra has configured logging (inside the task function); Lightning, imported at the top of this
+    module, has installed its handlers by then.
+    """
+    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
+        lg = logging.getLogger(name)
+        lg.handlers.clear()
+        lg.propagate = True
+    root = logging.getLogger()
+    for handler in root.handlers or [logging.lastResort]:
+        if handler is not None and not any(isinstance(f, _DropAdverts) for f in handler.filters):
+            handler.addFilter(_DropAdverts())

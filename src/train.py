@@ -27,12 +27,12 @@ from omegaconf import DictConfig, OmegaConf
 from . import renamed, runlock
 from .build import (attach_cache, build_callbacks, build_datamodule, build_loggers, build_module,
                     check_trainer, is_multirun, progress_bar, run_dir_of, threads_per_job, with_run_dir)
-from .callbacks import MetricsHistory, TrainingStarted
+from .callbacks import MetricsHistory, TrainingStarted, quiet_console
 from .errors import USER_ERRORS, ConfigError, run_or_exit
 from .inference import resume_point
 from .record import Progress, RunInterrupted, RunRecord, completed_record
 from .scoring import PostFitScoring, fit_result, floor_encoding
-from .utils import quiet_console, writable_folder
+from .utils import writable_folder
 
 log = logging.getLogger("src.train")
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
-import logging
 import os
 import subprocess
 import sys
@@ -251,34 +250,6 @@ class LiveBar:
 
     def __exit__(self, exc_type, *exc) -> None:
         self.close(stopped=exc_type is not None)
-
-
-class _DropAdverts(logging.Filter):
-    """Drops Lightning's advertisement of its cloud logger ("Tip: ... litlogger ...")."""
-
-    def filter(self, record: logging.LogRecord) -> bool:
-        return "litlogger" not in record.getMessage()
-
-
-def quiet_console() -> None:
-    """One line per log message, and no adverts.
-
-    Lightning gives its loggers console handlers of their own when it is imported; under Hydra, whose
-    handlers sit on the root logger, every Lightning INFO line was then printed twice (once bare, once
-    through Hydra's format). Lightning's handlers are removed so that its messages reach the console
-    once, through the root logger's handlers, where a filter also drops the litlogger tip. Call it
-    after Hydra has configured logging (inside the task function).
-    """
-    import lightning.pytorch  # noqa: F401  (it installs its handlers when first imported: import it first)
-
-    for name in ("lightning", "lightning.pytorch", "lightning.fabric"):
-        lg = logging.getLogger(name)
-        lg.handlers.clear()
-        lg.propagate = True
-    root = logging.getLogger()
-    for handler in root.handlers or [logging.lastResort]:
-        if handler is not None and not any(isinstance(f, _DropAdverts) for f in handler.filters):
-            handler.addFilter(_DropAdverts())
 
 
 class Registry(dict):

@@ -1,5 +1,5 @@
 """A short ``python -m src.train`` prints each line once, no litlogger advert, one line per epoch in a log
-file, and its end-of-run summary line (the console of src.utils.quiet_console)."""
+file, and its end-of-run summary line (the console of src.callbacks.quiet_console)."""
 
 from __future__ import annotations
 

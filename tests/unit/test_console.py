@@ -1,4 +1,4 @@
-"""A quiet, single console (src.utils.quiet_console): how a console capture is read, and the progress-bar
+"""A quiet, single console (src.callbacks.quiet_console): how a console capture is read, and the progress-bar
 setting; the command lines that print it are in ``tests/integration/test_console_cli.py``."""
 
 from __future__ import annotations

@@ -14,7 +14,6 @@ SRC = REPO / "src"
 #: the function-level imports allowed, each for its reason (the reason is also a comment on the line)
 ALLOWED_LOCAL = {
     "fcntl": "POSIX only: without it, locks are skipped",
-    "lightning.pytorch": "it installs its log handlers when first imported",
     "onnx": "optional: the [onnx] extra",
     "onnxruntime": "optional: the [onnx] extra",
     "efficientnet_lite_pytorch": "optional: the [lite] extra",
