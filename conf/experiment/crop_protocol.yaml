@@ -1,5 +1,5 @@
 # @package _global_
-# How much does the literature's crop help? view.crop_center=gt centres the 300 px crop on the mean
+# How much does the literature's crop help? view.crop_center=gt centres the crop on the mean
 # of the ground-truth centres, so the labels leak into the input (optimistic); image centres it
 # on the image, which needs no labels (what a robot has).
 # Both pipelines are covered by sweeping `angle` with the crop: the improved pipeline

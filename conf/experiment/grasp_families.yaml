@@ -15,7 +15,6 @@ defaults:
 experiment_name: grasp_families
 view:
   crop_center: image   # label-free
-  crop_size: 300
 hydra:
   sweeper:
     params:

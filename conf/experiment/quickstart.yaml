@@ -4,7 +4,8 @@
 # within the quick budget (detector=cornell_quick, docs/results.md, "Real Cornell": 87.6 % label-free,
 # image-wise 5-fold): a U-Net from scratch predicting grasp quality, angle and width maps on 112-px RGD
 # views (depth in blue, as the real crops store it), 8 rotations, the crop placed by no label (the image
-# centre; 300 px of the 640 x 480 synthetic frames, where the objects stand), 5 epochs of 4,576 views.
+# centre; 400 px of the 640 x 480 synthetic frames, where the objects stand, so that a rectangle is as large
+# against the crop as on the real 224 crops), 5 epochs of 4,576 views.
 # The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 128 px, continuous
 # rotations and zooms; 58.6 % label-free on the same real folds).
 defaults:
@@ -13,7 +14,6 @@ defaults:
 
 experiment_name: quickstart
 view:
-  crop_center: image
-  crop_size: 300
+  crop_center: image     # 400 px: data=synthetic's view (conf/view/synthetic.yaml)
 trainer:
   max_epochs: 5

@@ -283,7 +283,7 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     decoding, on the embedded synthetic set, label-free, with its own shorter budget."""
     quick, real = _compose(["experiment=quickstart"]), _compose(["experiment=cornell_quick"])
     assert quick.detector_name == "cornell_quick" and quick.data.source == "synthetic"
-    assert quick.view.crop_center == "image" and quick.view.crop_size == 300
+    assert quick.view.crop_center == "image" and quick.view.crop_size == 400     # data=synthetic's view: where its objects stand
     for key in ("model.family", "backbone.name", "model.net.channels", "model.net.stem_stride", "view.input_size",
                 "view.border", "augmentation.name", "depth.placement", "model.decode.sigma", "optimizer.lr"):
         assert _select(quick, key) == _select(real, key), key

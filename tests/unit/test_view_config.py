@@ -13,11 +13,14 @@ from src.renamed import check_evaluate_overrides, check_overrides
 
 
 @pytest.mark.parametrize("overrides, expect", [
-    ([], {"input_size": 224, "crop_size": 300, "crop_center": "image", "border": "replicate", "depth": "blue"}),
-    (["experiment=paper"], {"input_size": 224, "crop_size": 300, "crop_center": "gt", "border": "replicate"}),
+    # the default data, the synthetic set, shows 400 px of its frames (conf/view/synthetic.yaml); Cornell's, 300
+    ([], {"input_size": 224, "crop_size": 400, "crop_center": "image", "border": "replicate", "depth": "blue"}),
+    (["data=cornell"], {"input_size": 224, "crop_size": 300, "crop_center": "image"}),
+    (["experiment=paper"], {"input_size": 224, "crop_size": 400, "crop_center": "gt", "border": "replicate"}),
     (["experiment=cornell_quick", "depth=none"],
      {"input_size": 112, "crop_size": 224, "crop_center": "image", "border": "constant", "depth": "none"}),
-    (["experiment=quickstart"], {"input_size": 112, "crop_size": 300, "crop_center": "image", "border": "constant"}),
+    (["experiment=quickstart"], {"input_size": 112, "crop_size": 400, "crop_center": "image", "border": "constant"}),
+    (["data=synthetic", "view.crop_size=350"], {"crop_size": 350}),
     (["data=jacquard"], {"crop_size": 1024, "crop_center": "image", "input_size": 224}),
     (["data=jacquard", "view.crop_size=600", "view.crop_center=gt"], {"crop_size": 600, "crop_center": "gt"}),
 ])

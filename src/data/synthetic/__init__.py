@@ -20,9 +20,10 @@ The registered data sources ``synthetic`` and ``synthetic_jacquard``
 
 Scenes
 ------
-One labelled object per image, near the image centre (within +-60 px) and in
-a random in-plane rotation, on a textured table (wood grain, granite-like
-noise or plain, with a lighting gradient and a soft shadow). An object has a
+One labelled object per image, near the image centre (within +-94 px in x and
+y, as spread as the real scenes' objects) and in a random in-plane rotation, on
+a textured table (wood grain, granite-like noise or plain, with a lighting
+gradient and a soft shadow). An object has a
 fixed shape, size and colour and is seen in several views (1 to 6, mean
 about 3.65, like Cornell's 885 images of 240 objects). Shapes
 (:data:`SHAPE_TABLE`): bars (flat or round like a marker), boxes, cylinders

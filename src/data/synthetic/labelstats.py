@@ -6,7 +6,9 @@ rectangles and groups them into *positions*: two rectangles are at one position 
 closer than half the narrower opening and their angles differ by less than 20 degrees (joined
 transitively). Within a position it measures the labeller's jitter: the centre's spread along the
 opening and along the jaw, the angle's spread about the position's mean angle, and the opening's spread
-relative to its mean.
+relative to its mean. Across images it measures where the labels stand: the spread of each image's mean
+label centre (its standard deviation over images, x and y pooled) over the mean opening, a ratio free of
+the frame and the pixel scale, which sets what one fixed grasp scores (the fixed-grasp floor).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ def positions(grasps: np.ndarray, reach: float = 0.5, angle_deg: float = 20.0) -
 def label_stats(per_image: Sequence[np.ndarray]) -> dict:
     """The statistics of the module docstring over the images' positives (each ``(N, 5)``)."""
     counts, n_positions, per_position, along, across, dtheta, dwidth, ratio = [], [], [], [], [], [], [], []
+    centres, openings = [], []
     for g in per_image:
         g = np.asarray(g, dtype=np.float64).reshape(-1, 5)
         g = g[np.isfinite(g).all(1) & (g[:, 3] > 0)]
@@ -53,6 +56,8 @@ def label_stats(per_image: Sequence[np.ndarray]) -> dict:
         if not len(g):
             continue
         ratio += list(g[:, 4] / g[:, 3])
+        centres.append(g[:, :2].mean(0))
+        openings += list(g[:, 3])
         lab = positions(g)
         n_positions.append(int(lab.max()) + 1)
         for m in range(int(lab.max()) + 1):
@@ -67,6 +72,7 @@ def label_stats(per_image: Sequence[np.ndarray]) -> dict:
             dtheta += list(np.degrees((gm[:, 2] - th + math.pi / 2) % math.pi - math.pi / 2))
             dwidth += list(gm[:, 3] / gm[:, 3].mean() - 1)
     counts = np.asarray(counts)
+    spread = float(np.sqrt(np.asarray(centres).var(0).mean())) if len(centres) > 1 else math.nan
     return {
         "images": int(len(counts)),
         "positives_per_image": {"mean": float(counts.mean()), "median": float(np.median(counts)),
@@ -79,6 +85,8 @@ def label_stats(per_image: Sequence[np.ndarray]) -> dict:
         "angle_std_deg": float(np.std(dtheta)) if dtheta else math.nan,
         "opening_relative_std": float(np.std(dwidth)) if dwidth else math.nan,
         "jaw_over_opening_median": float(np.median(ratio)),
+        "placement_std_px": spread,
+        "placement_over_opening": spread / float(np.mean(openings)) if openings else math.nan,
     }
 
 

@@ -44,6 +44,13 @@ ANGLE_JITTER = math.radians(4.8)
 COVER_SPACING = 24.0
 #: one label per this much of a disc site's angle range
 COVER_ANGLE = math.radians(50.0)
+#: where the object stands: the object's centre is drawn uniformly within this many px of the principal point,
+#: in x and in y. On the real scenes each image's mean label centre spreads by 0.942 of the mean opening
+#: (labelstats' placement_over_opening: 32.1 px over 34.1 px); the synthetic openings average 59.5 px, and
+#: +-94 px gives 0.943 on the default 885-image set (56.0 px; the labels' offsets within an object add to the
+#: placement's own 54 px). Version 4's +-60 x +-45 px gave 0.54, and one fixed grasp then scored 0.20
+#: label-free where it scores 0.06-0.09 on the real crops (docs/results.md, "Synthetic against real").
+PLACEMENT_HALF_RANGE = (94.0, 94.0)
 
 
 def slots(site: Site) -> int:
@@ -174,7 +181,8 @@ def plan_image(image_id: int, seed: int = 0) -> Plan:
     rng = stream(seed, STREAM_VIEW, image_id)
     d0 = rng.uniform(0.60, 0.75)
     tilt = (rng.uniform(-0.012, 0.012), rng.uniform(-0.010, 0.010))
-    cx, cy = CENTRE[0] + rng.uniform(-60, 60), CENTRE[1] + rng.uniform(-45, 45)
+    (ax, ay) = PLACEMENT_HALF_RANGE
+    cx, cy = CENTRE[0] + rng.uniform(-ax, ax), CENTRE[1] + rng.uniform(-ay, ay)
     angle = rng.uniform(-math.pi, math.pi)
     texture = str(rng.choice(TEXTURES, p=TEXTURE_P))
     table_name, table_colour = _table_colour(spec, rng)

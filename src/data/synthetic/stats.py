@@ -15,11 +15,12 @@ from .plan import Plan, plan_image
 from .writers import (GENERATOR, JACQUARD_CROP, JACQUARD_SIZE, JAW_FACTORS, STEREO_NOISE, jacquard_folder,
                       jacquard_matrix, object_hash)
 
-GENERATOR_VERSION = 4      # 2: labels cover every grasp mode, laid out as Cornell's (plan.draw_labels);
+GENERATOR_VERSION = 5      # 2: labels cover every grasp mode, laid out as Cornell's (plan.draw_labels);
                            # 3: clouds written as rint(mm * 1e4) / 1e4, so that a reader gets the writer's
                            # values (cornell.write_pcd); 4: depth holes filled as the readers and the
                            # exported model fill them (push-pull, viewops.fill_holes), not by OpenCV's
-                           # Navier-Stokes inpainting
+                           # Navier-Stokes inpainting; 5: objects placed within +-94 px of the principal point
+                           # (was +-60 x +-45), as spread as the real scenes' (plan.PLACEMENT_HALF_RANGE)
 METADATA = "synthetic.json"
 
 
