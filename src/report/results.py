@@ -50,8 +50,7 @@ def matches(settings: dict, spec: dict) -> bool:
 
 def stats(values: Sequence[float]) -> dict[str, float]:
     """n, mean, sample std (n − 1; nan for one value), min, max; nan everywhere for none."""
-    n = len(values)
-    if not n:
+    if not (n := len(values)):
         return {"n": 0, "mean": math.nan, "std": math.nan, "min": math.nan, "max": math.nan}
     return {"n": n, "mean": statistics.fmean(values), "std": statistics.stdev(values) if n > 1 else math.nan,
             "min": min(values), "max": max(values)}
@@ -93,8 +92,7 @@ class Job:
         return _number(self.metrics.get(metric)) if self.ok else None
 
     def field_value(self, dotted: str) -> float | None:
-        """A number of the record outside ``metrics``: ``wall_time_s``, ``model.parameters``, ...;
-        None when absent (an older record) or not a finite number."""
+        """A number of the record outside ``metrics`` (``wall_time_s``, ``model.parameters``), or None."""
         head, _, rest = dotted.partition(".")
         v: Any = getattr(self, head, None)
         for part in rest.split(".") if rest else ():
@@ -212,11 +210,17 @@ def load_job(job_dir: Path) -> Job:
 
 
 def find_jobs(root: Path) -> list[Job]:
-    """Every job folder under ``root`` (``root`` itself when it is one), in sweep order."""
+    """Every job folder under ``root`` (``root`` itself when it is one), in sweep order; links to folders are
+    followed (runs gathered from several sweeps by links), each real folder once."""
     root = Path(root)
     found: list[Path] = []
-    for dirpath, dirnames, filenames in os.walk(root):
-        d = Path(dirpath)
+    seen: set[str] = set()
+    for dirpath, dirnames, filenames in os.walk(root, followlinks=True):
+        d, real = Path(dirpath), os.path.realpath(dirpath)
+        if real in seen:              # a link loop, or a second link to one folder
+            dirnames[:] = []
+            continue
+        seen.add(real)
         if RECORD_NAME in filenames or (d / ".hydra" / "overrides.yaml").is_file():
             found.append(d)
             dirnames[:] = []          # a job's subfolders (checkpoints, tensorboard) are not jobs
@@ -231,10 +235,9 @@ BASIC_SWEEPER = "hydra._internal.core_plugins.basic_sweeper.BasicSweeper"
 
 
 def planned_jobs(sweep_dir: Path) -> int | None:
-    """How many jobs the sweep in ``sweep_dir`` planned, from its ``multirun.yaml``: for Hydra's basic
-    sweeper, the product of the choices of its sweep overrides (``hydra.sweeper.params``, then the command
-    line's, which win on the same key). None for another sweeper (Optuna plans as it goes) or without the
-    file."""
+    """How many jobs the sweep in ``sweep_dir`` planned (its ``multirun.yaml``): for Hydra's basic sweeper, the
+    product of the choices of its sweep overrides (``hydra.sweeper.params``, then the command line's, which win
+    on the same key). None for another sweeper (Optuna plans as it goes) or without the file."""
     try:
         cfg = yaml_load(Path(sweep_dir) / "multirun.yaml") or {}
         hydra_cfg = cfg.get("hydra", {})
@@ -261,8 +264,7 @@ SWEEP_PREFIX = "python -m src.train -m"
 
 
 def current_command(cmd: str) -> str | None:
-    """A sweep command of :func:`sweep_command` written with today's keys (:func:`src.renamed.current_overrides`),
-    or None when it already is."""
+    """A :func:`sweep_command` in today's keys (:func:`src.renamed.current_overrides`), or None when it is."""
     if not cmd.startswith(SWEEP_PREFIX + " "):
         return None
     args = shlex.split(cmd[len(SWEEP_PREFIX):])
@@ -273,8 +275,8 @@ def current_command(cmd: str) -> str | None:
 def sweep_commands(root: Path) -> list[str]:
     """The commands that made the sweeps under ``root``, from their ``multirun.yaml``."""
     out = []
-    paths = [root / "multirun.yaml"] if (root / "multirun.yaml").is_file() else sorted(root.glob("*/multirun.yaml")) + \
-        sorted(root.glob("*/*/multirun.yaml"))
+    paths = ([root / "multirun.yaml"] if (root / "multirun.yaml").is_file()
+             else sorted(root.glob("*/multirun.yaml")) + sorted(root.glob("*/*/multirun.yaml")))
     for p in paths:
         try:
             ov = (yaml_load(p) or {}).get("hydra", {}).get("overrides", {})

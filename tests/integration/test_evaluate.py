@@ -102,7 +102,9 @@ def test_last_ckpt_reproduces_last_epoch_and_other_centres(trained, synth_root, 
     rows = list(csv.DictReader((tmp_path / "depth" / "predictions.csv").open()))
     centres = np.array([[float(r["crop_cx"]), float(r["crop_cy"])] for r in rows])
     assert not np.allclose(centres, [320, 240])                   # found per image, not the image centre
-    assert np.abs(centres - [320, 240]).max() < 94 + 60           # objects stand within 94 px of it (plan.PLACEMENT_HALF_RANGE)
+    # objects stand within 94 px of it (plan.PLACEMENT_HALF_RANGE), and a footprint's centroid lies within half
+    # the object's size (at most 105 px) of the object's centre
+    assert np.abs(centres - [320, 240]).max() < 94 + 105
 
 
 def test_bad_split_and_centre_are_clear_errors(trained, synth_root, tmp_path, capsys):

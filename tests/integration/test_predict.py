@@ -137,7 +137,7 @@ def test_bad_inputs_are_clear_errors_and_write_nothing(files, tmp_path, capsys):
 
 def test_depth_centre_finds_synthetic_objects():
     """Within 3 px of the object's footprint centroid on at least 90 % of 20 scenes (measured on 120
-    scenes: median 0.5 px, max 1.3 px)."""
+    scenes of generator version 5: median 0.7 px, max 2.6 px)."""
     from src.data.centers import depth_center
     from src.data.synthetic import render
 

@@ -60,3 +60,26 @@ def test_calibrate_needs_two_shared_recipes(tmp_path, capsys):
         main(["--synthetic", str(tmp_path / "syn"), "--real", str(tmp_path / "real")])
     assert info.value.code == 2
     assert "calibration needs at least two recipes" in capsys.readouterr().err
+
+
+def test_runs_gathered_by_links_are_found_once(tmp_path, capsys):
+    """A real side assembled from several sweeps as a folder of links to their job folders: each link is
+    followed, a second link to the same job counts once, and a link loop ends the walk."""
+    from src.data.synthetic.calibrate import main
+
+    syn, sweeps, real = tmp_path / "syn", tmp_path / "sweeps", tmp_path / "real"
+    _job(syn / "0", "unet", 0.60)
+    _job(syn / "1", "cornell_quick", 0.70)
+    _job(sweeps / "a" / "0", "cornell_quick", 0.80)
+    _job(sweeps / "a" / "1", "cornell_quick", 0.90)
+    _job(sweeps / "b" / "0", "unet", 0.50)
+    real.mkdir()
+    (real / "quick").symlink_to(sweeps / "a", target_is_directory=True)        # a whole sweep
+    (real / "unet0").symlink_to(sweeps / "b" / "0", target_is_directory=True)  # one job
+    (real / "again").symlink_to(sweeps / "b" / "0", target_is_directory=True)  # the same job again
+    (real / "loop").mkdir()
+    (real / "loop" / "up").symlink_to(real, target_is_directory=True)         # a loop back to the top
+    assert main(["--synthetic", str(syn), "--real", str(real)]) == 0
+    out = capsys.readouterr().out
+    assert "| cornell_quick | 0.700 (1 runs) | 0.850 (2 runs) | -15.0 | 1 | 1 |" in out
+    assert "| unet | 0.600 (1 runs) | 0.500 (1 runs) | +10.0 | 2 | 2 |" in out

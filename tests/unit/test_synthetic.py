@@ -33,14 +33,20 @@ def _files(root: Path) -> dict[str, bytes]:
 
 
 def _z_and_table(depth: np.ndarray):
-    """z along the optical axis, and the table plane fitted to a 40 px frame the objects never reach."""
+    """z along the optical axis, and the table plane fitted to a 40 px frame of the image. An object placed
+    near an edge (within 94 px of the centre, up to 210 px across) can reach into the frame: the fit is
+    made twice, the second time without the frame pixels more than 5 mm above the first plane (objects
+    stand at least 1.5 cm tall)."""
     v, u = np.mgrid[0:IMAGE_SHAPE[0], 0:IMAGE_SHAPE[1]].astype(np.float64)
     z = depth / np.sqrt(1 + ((u - S.CENTRE[0]) / S.FOCAL) ** 2 + ((v - S.CENTRE[1]) / S.FOCAL) ** 2)
     frame = np.ones(depth.shape, bool)
     frame[40:-40, 40:-40] = False
-    a = np.stack([np.ones(frame.sum()), u[frame], v[frame]], 1)
-    coef = np.linalg.lstsq(a, z[frame], rcond=None)[0]
-    return z, coef[0] + coef[1] * u + coef[2] * v
+    for _ in range(2):
+        a = np.stack([np.ones(frame.sum()), u[frame], v[frame]], 1)
+        coef = np.linalg.lstsq(a, z[frame], rcond=None)[0]
+        table = coef[0] + coef[1] * u + coef[2] * v
+        frame &= table - z < 0.005
+    return z, table
 
 
 # --------------------------------------------------------------------------

@@ -49,7 +49,8 @@ COVER_ANGLE = math.radians(50.0)
 #: (labelstats' placement_over_opening: 32.1 px over 34.1 px); the synthetic openings average 59.5 px, and
 #: +-94 px gives 0.943 on the default 885-image set (56.0 px; the labels' offsets within an object add to the
 #: placement's own 54 px). Version 4's +-60 x +-45 px gave 0.54, and one fixed grasp then scored 0.20
-#: label-free where it scores 0.06-0.09 on the real crops (docs/results.md, "Synthetic against real").
+#: label-free, where it scores 0.083 over the real crops' five image-wise folds; version 5: 0.067
+#: (docs/results.md, "Synthetic against real").
 PLACEMENT_HALF_RANGE = (94.0, 94.0)
 
 
