@@ -1,7 +1,7 @@
 # A user data set (see examples/my_lab_dataset.py for the format and the class).
 # Use: copy this file to conf/data/my_lab.yaml, then
 #   python -m src.train data=my_lab data.root=/path/to/my_lab_folder
-# (or, without copying: python -m src.train data.source=examples.my_lab_dataset.MyLabSource data.root=...).
+# (or, without copying: python -m src.train data=cornell data.source=examples.my_lab_dataset.MyLabSource data.root=...).
 defaults:
   - cornell            # every other data setting (batches, splits, workers) as for Cornell
   - _self_

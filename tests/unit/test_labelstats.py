@@ -28,7 +28,7 @@ def test_label_stats_of_two_hand_made_images():
     assert s["opening_relative_std"] == pytest.approx(2 / 42)
     assert s["jaw_over_opening_median"] == pytest.approx(0.5)
     # placement: the images' mean centres (101, 100) and (200, 150): std over images 49.5 px in x and 25 in y,
-    # pooled sqrt((49.5^2 + 25^2) / 2) = 39.212; over the mean opening (40 + 44 + 40) / 3 = 41.333
+    # pooled sqrt((49.5^2 + 25^2) / 2) = 39.213; over the mean opening (40 + 44 + 40) / 3 = 41.333
     assert s["placement_std_px"] == pytest.approx(math.sqrt((49.5 ** 2 + 25 ** 2) / 2))
     assert s["placement_over_opening"] == pytest.approx(math.sqrt((49.5 ** 2 + 25 ** 2) / 2) / (124 / 3))
 
@@ -42,14 +42,15 @@ def test_positions_join_near_rectangles_of_one_angle_only():
     assert lab[0] == lab[1] == lab[3] and lab[2] != lab[0] and lab.max() == 1
 
 
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md)
 def test_the_generators_placement_spreads_its_objects_as_the_real_scenes_spread():
     """plan.PLACEMENT_HALF_RANGE was set so that the default set's placement_over_opening is the real scenes'
     0.942 (labelstats on 637 real scenes); version 4's +-60 x +-45 px gave 0.54. Checked on the plans of the
-    first 300 images (no pixels rendered): within 0.1 of the real ratio."""
+    default set's 885 images (no pixels rendered; measured 0.943): within 0.03 of the real ratio."""
     from src.data.synthetic.dataset import image_ids
     from src.data.synthetic.plan import plan_image
     from src.grasp import corners_to_grasps
 
-    plans = [plan_image(i, 0) for i in image_ids(300)]
+    plans = [plan_image(i, 0) for i in image_ids(885)]
     s = label_stats([np.asarray(corners_to_grasps(p.pos)) for p in plans])
-    assert s["placement_over_opening"] == pytest.approx(0.942, abs=0.1)
+    assert s["placement_over_opening"] == pytest.approx(0.942, abs=0.03)

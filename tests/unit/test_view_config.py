@@ -21,6 +21,7 @@ from src.renamed import check_evaluate_overrides, check_overrides
      {"input_size": 112, "crop_size": 224, "crop_center": "image", "border": "constant", "depth": "none"}),
     (["experiment=quickstart"], {"input_size": 112, "crop_size": 400, "crop_center": "image", "border": "constant"}),
     (["data=synthetic", "view.crop_size=350"], {"crop_size": 350}),
+    (["data=synthetic_jacquard"], {"crop_size": 1024, "crop_center": "image"}),   # the Jacquard layout's own view
     (["data=jacquard"], {"crop_size": 1024, "crop_center": "image", "input_size": 224}),
     (["data=jacquard", "view.crop_size=600", "view.crop_center=gt"], {"crop_size": 600, "crop_center": "gt"}),
 ])

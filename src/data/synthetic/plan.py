@@ -46,7 +46,7 @@ COVER_SPACING = 24.0
 COVER_ANGLE = math.radians(50.0)
 #: where the object stands: the object's centre is drawn uniformly within this many px of the principal point,
 #: in x and in y. On the real scenes each image's mean label centre spreads by 0.942 of the mean opening
-#: (labelstats' placement_over_opening: 32.1 px over 34.1 px); the synthetic openings average 59.5 px, and
+#: (labelstats' placement_over_opening: 32.1 px over 34.1 px); the synthetic openings average 59.4 px, and
 #: +-94 px gives 0.943 on the default 885-image set (56.0 px; the labels' offsets within an object add to the
 #: placement's own 54 px). Version 4's +-60 x +-45 px gave 0.54, and one fixed grasp then scored 0.20
 #: label-free, where it scores 0.083 over the real crops' five image-wise folds; version 5: 0.067
