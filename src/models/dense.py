@@ -265,12 +265,14 @@ def put_back(raw: torch.Tensor, turns: int, mirror: bool) -> torch.Tensor:
 def tta_averaged(net: nn.Module, x: torch.Tensor, views: tuple = ()) -> torch.Tensor:
     """``net(x)``, averaged with its outputs on each of ``views`` (``(turns, mirror)`` pairs, put back
     by :func:`put_back`): test-time augmentation. Quality is averaged as logits, the angle as its
-    (cos 2θ, sin 2θ) vector, the width as a number."""
-    out = net(x)
+    (cos 2θ, sin 2θ) vector, the width as a number. The view and its transformed copies go through the
+    network as one batch (one forward; in eval mode each image's maps do not depend on the others')."""
     if not views:
-        return out
-    for turns, mirror in views:
-        out = out + put_back(net(tta_view(x, turns, mirror)), turns, mirror)
+        return net(x)
+    raws = net(torch.cat([x, *(tta_view(x, turns, mirror) for turns, mirror in views)])).chunk(1 + len(views))
+    out = raws[0]
+    for raw, (turns, mirror) in zip(raws[1:], views):
+        out = out + put_back(raw, turns, mirror)
     return out / (1 + len(views))
 
 
@@ -282,7 +284,7 @@ class _TTAveraged(nn.Module):
         self.net, self.views = net, tuple(views)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return tta_averaged(self.net, x, self.views)      # traced by export, so Python's loop is fine
+        return tta_averaged(self.net, x, self.views)      # traced by export: chunk by count keeps the batch free
 
 
 def no_data_pixels(x: torch.Tensor) -> torch.Tensor:
