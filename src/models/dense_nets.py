@@ -184,11 +184,12 @@ def ggcnn(in_channels: int) -> nn.Module:
 # --------------------------------------------------------------------------
 
 class Up(nn.Module):
-    """Upsample ×2, concatenate the skip connection, two 3x3 convolutions."""
+    """Upsample ×2, concatenate the skip connection, two convolutions: the first (``fuse_kernel``, 3 or 1)
+    mixes the concatenation down to ``cout`` channels, the second is 3x3."""
 
-    def __init__(self, cin: int, skip: int, cout: int):
+    def __init__(self, cin: int, skip: int, cout: int, fuse_kernel: int = 3):
         super().__init__()
-        self.conv = nn.Sequential(conv_bn(cin + skip, cout), conv_bn(cout, cout))
+        self.conv = nn.Sequential(conv_bn(cin + skip, cout, int(fuse_kernel)), conv_bn(cout, cout))
 
     def forward(self, x, skip):
         x = F.interpolate(x, size=skip.shape[-2:], mode="bilinear", align_corners=False)
@@ -200,20 +201,28 @@ class UNet(nn.Module):
 
     ``stem_stride=2`` makes the first convolution strided, so every level works at half the resolution
     (a quarter of the FLOPs) and the maps are upsampled (bilinear) to the input size at the end: grasp
-    centres at 2-pixel steps, for four times the views in the same CPU time."""
+    centres at 2-pixel steps, for four times the views in the same CPU time.
 
-    def __init__(self, in_channels: int = 3, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1):
+    ``fuse_kernel=1`` makes the first convolution of each decoder level (the one that mixes the upsampled
+    map with its skip connection, the widest of the level) 1x1 instead of 3x3: a third fewer FLOPs at
+    width 32, the receptive field then grown by the level's second 3x3 convolution."""
+
+    def __init__(self, in_channels: int = 3, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1,
+                 fuse_kernel: int = 3):
         super().__init__()
         c = int(channels)
         if int(stem_stride) not in (1, 2):
             raise ConfigError(f"model.net.stem_stride must be 1 or 2, got {stem_stride}")
+        if int(fuse_kernel) not in (1, 3):
+            raise ConfigError(f"model.net.fuse_kernel must be 1 or 3, got {fuse_kernel}")
         self.enc0 = nn.Sequential(conv_bn(in_channels, c, 3, int(stem_stride)), conv_bn(c, c))
         self.enc1 = nn.Sequential(conv_bn(c, 2 * c, 3, 2), conv_bn(2 * c, 2 * c))
         self.enc2 = nn.Sequential(conv_bn(2 * c, 4 * c, 3, 2), conv_bn(4 * c, 4 * c))
         self.enc3 = nn.Sequential(conv_bn(4 * c, 4 * c, 3, 2), conv_bn(4 * c, 4 * c))
-        self.up2 = Up(4 * c, 4 * c, 2 * c)
-        self.up1 = Up(2 * c, 2 * c, c)
-        self.up0 = Up(c, c, c)
+        k = int(fuse_kernel)
+        self.up2 = Up(4 * c, 4 * c, 2 * c, k)
+        self.up1 = Up(2 * c, 2 * c, c, k)
+        self.up0 = Up(c, c, c, k)
         self.heads = Heads(c, dropout)
 
     def forward(self, x):
@@ -225,8 +234,9 @@ class UNet(nn.Module):
 
 
 @register_dense_net("unet")
-def unet(in_channels: int, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1) -> nn.Module:
-    return UNet(in_channels, channels, dropout, stem_stride)
+def unet(in_channels: int, channels: int = 32, dropout: float = 0.0, stem_stride: int = 1,
+         fuse_kernel: int = 3) -> nn.Module:
+    return UNet(in_channels, channels, dropout, stem_stride, fuse_kernel)
 
 
 def stage_outputs(trunk: nn.Module, x: torch.Tensor) -> list[torch.Tensor]:

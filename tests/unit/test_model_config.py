@@ -59,6 +59,7 @@ def test_the_encoder_unet_takes_the_configured_image_backbone():
                                                                  "backbone=none", "backbone=efficientnet_lite0"]),
     (["backbone=none"], ["regressor", "backbone=none", "model=dense model/net=unet"]),
     (["model=dense", "model/net=unet", "model.net.stem_stride=3"], ["model.net.stem_stride must be 1 or 2"]),
+    (["model=dense", "model/net=unet", "model.net.fuse_kernel=2"], ["model.net.fuse_kernel must be 1 or 3"]),
 ])
 def test_a_mismatched_family_network_and_backbone_is_refused_naming_the_fix(overrides, words):
     with pytest.raises(ConfigError) as info:
@@ -73,8 +74,22 @@ def test_unknown_networks_and_options_are_refused_with_the_choices():
         build_dense_net({"name": "resnet"}, 3)
     with pytest.raises(ConfigError, match="model.net=ggcnn has no option channels; its options: none"):
         build_dense_net({"name": "ggcnn", "channels": 8}, 1)
-    assert net_options("unet") == ("channels", "dropout", "stem_stride")
+    assert net_options("unet") == ("channels", "dropout", "stem_stride", "fuse_kernel")
     assert net_options("grconvnet") == ("channels", "dropout") and net_options(ENCODER_UNET) == ("channels",)
+
+
+def test_a_1x1_fuse_drops_exactly_the_decoders_3x3_taps_and_keeps_the_maps_size():
+    """model.net.fuse_kernel=1: the first convolution of each decoder level becomes 1x1. At width 4 on RGB the
+    three levels mix (16 + 16) -> 8, (8 + 8) -> 4 and (4 + 4) -> 4 channels, so 8 of 9 taps of
+    32*8 + 16*4 + 8*4 = 352 kernel rows go: 2,816 weights fewer; nothing else changes."""
+    def params(m):
+        return sum(p.numel() for p in m.parameters())
+    three = build_dense_net({"name": "unet", "channels": 4, "stem_stride": 2}, 3)
+    one = build_dense_net({"name": "unet", "channels": 4, "stem_stride": 2, "fuse_kernel": 1}, 3)
+    assert params(three) - params(one) == 2_816
+    assert one.up0.conv[0][0].kernel_size == (1, 1) and one.up0.conv[1][0].kernel_size == (3, 3)
+    assert params(build_dense_net({"name": "unet", "channels": 4, "stem_stride": 2, "fuse_kernel": 3}, 3)) == params(three)
+    assert one(torch.zeros(2, 3, 40, 40)).shape == (2, 4, 40, 40)
 
 
 def test_swapping_a_recipes_network_names_the_option_to_drop():

@@ -6,3 +6,4 @@ name: unet
 channels: 32       # 32: about 0.84M parameters on RGB
 dropout: 0.0
 stem_stride: 1     # 2: a strided first convolution, every level at half resolution (a quarter of the FLOPs)
+fuse_kernel: 3     # 1: each decoder level mixes its skip connection with a 1x1 convolution (a third fewer FLOPs)
