@@ -100,15 +100,15 @@ class _Zygote:
         if "ready" not in ready:
             raise RuntimeError("the tests' fork server (tests/zygote.py) did not start")
 
-    def run(self, module: str, args: list[str], cwd: Path, env: dict, timeout: float,
-            merge_stderr: bool) -> subprocess.CompletedProcess:
+    def run(self, module: str | None, args: list[str], cwd: Path, env: dict, timeout: float,
+            merge_stderr: bool, code: str | None = None) -> subprocess.CompletedProcess:
         import select
         import signal
         import tempfile
 
         with tempfile.TemporaryDirectory(prefix="zygote-") as tmp:
             out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
-            req = {"module": module, "args": args, "cwd": str(cwd), "env": env, "stdout": str(out),
+            req = {"module": module, "code": code, "args": args, "cwd": str(cwd), "env": env, "stdout": str(out),
                    "stderr": str(err), "merge": merge_stderr}
             self.proc.stdin.write(json.dumps(req) + "\n")
             self.proc.stdin.flush()
@@ -119,7 +119,7 @@ class _Zygote:
             rc = json.loads(self.proc.stdout.readline())["rc"]
             stdout = out.read_text(errors="replace") if out.is_file() else ""
             stderr = "" if merge_stderr else (err.read_text(errors="replace") if err.is_file() else "")
-        argv = [sys.executable, "-m", module, *args]
+        argv = [sys.executable, *(["-m", module] if module is not None else ["-c", code]), *args]
         if not ready:
             raise subprocess.TimeoutExpired(argv, timeout, output=stdout, stderr=stderr)
         return subprocess.CompletedProcess(argv, rc, stdout, stderr)
@@ -151,9 +151,21 @@ def run_module(module: str, args: Sequence[str] = (), cwd: os.PathLike | str = R
     """``python -m MODULE ARGS`` with its output captured (stderr into stdout with ``merge_stderr``), as a
     child of the fork server (:mod:`zygote`: the same run without the 6 s of imports), or as a fresh
     interpreter when ``env`` is not the server's (``RECTGRASP_TEST_FORK=0`` makes every run fresh)."""
+    return _run(module, None, args, cwd, env, timeout, merge_stderr)
+
+
+def run_code(code: str, cwd: os.PathLike | str = REPO, env: dict | None = None,
+             timeout: float = 240) -> subprocess.CompletedProcess:
+    """``python -c CODE`` with its output captured, where :func:`run_module` would run it: a process that
+    never saw this one's state (its imports, its registrations), without the 6 s of importing torch again."""
+    return _run(None, code, (), cwd, env, timeout, False)
+
+
+def _run(module: str | None, code: str | None, args: Sequence[str], cwd, env: dict | None, timeout: float,
+         merge_stderr: bool) -> subprocess.CompletedProcess:
     global _zygote
     env = cli_env() if env is None else env
-    argv = [sys.executable, "-m", module, *args]
+    argv = [sys.executable, *(["-m", module] if module is not None else ["-c", code]), *args]
     if os.environ.get("RECTGRASP_TEST_FORK", "1") != "0":
         if _zygote is None:
             import atexit
@@ -161,7 +173,7 @@ def run_module(module: str, args: Sequence[str] = (), cwd: os.PathLike | str = R
             _zygote = _Zygote()
             atexit.register(_zygote.close)
         if _same_start(env, _zygote.env):
-            return _zygote.run(module, list(args), Path(cwd), env, timeout, merge_stderr)
+            return _zygote.run(module, list(args), Path(cwd), env, timeout, merge_stderr, code)
     return subprocess.run(argv, cwd=cwd, env=env, stdout=subprocess.PIPE,
                           stderr=subprocess.STDOUT if merge_stderr else subprocess.PIPE, text=True, timeout=timeout)
 

@@ -11,8 +11,9 @@ would give (SystemExit's code; 1 after an uncaught exception's traceback).
 Nothing is run in this process itself before forking (no torch operation, so
 no OpenMP pool a child could inherit half-made).
 
-Requests and replies are JSON lines on stdin / stdout. The client is
-:func:`helpers.run_module`; tests that need a real fresh interpreter (a
+Requests and replies are JSON lines on stdin / stdout. A request names a
+module (``python -m``) or carries the code of ``python -c`` (``"module": null``).
+The clients are :func:`helpers.run_module` and :func:`helpers.run_code`; tests that need a real fresh interpreter (a
 checkpoint loaded without the repository, signal races) start their own.
 """
 
@@ -42,10 +43,13 @@ def _child(req: dict) -> int:
     import runpy
 
     module, args = req["module"], req["args"]
-    sys.argv = [module, *args]
-    sys.path[0] = req["cwd"]            # what ``python -m`` puts first
+    sys.argv = [module, *args] if module is not None else ["-c", *args]
+    sys.path[0] = req["cwd"] if module is not None else ""      # what ``python -m`` / ``python -c`` put first
     try:
-        runpy.run_module(module, run_name="__main__", alter_sys=True)
+        if module is not None:
+            runpy.run_module(module, run_name="__main__", alter_sys=True)
+        else:
+            exec(compile(req["code"], "<string>", "exec"), {"__name__": "__main__", "__builtins__": __builtins__})
         code = 0
     except SystemExit as e:
         if e.code is None:

@@ -102,16 +102,40 @@ def _torchvision(arch: str, pretrained: bool) -> nn.Module:
         ) from exc
 
 
+def _random_features(arch: str) -> nn.Module:
+    """``features`` of torchvision's ``arch`` (AlexNet or VGG) with random weights, the ImageNet classifier never
+    initialised: it is dropped, and its 58M (AlexNet) or 124M (VGG19-BN) weights took 0.5 s and 2.4 s to draw on
+    a 2-core CPU, at every build (each test's model, each reload of a checkpoint). The model is built on the
+    ``meta`` device (no memory, no draws), then ``features`` alone gets memory and torchvision's initialisation
+    for ``arch``: PyTorch's default for AlexNet, which draws in construction order and so gives, for a seed, the
+    very weights ``get_model(arch, weights=None).features`` has; VGG's own rule (He-normal fan-out convolutions,
+    zero biases, BatchNorm 1 and 0), in distribution (its classifier's draws came before the convolutions'
+    redraw there)."""
+    with torch.device("meta"):
+        model = torchvision.models.get_model(arch, weights=None)
+    features = model.features.to_empty(device="cpu")
+    for module in features.modules():
+        if isinstance(module, (nn.Conv2d, nn.BatchNorm2d)):
+            module.reset_parameters()
+    if arch.startswith("vgg"):      # torchvision.models.VGG.__init__ with init_weights=True
+        for module in features.modules():
+            if isinstance(module, nn.Conv2d):
+                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+                if module.bias is not None:
+                    nn.init.constant_(module.bias, 0)
+    return features
+
+
 @register_backbone("alexnet")
 def alexnet(pretrained: bool, pool: str, pool_size: int):
-    m = _torchvision("alexnet", pretrained)
-    return pooled(m.features, 256, 6, pool, pool_size)
+    features = _torchvision("alexnet", True).features if pretrained else _random_features("alexnet")
+    return pooled(features, 256, 6, pool, pool_size)
 
 
 @register_backbone("vgg19_bn")
 def vgg19_bn(pretrained: bool, pool: str, pool_size: int):
-    m = _torchvision("vgg19_bn", pretrained)
-    return pooled(m.features, 512, 7, pool, pool_size)
+    features = _torchvision("vgg19_bn", True).features if pretrained else _random_features("vgg19_bn")
+    return pooled(features, 512, 7, pool, pool_size)
 
 
 def _resnet(arch: str, channels: int, pretrained: bool, pool: str, pool_size: int):

@@ -5,12 +5,10 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import torch
 
-from helpers import REPO, cli_env
+from helpers import REPO, run_code
 from src.models.module import GraspModule
 
 
@@ -38,8 +36,7 @@ with torch.no_grad():
     y = m(x)
 print(json.dumps({{"y": y.tolist(), "backbone": m.hparams.backbone}}))
 """
-    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, env=cli_env(), capture_output=True, text=True,
-                         timeout=180)
+    out = run_code(code, cwd=REPO, timeout=180)
     assert out.returncode == 0, out.stderr[-3000:]
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["backbone"] == "alexnet"

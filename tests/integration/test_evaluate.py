@@ -5,8 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import subprocess
-import sys
 import textwrap
 
 import cv2
@@ -14,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import CONF_DIR, cli_env, compose_cfg, run_module, tiny_overrides
+from helpers import CONF_DIR, compose_cfg, run_code, run_module, tiny_overrides
 
 # enough training for a non-zero val/acc on the 16 validation images (about 25 s on 2 cores)
 TRAIN = ["data.val_fraction=0.5", "data.batch_size=16", "data.batches_per_epoch=15", "data.val_batch_size=16",
@@ -142,8 +140,7 @@ def test_checkpoint_loads_anywhere_without_downloads(trained, tmp_path):
             assert torch.equal(m.eval()(x), p(x))
         print("ok", p.hparams.preprocessing["input_size"])
     """)
-    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=cli_env(), capture_output=True, text=True,
-                       timeout=120)
+    p = run_code(code, cwd=tmp_path, timeout=120)
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["ok", "64"]
 

@@ -15,8 +15,7 @@ import numpy as np
 import pytest
 import torch
 
-from helpers import REPO, cli_env
-from helpers import make_checkpoint
+from helpers import REPO, make_checkpoint, run_module
 
 # the exported model runs the Python pipeline's own view functions (src.data.viewops): its input and raw
 # outputs agree to float rounding; the rectangles within these bounds (a near-tie of two peaks may swap)
@@ -91,8 +90,7 @@ def test_scripted_export_matches_python_pipeline(backbone, size, depth, border):
 def test_cli_export_loads_without_repo_or_pickle(tmp_path):
     ckpt = make_checkpoint(tmp_path / "m.ckpt", view_grasp=None)
     out = tmp_path / "model.pt"
-    p = subprocess.run([sys.executable, "-m", "src.export", f"ckpt={ckpt}", f"out={out}"], cwd=tmp_path,
-                       env=cli_env(), capture_output=True, text=True, timeout=180)
+    p = run_module("src.export", [f"ckpt={ckpt}", f"out={out}"], cwd=tmp_path, timeout=180)
     assert p.returncode == 0, p.stderr
     assert "exported torchscript" in p.stdout and out.is_file()
     rgb, dep = next(frames((103,)))

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from helpers import compose_cfg, popen_train, record_of, tiny_dense_overrides, tiny_overrides, wait_for
+from helpers import compose_cfg, popen_train, record_of, run_cli, tiny_dense_overrides, tiny_overrides, wait_for
 
 
 #: the ``trainer.max_epochs`` of a run that must still be training when the signal comes
@@ -122,9 +122,8 @@ def failed_resume(synth_root, completed_run, tmp_path_factory):
     shutil.copytree(completed_run, resumed)
     last = resumed / "checkpoints" / "last.ckpt"
     last.write_bytes(last.read_bytes()[:1000])
-    proc = popen_train(tiny_overrides(synth_root) + [f"hydra.run.dir={resumed}", "resume=true", "trainer.max_epochs=2"])
-    stdout, stderr = proc.communicate(timeout=240)
-    return proc.returncode, stdout, stderr, resumed, last
+    proc = run_cli(tiny_overrides(synth_root) + [f"hydra.run.dir={resumed}", "resume=true", "trainer.max_epochs=2"])
+    return proc.returncode, proc.stdout, proc.stderr, resumed, last
 
 
 

@@ -8,17 +8,16 @@ import shutil
 
 import pytest
 
-from helpers import REPO, popen_train, record_of, tiny_overrides
+from helpers import REPO, record_of, run_cli, tiny_overrides
 
 
 @pytest.fixture(scope="module")
 def failed_sweep(synth_root, tmp_path_factory):
     """``-m data.batch_size=8,0``: job 1 fails. (exit status, stdout, stderr, sweep folder)."""
     sweep = tmp_path_factory.mktemp("sweep") / "sweep"
-    proc = popen_train(tiny_overrides(synth_root) + ["data.batch_size=8,0", "hydra.callbacks.report.plots=false",
-                                                f"hydra.sweep.dir={sweep}"], multirun=True)
-    stdout, stderr = proc.communicate(timeout=300)
-    return proc.returncode, stdout, stderr, sweep
+    proc = run_cli(tiny_overrides(synth_root) + ["data.batch_size=8,0", "hydra.callbacks.report.plots=false",
+                                                 f"hydra.sweep.dir={sweep}"], multirun=True, timeout=300)
+    return proc.returncode, proc.stdout, proc.stderr, sweep
 
 
 
@@ -42,9 +41,9 @@ def test_a_rerun_sweep_skips_its_completed_jobs(failed_sweep, synth_root, tmp_pa
     shutil.copytree(failed_sweep[3], sweep)
     jobs = sorted(p for p in sweep.iterdir() if (p / "metrics.json").is_file())
     before = [(j / "metrics.json").read_bytes() for j in jobs]
-    proc = popen_train(tiny_overrides(synth_root) + ["data.batch_size=8,0", "hydra.callbacks.report.plots=false",
-                                                f"hydra.sweep.dir={sweep}"], multirun=True)
-    stdout, stderr = proc.communicate(timeout=300)
+    proc = run_cli(tiny_overrides(synth_root) + ["data.batch_size=8,0", "hydra.callbacks.report.plots=false",
+                                                 f"hydra.sweep.dir={sweep}"], multirun=True, timeout=300)
+    stdout, stderr = proc.stdout, proc.stderr
     assert proc.returncode == 1, stderr[-3000:]
     assert f"job already completed in {jobs[0]} with these settings: skipped" in stdout + stderr
     assert (jobs[0] / "metrics.json").read_bytes() == before[0]              # not retrained

@@ -277,19 +277,20 @@ def test_frozen_backbone_and_batchnorm_statistics(bn, synth_root, tmp_path):
 # --------------------------------------------------------------------------
 
 LEARN = ["backbone=resnet18", "backbone.pretrained=false", "backbone.pool=spatial", "backbone.pool_size=2",
-         "view.input_size=128", "data.split=image", "data.val_fraction=0.5", "augmentation=rotate_zoom",
+         "view.input_size=64", "data.split=image", "data.val_fraction=0.5", "augmentation=rotate",
          "eval.augment=true", "eval.batches=10", "eval.batch_size=50",
-         "data.batch_size=32", "data.batches_per_epoch=200", "trainer.max_epochs=3", "cache=auto", "seed=0"]
+         "data.batch_size=32", "data.batches_per_epoch=100", "trainer.max_epochs=2", "cache=auto", "seed=0"]
 
 
 def test_short_training_learns(synth_root, tmp_path):
-    """Random-weight ResNet18 features (kept spatial, 2x2), the paper's head, 600 steps, augmented validation.
+    """Random-weight ResNet18 features (kept spatial, 2x2), the paper's head, 200 steps over the 8 rotations of
+    16 images at 64 px, validation over the 8 rotations of the other 16.
 
-    Measured with seeds 0-7: untrained val/acc 0.000 for every seed (a fresh Tanh head outputs about 0:
-    rectangles at the view's corner); trained final val/acc 0.14-0.37 (median 0.29), best 0.22-0.40;
-    val/loss falls to 0.06-0.11 of the untrained one. The thresholds are about half the lowest value seen.
-    (A constant prediction of the mean training target scores about 0.29 on this validation: in this
-    budget the head learns the targets' distribution more than per-image geometry.)
+    Measured with seeds 0-7 (synthetic set version 5): untrained val/acc 0.000 for every seed (a fresh Tanh
+    head outputs about 0: rectangles at the view's corner); trained final val/acc 0.42-0.58 (median 0.46), best
+    0.42-0.58; val/loss falls to 0.05-0.08 of the untrained one. The thresholds are about half the lowest value
+    seen. (It was 600 steps of the 48 rotations and zooms at 128 px, 50 s on a 2-core AVX2 EPYC; this is 11 s
+    there, and learns as much: 0.33-0.59 at 64 px with the 48 variants.)
     """
     import lightning as L
 
@@ -311,9 +312,9 @@ def test_short_training_learns(synth_root, tmp_path):
     print(f"untrained {untrained}, trained {trained}, history {[r['val/acc'] for r in rec['history']]}")
     assert rec["data"]["images"] == {"train": 16, "val": 16, "test": 0}
     assert untrained["val/acc"] <= 0.02
-    assert trained["val/acc"] >= 0.07
-    assert trained["val/acc_best"] >= 0.12
-    assert trained["val/loss"] < 0.5 * untrained["val/loss"]
+    assert trained["val/acc"] >= 0.2
+    assert trained["val/acc_best"] >= 0.2
+    assert trained["val/loss"] < 0.2 * untrained["val/loss"]
     assert trained["val/acc_best"] == pytest.approx(max(r["val/acc"] for r in rec["history"]))
 
 

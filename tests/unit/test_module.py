@@ -117,6 +117,49 @@ def test_feature_dim_of_the_other_backbones(name):
     assert f.shape == (1, dim)
 
 
+def test_random_alexnet_features_are_torchvisions_for_the_same_seed_without_the_classifier():
+    """The random AlexNet trunk is built without drawing the 58M classifier weights it drops: for a seed its
+    convolutions are, bit for bit, those of ``torchvision.models.alexnet(weights=None).features`` (the
+    independent reference, which draws them first, in construction order)."""
+    import torchvision
+
+    torch.manual_seed(3)
+    module, _ = build_backbone("alexnet", pretrained=False)
+    torch.manual_seed(3)
+    reference = torchvision.models.alexnet(weights=None).features
+    ours = [p for m in _convs_and_linears(module) for p in (m.weight, m.bias)]
+    theirs = [p for m in _convs_and_linears(reference) for p in (m.weight, m.bias)]
+    assert len(ours) == len(theirs) == 10
+    assert all(a.shape == b.shape and torch.equal(a, b) for a, b in zip(ours, theirs))
+    assert not any(p.is_meta for p in module.parameters())
+
+
+@pytest.mark.slow      # over 0.8 s alone (docs/tests.md): the reference builds VGG19-BN's 124M classifier weights
+def test_random_vgg_features_follow_torchvisions_initialisation():
+    """VGG19-BN's random trunk, built without its classifier, has torchvision's layers and initialisation: each
+    convolution He-normal with fan-out (std sqrt(2 / (out channels * 3 * 3)), worked out per layer), zero
+    biases, BatchNorm weight 1 and bias 0 with fresh running statistics."""
+    import torchvision
+
+    module, _ = build_backbone("vgg19_bn", pretrained=False)
+    ours = list(module.modules())
+    reference = list(torchvision.models.vgg19_bn(weights=None).features.modules())
+    def layers(mods):
+        return [(type(m).__name__, tuple(p.shape for p in m.parameters(recurse=False))) for m in mods
+                if isinstance(m, (nn.Conv2d, nn.BatchNorm2d, nn.MaxPool2d))]
+    assert layers(ours) == layers(reference)        # the same layers, in order
+    convs = [m for m in ours if isinstance(m, nn.Conv2d)]
+    norms = [m for m in ours if isinstance(m, nn.BatchNorm2d)]
+    assert len(convs) == len(norms) == 16
+    for conv in convs:
+        expected = math.sqrt(2.0 / (conv.out_channels * 3 * 3))
+        assert conv.weight.std().item() == pytest.approx(expected, rel=0.05), conv
+        assert conv.weight.mean().abs().item() < 0.05 * expected
+        assert torch.count_nonzero(conv.bias) == 0
+    for bn in norms:
+        assert torch.all(bn.weight == 1) and torch.all(bn.bias == 0)
+        assert torch.all(bn.running_mean == 0) and torch.all(bn.running_var == 1)
+
 def test_pooled_spatial_and_global_semantics():
     trunk = nn.Identity()
     x = torch.arange(2 * 3 * 4 * 4, dtype=torch.float32).reshape(2, 3, 4, 4)
