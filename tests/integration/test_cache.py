@@ -39,15 +39,24 @@ def _cfg(root, run_dir, cache_dir, *overrides):
 @pytest.fixture(scope="module")
 def tiny_set(tmp_path_factory):
     from src.data.synthetic import ensure_synthetic
-    return ensure_synthetic(tmp_path_factory.mktemp("syn") / "set", images=20, seed=3)
+    # with the pcdNNNNd.tiff that src.data.prepare writes (as the session's set has): each training decodes
+    # the set, and parsing a 300k-point ASCII cloud takes about a second
+    return ensure_synthetic(tmp_path_factory.mktemp("syn") / "set", images=20, seed=3, progress=False, workers=1,
+                            depth_tiffs=True)
 
 
 def _history(record):
     return [(r["epoch"], r["train/loss"], r["val/loss"], r["val/acc"]) for r in record["history"]]
 
 
-def test_cached_training_equals_online_in_fp32(tiny_set, tmp_path):
-    online = train(_cfg(tiny_set, tmp_path / "online", tmp_path / "cache", "cache=off"))
+@pytest.fixture(scope="module")
+def online(tiny_set, tmp_path_factory):
+    """The reference both cache checks compare with: the same training without a cache (read-only)."""
+    tmp = tmp_path_factory.mktemp("online")
+    return train(_cfg(tiny_set, tmp / "run", tmp / "unused_cache", "cache=off"))
+
+
+def test_cached_training_equals_online_in_fp32(tiny_set, online, tmp_path):
     cached = train(_cfg(tiny_set, tmp_path / "cached", tmp_path / "cache", "cache=on",
                         "cache.dtype=float32"))
     assert online["status"] == cached["status"] == "completed"
@@ -56,9 +65,8 @@ def test_cached_training_equals_online_in_fp32(tiny_set, tmp_path):
     assert len(list((tmp_path / "cache").glob("*/index.json"))) == 2       # train and val caches
 
 
-def test_float16_cache_within_tolerance_and_shared_across_head_settings(tiny_set, tmp_path):
+def test_float16_cache_within_tolerance_and_shared_across_head_settings(tiny_set, online, tmp_path):
     cache_dir = tmp_path / "cache"
-    online = train(_cfg(tiny_set, tmp_path / "online", cache_dir, "cache=off"))
     half = train(_cfg(tiny_set, tmp_path / "half", cache_dir, "cache=on"))
     for (e1, tl1, vl1, _), (e2, tl2, vl2, _) in zip(_history(online), _history(half)):
         assert e1 == e2
