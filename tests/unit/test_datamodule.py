@@ -48,11 +48,19 @@ def test_training_label_is_a_transformed_positive_for_every_variant(tiny_dm, pap
     rng = np.random.default_rng(0)
     variants = list(paper_augmentation.variants) + [(rng.uniform(0, 2 * math.pi), rng.uniform(0.5, 1.0))
                                                    for _ in range(4)]       # and a few `random` ones
+    # every variant's geometry at one draw of the label (u = 0.37); the draw's ends too (u = 0 and 0.999, the
+    # first and the last positive) on one variant per rotation, the zooms in turn, and on the random ones:
+    # rendering the view is what takes the time here
+    rotations = sorted({round(a, 9) for a, _ in paper_augmentation.variants})
+    zooms = sorted({z for _, z in paper_augmentation.variants})
+    ends = {variants.index(next(v for v in variants if round(v[0], 9) == r and v[1] == zooms[i % len(zooms)]))
+            for i, r in enumerate(rotations)} | set(range(len(paper_augmentation.variants), len(variants)))
+    assert len(rotations) == 8 and len(ends) == 12
     chosen = set()
     for k, (angle, zoom) in enumerate(variants):
         expected = hand_view_points(pos, center, CROP, INPUT, angle, zoom)          # (M, 4, 2)
         inside = [(0 <= e.mean(0)[0] < INPUT) and (0 <= e.mean(0)[1] < INPUT) for e in expected]
-        for u in (0.0, 0.37, 0.999):
+        for u in ((0.0, 0.37, 0.999) if k in ends else (0.37,)):
             item = ds[(image, k, angle, zoom, u, False, 0.0, 0.0)]
             assert item["x"].shape == (3, INPUT, INPUT) and item["x"].dtype == torch.float32
             label = item["grasp"].numpy().astype(np.float64)
