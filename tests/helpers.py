@@ -101,7 +101,7 @@ class _Zygote:
             raise RuntimeError("the tests' fork server (tests/zygote.py) did not start")
 
     def run(self, module: str | None, args: list[str], cwd: Path, env: dict, timeout: float,
-            merge_stderr: bool, code: str | None = None) -> subprocess.CompletedProcess:
+            merge_stderr: bool, code: str | None = None, fsize: int | None = None) -> subprocess.CompletedProcess:
         import select
         import signal
         import tempfile
@@ -109,7 +109,7 @@ class _Zygote:
         with tempfile.TemporaryDirectory(prefix="zygote-") as tmp:
             out, err = Path(tmp) / "stdout", Path(tmp) / "stderr"
             req = {"module": module, "code": code, "args": args, "cwd": str(cwd), "env": env, "stdout": str(out),
-                   "stderr": str(err), "merge": merge_stderr}
+                   "stderr": str(err), "merge": merge_stderr, "fsize": fsize}
             self.proc.stdin.write(json.dumps(req) + "\n")
             self.proc.stdin.flush()
             pid = json.loads(self.proc.stdout.readline())["pid"]
@@ -147,11 +147,14 @@ def _same_start(env: dict, start: dict) -> bool:
 
 
 def run_module(module: str, args: Sequence[str] = (), cwd: os.PathLike | str = REPO, env: dict | None = None,
-               timeout: float = 240, merge_stderr: bool = False) -> subprocess.CompletedProcess:
+               timeout: float = 240, merge_stderr: bool = False,
+               file_size_limit: int | None = None) -> subprocess.CompletedProcess:
     """``python -m MODULE ARGS`` with its output captured (stderr into stdout with ``merge_stderr``), as a
     child of the fork server (:mod:`zygote`: the same run without the 6 s of imports), or as a fresh
-    interpreter when ``env`` is not the server's (``RECTGRASP_TEST_FORK=0`` makes every run fresh)."""
-    return _run(module, None, args, cwd, env, timeout, merge_stderr)
+    interpreter when ``env`` is not the server's (``RECTGRASP_TEST_FORK=0`` makes every run fresh).
+    ``file_size_limit``: the largest file, in bytes, the run may write (``RLIMIT_FSIZE``: a full disk, as the
+    run sees it; under the fork server the captured output files are capped too, so keep it above the output)."""
+    return _run(module, None, args, cwd, env, timeout, merge_stderr, file_size_limit)
 
 
 def run_code(code: str, cwd: os.PathLike | str = REPO, env: dict | None = None,
@@ -162,7 +165,7 @@ def run_code(code: str, cwd: os.PathLike | str = REPO, env: dict | None = None,
 
 
 def _run(module: str | None, code: str | None, args: Sequence[str], cwd, env: dict | None, timeout: float,
-         merge_stderr: bool) -> subprocess.CompletedProcess:
+         merge_stderr: bool, fsize: int | None = None) -> subprocess.CompletedProcess:
     global _zygote
     env = cli_env() if env is None else env
     argv = [sys.executable, *(["-m", module] if module is not None else ["-c", code]), *args]
@@ -173,9 +176,16 @@ def _run(module: str | None, code: str | None, args: Sequence[str], cwd, env: di
             _zygote = _Zygote()
             atexit.register(_zygote.close)
         if _same_start(env, _zygote.env):
-            return _zygote.run(module, list(args), Path(cwd), env, timeout, merge_stderr, code)
+            return _zygote.run(module, list(args), Path(cwd), env, timeout, merge_stderr, code, fsize)
+
+    def limit() -> None:
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (fsize, resource.RLIM_INFINITY))
+
     return subprocess.run(argv, cwd=cwd, env=env, stdout=subprocess.PIPE,
-                          stderr=subprocess.STDOUT if merge_stderr else subprocess.PIPE, text=True, timeout=timeout)
+                          stderr=subprocess.STDOUT if merge_stderr else subprocess.PIPE, text=True, timeout=timeout,
+                          preexec_fn=limit if fsize is not None else None)
 
 
 def variant_set(src: Path, dst: Path, skip: Sequence[str] = (), write: dict[str, bytes] | None = None) -> Path:

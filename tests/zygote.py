@@ -12,7 +12,9 @@ Nothing is run in this process itself before forking (no torch operation, so
 no OpenMP pool a child could inherit half-made).
 
 Requests and replies are JSON lines on stdin / stdout. A request names a
-module (``python -m``) or carries the code of ``python -c`` (``"module": null``).
+module (``python -m``) or carries the code of ``python -c`` (``"module": null``),
+and may cap the size of the files the run writes (``"fsize"``: ``RLIMIT_FSIZE``,
+which caps the child's stdout and stderr files as well).
 The clients are :func:`helpers.run_module` and :func:`helpers.run_code`; tests that need a real fresh interpreter (a
 checkpoint loaded without the repository, signal races) start their own.
 """
@@ -40,6 +42,10 @@ def _child(req: dict) -> int:
     sys.stdin = open(0, "r", closefd=False)
     sys.stdout = open(1, "w", buffering=1, closefd=False)
     sys.stderr = open(2, "w", buffering=1, closefd=False)
+    if req.get("fsize") is not None:      # the largest file the run may write (its own output files too)
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (req["fsize"], resource.RLIM_INFINITY))
     import runpy
 
     module, args = req["module"], req["args"]

@@ -5,7 +5,6 @@ temporary stays. Exit status 1 keeps one meaning (some inputs failed): a crash e
 from __future__ import annotations
 
 import json
-import resource
 import subprocess
 import sys
 from pathlib import Path
@@ -98,14 +97,7 @@ def test_a_crash_exits_2_with_its_traceback(capsys):
 
 
 def _cli(module: str, args: list[str], cwd: Path, limit: int | None = None) -> subprocess.CompletedProcess:
-    def preexec():
-        if limit is not None:
-            resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
-
-    if limit is None:
-        return run_module(module, args, cwd=cwd, timeout=180)
-    return subprocess.run([sys.executable, "-m", module, *args], cwd=cwd, env=cli_env(), capture_output=True,
-                          text=True, timeout=180, preexec_fn=preexec)
+    return run_module(module, args, cwd=cwd, timeout=180, file_size_limit=limit)
 
 
 def _one_error(p: subprocess.CompletedProcess, path: Path, reason: str) -> None:
