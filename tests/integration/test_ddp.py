@@ -52,7 +52,8 @@ def test_rectangle_accuracy_sums_its_counts_over_processes(tmp_path):
     single.update(torch.tensor(SHARES[0] + SHARES[1]), torch.tensor([GT] * 5)[:, None])
     assert float(single.compute()) == pytest.approx(3 / 5)
     # forked, not spawned: the workers need nothing a fresh interpreter gives, and spawning them pays the
-    # imports of torch twice over (a training under DDP, below, is a real launch)
+    # imports of torch twice over (a training under DDP, below, is a real launch). Their tensors (a few
+    # elements) stay far below the size at which torch enters its OpenMP threads, which a fork does not copy
     mp.start_processes(_worker, args=(2, _free_port(), str(tmp_path)), nprocs=2, join=True, start_method="fork")
     for rank in (0, 1):
         got = json.loads((tmp_path / f"rank{rank}.json").read_text())
