@@ -8,7 +8,7 @@
 # the labels' median h / w times w); Adam with a cosine schedule over 9 epochs. Its budget is 15 minutes of
 # training on a 2-core AVX2 CPU: on a 2-core AMD EPYC (Zen 3, AVX2 only, fp32) a run took 10.6-11.0 min.
 # Label-free, image-wise 5-fold: 86.5 % last-5, 87.3 % at the last epoch, top-5 90.7 %, GT-centred 73.6 %;
-# one fixed grasp 8.3 / 40.6 %. Width 32 (model.net.channels=32, the tier until the width was measured on
+# one fixed grasp 8.3 / 40.6 %; object-wise 86.9 % last-5, 87.3 % final (floor 8.6 %). Width 32 (model.net.channels=32, the tier until the width was measured on
 # real AVX2 CPUs) scores 87.6 % last-5 and 89.2 % final, and takes 17 min on that EPYC (32 min on a Zen 1)
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
 # Measured with:
