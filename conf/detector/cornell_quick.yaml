@@ -21,5 +21,5 @@ defaults:
 detector_name: cornell_quick
 model:
   net:
-    channels: 24        # 0.56 of width 32's FLOPs, 0.62 of its time on the EPYC; 1.1 points lower last-5 over the 5 image-wise folds
+    channels: 24        # 0.56 of width 32's FLOPs, 0.62 of its time on a 2-core Zen 3 EPYC; 1.1 points lower last-5 over the 5 image-wise folds
     stem_stride: 2      # on fold 0: 0.805 after 9 epochs, as fast per epoch as stride 1 (0.734 after 3) in 40 % of the time

@@ -144,6 +144,7 @@ def test_random_vgg_features_follow_torchvisions_initialisation():
     module, _ = build_backbone("vgg19_bn", pretrained=False)
     ours = list(module.modules())
     reference = list(torchvision.models.vgg19_bn(weights=None).features.modules())
+
     def layers(mods):
         return [(type(m).__name__, tuple(p.shape for p in m.parameters(recurse=False))) for m in mods
                 if isinstance(m, (nn.Conv2d, nn.BatchNorm2d, nn.MaxPool2d))]
@@ -159,6 +160,7 @@ def test_random_vgg_features_follow_torchvisions_initialisation():
     for bn in norms:
         assert torch.all(bn.weight == 1) and torch.all(bn.bias == 0)
         assert torch.all(bn.running_mean == 0) and torch.all(bn.running_var == 1)
+
 
 def test_pooled_spatial_and_global_semantics():
     trunk = nn.Identity()
