@@ -5,7 +5,12 @@
 # label-free, image-wise 5-fold, at width 24): a U-Net from scratch predicting grasp quality, angle and width maps on 112-px RGD
 # views (depth in blue, as the real crops store it), 8 rotations, the crop placed by no label (the image
 # centre; 400 px of the 640 x 480 synthetic frames, where the objects stand, so that a rectangle is as large
-# against the crop as on the real 224 crops), 5 epochs of 4,576 views.
+# against the crop as on the real 224 crops), 2 epochs of 4,576 views at twice the recipe's learning rate.
+# The schedule (issue #18: 3 minutes on a 2-core AVX2 CPU), chosen on 885 held-out images of a second set
+# (python -m src.evaluate ckpt=<run>/checkpoints/last.ckpt data=synthetic data.source_options.seed=1 split=all):
+# 0.759 label-free, against 0.766 for 5 epochs at lr 1e-3 (6 min 15 s), 0.751 for 3 and 0.747 for 2 at
+# lr 1e-3, 0.716 for 2 at 3e-3; 3 min 9 s on a 2-core AMD EPYC Zen 3 (fp32), generation included
+# (docs/results.md, "The quickstart, measured").
 # The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 128 px, continuous
 # rotations and zooms; 58.6 % label-free on the same real folds).
 defaults:
@@ -16,4 +21,6 @@ experiment_name: quickstart
 view:
   crop_center: image     # 400 px: data=synthetic's view (conf/view/synthetic.yaml)
 trainer:
-  max_epochs: 5
+  max_epochs: 2
+optimizer:
+  lr: 2.0e-3             # the cosine schedule over 2 epochs: 0.759 held out, against 0.747 at the recipe's 1e-3

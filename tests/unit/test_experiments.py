@@ -280,11 +280,16 @@ def test_cornell_benchmark_sweeps_every_recipe_over_both_splits_and_five_folds()
 
 def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     """Issue #17: the quickstart follows the real measurements: detector=cornell_quick's network, views and
-    decoding, on the embedded synthetic set, label-free, with its own shorter budget."""
+    decoding, on the embedded synthetic set, label-free, with its own shorter budget. Issue #18: that budget
+    is 2 epochs at twice the recipe's learning rate (docs/results.md, "The quickstart, measured": on 885
+    held-out synthetic images 0.759 against 0.766 for 5 epochs at the recipe's rate, in 40 % of the time), so
+    the learning rate is the one setting of the recipe it does not share."""
     quick, real = _compose(["experiment=quickstart"]), _compose(["experiment=cornell_quick"])
     assert quick.detector_name == "cornell_quick" and quick.data.source == "synthetic"
     assert quick.view.crop_center == "image" and quick.view.crop_size == 400     # data=synthetic's view: where its objects stand
     for key in ("model.family", "backbone.name", "model.net.channels", "model.net.stem_stride", "view.input_size",
-                "view.border", "augmentation.name", "depth.placement", "model.decode.sigma", "optimizer.lr"):
+                "view.border", "augmentation.name", "depth.placement", "model.decode.sigma", "data.batch_size",
+                "data.batches_per_epoch", "scheduler._target_"):
         assert _select(quick, key) == _select(real, key), key
-    assert quick.trainer.max_epochs < real.trainer.max_epochs
+    assert (quick.trainer.max_epochs, real.trainer.max_epochs) == (2, 9)
+    assert quick.optimizer.lr == 2 * real.optimizer.lr
