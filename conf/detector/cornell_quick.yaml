@@ -11,6 +11,8 @@
 # one fixed grasp 8.3 / 40.6 %; object-wise 86.9 % last-5, 87.3 % final (floor 8.6 %). Width 32 (model.net.channels=32, the tier until the width was measured on
 # real AVX2 CPUs) scores 87.6 % last-5 and 89.2 % final, and takes 17 min on that EPYC (32 min on a Zen 1)
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
+# The minutes width 24 leaves on that EPYC, measured: trainer.max_epochs=11 gave 87.1 % last-5 over the same five
+# folds (+0.6, within their noise) and view.input_size=128 86.4 % on fold 0 (-0.8); neither adopted.
 # Measured with:
 #   python -m src.train -m experiment=cornell_quick data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
