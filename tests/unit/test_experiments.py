@@ -282,8 +282,8 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     """Issue #17: the quickstart follows the real measurements: detector=cornell_quick's network, views and
     decoding, on the embedded synthetic set, label-free, with its own shorter budget. Issue #18: that budget
     is 2 epochs at twice the recipe's learning rate (docs/results.md, "The quickstart, measured": on 885
-    held-out synthetic images 0.759 against 0.766 for 5 epochs at the recipe's rate, in 40 % of the time), so
-    the learning rate is the one setting of the recipe it does not share."""
+    held-out synthetic images 0.759 against 0.766 for 5 epochs at the recipe's rate, with 40 % of the steps), so
+    besides the epochs the learning rate is the one training setting of the recipe it does not share."""
     quick, real = _compose(["experiment=quickstart"]), _compose(["experiment=cornell_quick"])
     assert quick.detector_name == "cornell_quick" and quick.data.source == "synthetic"
     assert quick.view.crop_center == "image" and quick.view.crop_size == 400     # data=synthetic's view: where its objects stand
