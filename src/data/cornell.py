@@ -338,7 +338,7 @@ def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, inde
     written: ``xyz_mm`` rounded to :data:`PCD_DECIMALS` decimals (``q / 10**4`` for integers ``q``, the double
     nearest to the decimal written), so that a reader parses exactly the returned values and
     :func:`points_depth` of them is the depth :func:`pcd_raw_depth` reads back, to the bit. Packed RGB
-    integers take the array formatter (:mod:`src.data.pcdtext`); any other ``rgb`` Python's, same bytes."""
+    integers in the array formatter's range take it (:mod:`src.data.pcdtext`); any other points Python's, same bytes."""
     q = np.rint(np.asarray(xyz_mm, dtype=np.float64).reshape(-1, 3) * 10 ** PCD_DECIMALS).astype(np.int64)
     written = q.astype(np.float64) / 10 ** PCD_DECIMALS
     rgb = np.asarray(rgb, dtype=np.float64).ravel()
@@ -350,12 +350,12 @@ def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, inde
         f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n"
     )
     packed = rgb.size == n and bool(np.all((rgb == np.rint(rgb)) & (rgb >= 0) & (rgb < 1e8)))
-    if packed and np.all(index >= 0):
+    if packed and pcdtext.fits(q, PCD_DECIMALS, rgb.astype(np.int64), index.astype(np.int64)):
         rows = pcdtext.cloud_rows(q, PCD_DECIMALS, rgb.astype(np.int64), index.astype(np.int64))
     else:
         rows = "".join(map("%.4f %.4f %.4f %.6e %d\n".__mod__,
                            zip(*(written[:, k].tolist() for k in range(3)), rgb.tolist(), index.tolist()))).encode()
-    atomic_write_bytes(path, header.encode() + rows)
+    atomic_write_bytes(path, b"".join((header.encode(), rows)))   # one copy of the rows, not two
     return written
 
 

@@ -2,104 +2,113 @@
 
 Python's per-value ``"%.4f"`` costs about 1.5 µs a row, half a second for one
 300k-point Cornell cloud, which made point clouds half of the synthetic set's
-generation time. Here every column becomes a matrix of ASCII digits at once
-(integer arithmetic, no float formatting) and the padding is dropped in one
-pass, so the bytes are those of ``"%.4f %.4f %.4f %.6e %d\\n"`` exactly (tested
-against Python's formatting) at a small share of the cost.
+generation time. Here every field of every row is one or two 8-byte words
+looked up in small tables (a number's digits, right-aligned behind padding
+bytes, with its sign, point and separator), the rows are laid out as words,
+and the padding is dropped in one pass; so the bytes are those of
+``"%.4f %.4f %.4f %.6e %d\\n"`` exactly (tested against Python's formatting)
+at a tenth of the cost: about 80 ms for 300k rows on a 2-core AMD EPYC Zen 3
+(half the time of a byte-per-column layout, and no float formatting at all).
+
+:func:`fits` says which rows the tables cover: four decimals, coordinates below
+10**4 (metres, for millimetre clouds; a Cornell cloud's are below 2 m), packed
+RGB integers below 10**8 and pixel indices below 10**6 (640 x 480 is 307,200).
+A caller formats anything else with Python's ``%`` (:func:`src.data.cornell.write_pcd`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-_PAD = 0          # a byte no row contains, removed at the end
-_ZERO = ord("0")
+DECIMALS = 4           # the coordinates' decimals the tables are built for (Cornell's clouds: "%.4f" mm)
+_WORD = 8              # bytes in a table entry: one uint64 word
+_PAD = 0               # a byte no row contains, removed at the end
+_U8 = np.uint64(8)
 
 
-#: the four ASCII digits of every number below 10**4: a column of digits is a table lookup per four
-_FOUR = np.frombuffer("".join(f"{i:04d}" for i in range(10 ** 4)).encode(), dtype=np.uint8).reshape(-1, 4)
+def _words(strings: list[str], right: int = 0) -> np.ndarray:
+    """Each string as a little-endian uint64 word: its bytes from the first byte on (``right=0``), or
+    ending at byte ``right`` of the word behind padding bytes (a right-aligned number)."""
+    table = np.zeros((len(strings), _WORD), dtype=np.uint8)
+    for i, s in enumerate(strings):
+        b = np.frombuffer(s.encode(), dtype=np.uint8)
+        start = right - len(b) if right else 0
+        table[i, start:start + len(b)] = b
+    return table.view("<u8").ravel()
 
 
-def _digits(a: np.ndarray, width: int) -> np.ndarray:
-    """``(n, width)`` ASCII digits of the non-negative integers ``a``, most significant first, zero-padded."""
-    chunks = -(-width // 4)
-    out = np.empty((len(a), 4 * chunks), dtype=np.uint8)
-    rest = a
-    for k in range(chunks - 1, -1, -1):
-        rest, d = np.divmod(rest, 10 ** 4)
-        out[:, 4 * k:4 * k + 4] = _FOUR[d]
-    return out[:, 4 * chunks - width:]
+_LIMIT = 10 ** DECIMALS
+#: a coordinate's whole part with its sign, right-aligned in the word: entry ``sign * 10**4 + whole``
+_WHOLE = _words([f"{w}" for w in range(_LIMIT)] + [f"-{w}" for w in range(_LIMIT)], right=_WORD)
+#: its fraction, point and the space after it: ".dddd "
+_FRACTION = _words([f".{f:0{DECIMALS}d} " for f in range(_LIMIT)])
+_FOUR = _words([f"{f:04d}" for f in range(10 ** 4)])                 # four digits, zero-padded
+_LEAD = _words([f"{f}" for f in range(10 ** 4)], right=4)            # up to four, no leading zeros
+_TWO_LEAD = _words([""] + [f"{h}" for h in range(1, 100)], right=2)  # an index's digits above 10**4
+_TWO = _words([f"{d:02d}" for d in range(100)])
+_DIGIT_POINT = _words([f"{d}." for d in range(10)])
+_EXPONENT = _words([f"e+{e:02d} " for e in range(100)])
+_NEWLINE = np.uint64(ord("\n") << 48)
 
 
-def _ndigits(a: np.ndarray) -> np.ndarray:
-    """Decimal digits of each non-negative integer (0 has one)."""
-    n = np.ones(len(a), dtype=np.int64)
+def fits(xyz_q: np.ndarray, decimals: int, rgb: np.ndarray, index: np.ndarray) -> bool:
+    """Whether :func:`cloud_rows` can format these points (see the module's docstring)."""
+    if decimals != DECIMALS or len(index) == 0:
+        return decimals == DECIMALS
+    return bool(np.abs(xyz_q).max() < _LIMIT * 10 ** DECIMALS and rgb.min() >= 0 and rgb.max() < 10 ** 8
+                and index.min() >= 0 and index.max() < 10 ** 6)
+
+
+def _fixed(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``"%.4f " % (q / 10**4)`` of integers ``q`` as two words: the signed whole part, the rest."""
+    whole, fraction = np.divmod(np.abs(q), _LIMIT)
+    return _WHOLE[whole + (q < 0) * _LIMIT], _FRACTION[fraction]
+
+
+def _decimal_exponent(v: np.ndarray) -> np.ndarray:
+    """The exponent of the leading decimal digit of each non-negative integer (0 for 0)."""
+    e = np.zeros(len(v), dtype=np.int64)
     p = 10
     while True:
-        more = a >= p
+        more = v >= p
         if not more.any():
-            return n
-        n += more
+            return e
+        e += more
         p *= 10
 
 
-def _strip_leading(digits: np.ndarray, keep: np.ndarray) -> np.ndarray:
-    """Replace all but the last ``keep`` digits of each row by padding."""
-    width = digits.shape[1]
-    lead = np.arange(width)[None, :] < (width - keep)[:, None]
-    digits[lead] = _PAD
-    return digits
-
-
-def fixed(q: np.ndarray, decimals: int) -> np.ndarray:
-    """``"%.{decimals}f" % (q / 10**decimals)`` for integers ``q``, as a padded byte matrix."""
-    q = np.asarray(q, dtype=np.int64)
-    a = np.abs(q)
-    whole, frac = np.divmod(a, 10 ** decimals)
-    width = int(_ndigits(whole).max()) if len(q) else 1
-    sign = np.where(q < 0, ord("-"), _PAD).astype(np.uint8)[:, None]
-    int_part = _strip_leading(_digits(whole, width), _ndigits(whole))
-    dot = np.full((len(q), 1), ord("."), dtype=np.uint8)
-    return np.concatenate([sign, int_part, dot, _digits(frac, decimals)], axis=1)
-
-
-def integer(v: np.ndarray) -> np.ndarray:
-    """``"%d" % v`` for non-negative integers, as a padded byte matrix."""
+def scientific_digits(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The seven significant digits (an integer below 10**7) and the exponent of ``"%.6e" % v`` for
+    non-negative integers ``v`` below 10**8, rounded half to even as Python does for exact integers."""
     v = np.asarray(v, dtype=np.int64)
-    width = int(_ndigits(v).max()) if len(v) else 1
-    return _strip_leading(_digits(v, width), _ndigits(v))
-
-
-def scientific6(v: np.ndarray) -> np.ndarray:
-    """``"%.6e" % v`` for non-negative integers ``v`` below 10**8 (a packed RGB value), as a byte matrix:
-    seven significant digits, rounded half to even as Python's formatting does for exact integers."""
-    v = np.asarray(v, dtype=np.int64)
-    e = _ndigits(v) - 1
+    e = _decimal_exponent(v)
     shift = np.maximum(e - 6, 0)                      # digits to drop (one for 8-digit values)
     scale = 10 ** shift
     m, r = np.divmod(v, scale)
     half = scale // 2
-    up = (shift > 0) & ((r > half) | ((r == half) & (m % 2 == 1)))
-    m = m + up
+    m = m + ((shift > 0) & ((r > half) | ((r == half) & (m % 2 == 1))))
     m = m * 10 ** np.maximum(6 - e, 0)                # fewer than seven digits: append zeros
     carry = m >= 10 ** 7                              # 9999999.5 -> 1.000000e+(e+1)
-    m = np.where(carry, m // 10, m)
-    e = np.where(v == 0, 0, e + carry)
-    mant = _digits(m, 7)
-    n = len(v)
-    dot = np.full((n, 1), ord("."), dtype=np.uint8)
-    exp = np.concatenate([np.full((n, 1), ord("e"), np.uint8), np.full((n, 1), ord("+"), np.uint8),
-                          _digits(e, 2)], axis=1)
-    return np.concatenate([mant[:, :1], dot, mant[:, 1:], exp], axis=1)
+    return np.where(carry, m // 10, m), np.where(v == 0, 0, e + carry)
 
 
-def cloud_rows(xyz_q: np.ndarray, decimals: int, rgb: np.ndarray, index: np.ndarray) -> bytes:
-    """The rows ``"%.{d}f %.{d}f %.{d}f %.6e %d\\n"`` of points whose coordinates are the integers
-    ``xyz_q / 10**decimals``, packed RGB integers ``rgb`` and pixel indices ``index``."""
-    n = len(index)
-    space = np.full((n, 1), ord(" "), dtype=np.uint8)
-    newline = np.full((n, 1), ord("\n"), dtype=np.uint8)
-    cols = [fixed(xyz_q[:, 0], decimals), space, fixed(xyz_q[:, 1], decimals), space,
-            fixed(xyz_q[:, 2], decimals), space, scientific6(rgb), space, integer(index), newline]
-    table = np.concatenate(cols, axis=1).ravel()
-    return table[table != _PAD].tobytes()
+def cloud_rows(xyz_q: np.ndarray, decimals: int, rgb: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """The rows ``"%.4f %.4f %.4f %.6e %d\\n"`` of points whose coordinates are the integers
+    ``xyz_q / 10**4``, packed RGB integers ``rgb`` and pixel indices ``index``, as a uint8 array of the
+    file's bytes (write it as it is). Only for rows that :func:`fits`; a ValueError otherwise."""
+    xyz_q, rgb, index = (np.asarray(a, dtype=np.int64) for a in (xyz_q, rgb, index))
+    if not fits(xyz_q, decimals, rgb, index):
+        raise ValueError("cloud_rows formats 4-decimal coordinates below 10**4, packed RGB below 10**8 and "
+                         "pixel indices below 10**6; format other points with Python's '%' instead")
+    rows = np.empty((len(index), 9), dtype=np.uint64)
+    for k in range(3):
+        rows[:, 2 * k], rows[:, 2 * k + 1] = _fixed(xyz_q[:, k])
+    m, e = scientific_digits(rgb)
+    first, rest = np.divmod(m, 10 ** 6)
+    two, four = np.divmod(rest, 10 ** 4)
+    rows[:, 6] = _DIGIT_POINT[first] | (_TWO[two] << (_U8 * 2)) | (_FOUR[four] << (_U8 * 4))
+    rows[:, 7] = _EXPONENT[e]
+    high, low = np.divmod(index, 10 ** 4)
+    rows[:, 8] = (_TWO_LEAD[high] | (np.where(high > 0, _FOUR[low], _LEAD[low]) << (_U8 * 2))) | _NEWLINE
+    flat = rows.view(np.uint8).ravel()
+    return flat[flat != _PAD]
