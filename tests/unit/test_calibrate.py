@@ -83,3 +83,61 @@ def test_runs_gathered_by_links_are_found_once(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "| cornell_quick | 0.700 (1 runs) | 0.850 (2 runs) | -15.0 | 1 | 1 |" in out
     assert "| unet | 0.600 (1 runs) | 0.500 (1 runs) | +10.0 | 2 | 2 |" in out
+
+
+def _evaluation(folder, run, acc: float, n: int = 885, split: str = "all"):
+    """A ``src.evaluate`` output of ``run``'s last checkpoint (the keys calibrate reads)."""
+    folder.mkdir(parents=True)
+    (folder / "metrics.json").write_text(json.dumps({
+        "checkpoint": str(run / "checkpoints" / "last.ckpt"), "split": split, "n_images": n, "accuracy": acc,
+        "data": {"source": "synthetic", "root": "/sets/synthetic-1-885", "split": "sequential"}}))
+
+
+def test_held_out_evaluations_replace_the_synthetic_validation(tmp_path, capsys):
+    """The synthetic side read from evaluations of the runs' checkpoints (their recipe from the run), the real
+    side by its last-epoch val/acc; two evaluations of one recipe are averaged."""
+    from src.data.synthetic.calibrate import main
+
+    syn, real, evals = tmp_path / "syn", tmp_path / "real", tmp_path / "evals"
+    _job(syn / "0", "unet", 0.40)                      # their own val/acc_last5: not read
+    _job(syn / "1", "cornell_quick", 0.70)
+    _job(syn / "2", "cornell_quick", 0.72)
+    _evaluation(evals / "unet", syn / "0", 0.55)
+    _evaluation(evals / "quick_a", syn / "1", 0.84)
+    _evaluation(evals / "quick_b", syn / "2", 0.86)   # mean 0.85
+    for i, (det, acc) in enumerate([("cornell_quick", 0.87), ("unet", 0.60)]):
+        _job(real / str(i), det, 0.0)
+        record = json.loads((real / str(i) / "metrics.json").read_text())
+        record["metrics"]["val/acc"] = acc
+        (real / str(i) / "metrics.json").write_text(json.dumps(record))
+    assert main(["--held-out", str(evals), "--real", str(real)]) == 0
+    out = capsys.readouterr().out
+    assert "| recipe | synthetic held-out accuracy (885 images, split=all) | real val/acc |" in out
+    assert "| cornell_quick | 0.850 (2 runs) | 0.870 (1 runs) | -2.0 | 1 | 1 |" in out
+    assert "| unet | 0.550 (1 runs) | 0.600 (1 runs) | -5.0 | 2 | 2 |" in out
+    assert "every recipe within 10 points: yes" in out
+
+
+def test_held_out_evaluations_of_different_sets_or_without_their_run_are_refused(tmp_path, capsys):
+    from src.data.synthetic.calibrate import main
+
+    syn, real, evals = tmp_path / "syn", tmp_path / "real", tmp_path / "evals"
+    _job(syn / "0", "unet", 0.4)
+    _job(syn / "1", "cornell_quick", 0.7)
+    _job(real / "0", "unet", 0.6)
+    _job(real / "1", "cornell_quick", 0.8)
+    _evaluation(evals / "a", syn / "0", 0.5)
+    _evaluation(evals / "b", syn / "1", 0.8, n=89, split="val")
+    with pytest.raises(SystemExit) as info:
+        main(["--held-out", str(evals), "--real", str(real)])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "score different sets" in err and str(evals / "b" / "metrics.json") in err and "89 images" in err
+    _evaluation(evals / "c", tmp_path / "gone", 0.5)
+    (evals / "b" / "metrics.json").unlink()
+    with pytest.raises(SystemExit):
+        main(["--held-out", str(evals), "--real", str(real)])
+    assert f"{evals / 'c' / 'metrics.json'}: the run of its checkpoint" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:     # one side's source, not both, not neither
+        main(["--real", str(real)])
+    assert info.value.code == 2 and "give one of --synthetic DIR" in capsys.readouterr().err
