@@ -26,6 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from ...errors import ConfigError, run_or_exit
+from ...record import RECORD_NAME
 from ...report.results import find_jobs, load_job
 
 
@@ -54,7 +55,7 @@ def held_out_accuracies(root: str | Path) -> tuple[dict[str, tuple[float, int]],
     different sets (source, split, image count) are refused, since their accuracies do not compare."""
     values: dict[str, list[float]] = {}
     sets: dict[tuple, list[Path]] = {}
-    for path in sorted(Path(root).rglob("metrics.json")):
+    for path in (job.path / RECORD_NAME for job in find_jobs(Path(root))):   # links followed, as for runs
         try:
             record = json.loads(path.read_text())
         except (OSError, ValueError):
