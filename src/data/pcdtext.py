@@ -6,13 +6,15 @@ generation time. Here every field of every row is one or two 8-byte words
 looked up in small tables (a number's digits, right-aligned behind padding
 bytes, with its sign, point and separator), the rows are laid out as words,
 and the padding is dropped in one pass; so the bytes are those of
-``"%.4f %.4f %.4f %.6e %d\\n"`` exactly (tested against Python's formatting)
-at a tenth of the cost: about 80 ms for 300k rows on a 2-core AMD EPYC Zen 3
-(half the time of a byte-per-column layout, and no float formatting at all).
+``"%.4f %.4f %.4f %.6e %d\\n"`` exactly (tested against Python's formatting),
+with no float formatting at all (the 885-image synthetic set, with its 89
+clouds: 44 s against 49 s with the byte-per-column layout before it, on a
+2-core AMD EPYC Zen 3; docs/results.md, "Generating the synthetic set").
 
 :func:`fits` says which rows the tables cover: four decimals, coordinates below
-10**4 (metres, for millimetre clouds; a Cornell cloud's are below 2 m), packed
-RGB integers below 10**8 and pixel indices below 10**6 (640 x 480 is 307,200).
+10**4 in magnitude (10 m in a millimetre cloud; a Cornell cloud's are within 2
+m), packed RGB integers below 10**8 and pixel indices below 10**6 (640 x 480 is
+307,200).
 A caller formats anything else with Python's ``%`` (:func:`src.data.cornell.write_pcd`).
 """
 
