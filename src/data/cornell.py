@@ -350,8 +350,8 @@ def write_pcd(path: str | os.PathLike, xyz_mm: np.ndarray, rgb: np.ndarray, inde
         f"WIDTH {n}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {n}\nDATA ascii\n"
     )
     packed = rgb.size == n and bool(np.all((rgb == np.rint(rgb)) & (rgb >= 0) & (rgb < 1e8)))
-    if packed and pcdtext.fits(q, PCD_DECIMALS, rgb.astype(np.int64), index.astype(np.int64)):
-        rows = pcdtext.cloud_rows(q, PCD_DECIMALS, rgb.astype(np.int64), index.astype(np.int64))
+    if packed and pcdtext.fits(q, PCD_DECIMALS, rgb_i := rgb.astype(np.int64), index_i := index.astype(np.int64)):
+        rows = pcdtext.cloud_rows(q, PCD_DECIMALS, rgb_i, index_i)
     else:
         rows = "".join(map("%.4f %.4f %.4f %.6e %d\n".__mod__,
                            zip(*(written[:, k].tolist() for k in range(3)), rgb.tolist(), index.tolist()))).encode()

@@ -55,8 +55,10 @@ _NEWLINE = np.uint64(ord("\n") << 48)
 
 def fits(xyz_q: np.ndarray, decimals: int, rgb: np.ndarray, index: np.ndarray) -> bool:
     """Whether :func:`cloud_rows` can format these points (see the module's docstring)."""
-    if decimals != DECIMALS or len(index) == 0:
-        return decimals == DECIMALS
+    if decimals != DECIMALS:
+        return False
+    if len(index) == 0:
+        return True
     return bool(np.abs(xyz_q).max() < _LIMIT * 10 ** DECIMALS and rgb.min() >= 0 and rgb.max() < 10 ** 8
                 and index.min() >= 0 and index.max() < 10 ** 6)
 

@@ -21,12 +21,12 @@ def test_ranks_and_spearman_by_hand():
     assert math.isnan(spearman([1, 2], [1, 2]))
 
 
-def _job(folder, detector: str, acc: float, status: str = "completed"):
+def _job(folder, detector: str, acc: float, status: str = "completed", metric: str = "val/acc_last5"):
     folder.mkdir(parents=True)
     (folder / ".hydra").mkdir()
     (folder / ".hydra" / "config.yaml").write_text(f"detector_name: {detector}\nseed: 0\n")
     (folder / ".hydra" / "overrides.yaml").write_text("[]\n")
-    (folder / "metrics.json").write_text(json.dumps({"status": status, "metrics": {"val/acc_last5": acc}}))
+    (folder / "metrics.json").write_text(json.dumps({"status": status, "metrics": {metric: acc}}))
 
 
 def test_calibrate_pairs_recipes_averages_runs_and_checks_the_targets(tmp_path, capsys):
@@ -105,11 +105,8 @@ def test_held_out_evaluations_replace_the_synthetic_validation(tmp_path, capsys)
     _evaluation(evals / "unet", syn / "0", 0.55)
     _evaluation(evals / "quick_a", syn / "1", 0.84)
     _evaluation(evals / "quick_b", syn / "2", 0.86)   # mean 0.85
-    for i, (det, acc) in enumerate([("cornell_quick", 0.87), ("unet", 0.60)]):
-        _job(real / str(i), det, 0.0)
-        record = json.loads((real / str(i) / "metrics.json").read_text())
-        record["metrics"]["val/acc"] = acc
-        (real / str(i) / "metrics.json").write_text(json.dumps(record))
+    _job(real / "0", "cornell_quick", 0.87, metric="val/acc")    # the last epoch's, what a last checkpoint scores
+    _job(real / "1", "unet", 0.60, metric="val/acc")
     assert main(["--held-out", str(evals), "--real", str(real)]) == 0
     out = capsys.readouterr().out
     assert "| recipe | synthetic held-out accuracy (885 images, split=all) | real val/acc |" in out
