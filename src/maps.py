@@ -17,6 +17,13 @@ in the rectangle's middle ``quality_fraction`` along the opening (GG-CNN uses
 the central third: grasps near the rectangle's ends would close on an edge)
 and within its full jaw size across it. Where rectangles overlap, the later
 one in the label order sets angle and width (as GG-CNN paints them in turn).
+With ``shape="gaussian"`` (after the Gaussian grasp representations of Cao et
+al., 2022) quality is instead a soft peak at each rectangle's centre,
+``exp(-(a / sa)² / 2 - (c / sc)² / 2)`` for a pixel ``a`` along the opening and
+``c`` across it, ``sa = quality_fraction · w / 2`` and ``sc = h / 2`` (so the
+box's edge sits at one standard deviation), the maximum over the rectangles; the
+rectangle with the highest value at a pixel sets its angle and width (the later
+one on a tie), and pixels below :data:`GAUSSIAN_CUTOFF` are background.
 
 Decoding (:func:`decode_maps`): the quality map is smoothed with a Gaussian
 (``sigma`` px), peaks are kept by non-maximum suppression (a local maximum in
@@ -46,7 +53,12 @@ from .grasp import grasp_frame, wrap_angle
 #: the maps, in channel order
 MAPS = ("quality", "cos2", "sin2", "width")
 JAW_RULES = ("ratio", "fixed")
+#: the quality target's shapes (:func:`rasterise`): the box region, or a Gaussian at each rectangle's centre
+QUALITY_SHAPES = ("box", "gaussian")
 EDGE_TOL = 1e-4    # pixels
+#: a Gaussian target's pixels below this value are background (quality, angle and width 0): three standard
+#: deviations out
+GAUSSIAN_CUTOFF = math.exp(-4.5)
 
 
 def pixel_grid(size: int, device=None, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
@@ -55,12 +67,15 @@ def pixel_grid(size: int, device=None, dtype=torch.float32) -> tuple[torch.Tenso
     return r[None, :].expand(size, size), r[:, None].expand(size, size)
 
 
-def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3) -> dict[str, torch.Tensor]:
+def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
+              shape: str = "box") -> dict[str, torch.Tensor]:
     """Per-pixel targets of ``(B, M, 5)`` grasps in view pixels (NaN rows are padding).
 
-    Returns ``quality`` (0/1), ``cos2``, ``sin2`` and ``width`` (``w / size``), each
-    ``(B, size, size)`` float; angle and width are 0 where quality is 0.
+    Returns ``quality`` (0/1 for ``shape="box"``, in [0, 1] for ``"gaussian"``), ``cos2``, ``sin2`` and
+    ``width`` (``w / size``), each ``(B, size, size)`` float; angle and width are 0 where quality is 0.
     """
+    if shape not in QUALITY_SHAPES:
+        raise ValueError(f"unknown quality shape {shape!r}; choose one of {', '.join(QUALITY_SHAPES)}")
     g = grasps.float()
     b = g.shape[0]
     valid = torch.isfinite(g).all(-1)                                        # B, M
@@ -76,18 +91,31 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3) 
     # pixel column is a (1, S) term plus an (S, 1) term, so each pass touches (B, S, S) values that stay in
     # cache (a (B, M, S, S) block at once was 5-7x slower at batch 32, 112 px, for the same numbers)
     last = torch.zeros(b, size, size, dtype=torch.long, device=g.device)
-    covered = torch.zeros(b, size, size, dtype=torch.bool, device=g.device)
-    for k in range(m):
-        along, across = grasp_frame(r[None, :], r[:, None], x[:, k], y[:, k], theta[:, k])   # B, S, S
-        # a pixel centre on the boundary is inside (EDGE_TOL absorbs float rounding of cos/sin at right angles)
-        inside = ((along.abs() <= quality_fraction * w[:, k] / 2 + EDGE_TOL)
-                  & (across.abs() <= h[:, k] / 2 + EDGE_TOL) & valid[:, k, None, None])
-        last.masked_fill_(inside, k)     # the last rectangle (in label order) covering a pixel sets angle and width
-        covered |= inside
-    quality = covered.float()
+    if shape == "gaussian":
+        quality = torch.zeros(b, size, size, device=g.device)
+        for k in range(m):
+            along, across = grasp_frame(r[None, :], r[:, None], x[:, k], y[:, k], theta[:, k])   # B, S, S
+            sa = (quality_fraction * w[:, k] / 2).clamp(min=EDGE_TOL)
+            sc = (h[:, k] / 2).clamp(min=EDGE_TOL)
+            value = torch.exp(-0.5 * ((along / sa) ** 2 + (across / sc) ** 2)) * valid[:, k, None, None]
+            higher = value >= quality        # the highest rectangle at a pixel (the later on a tie) sets the rest
+            last.masked_fill_(higher & (value > 0), k)
+            quality = torch.maximum(quality, value)
+        quality = torch.where(quality >= GAUSSIAN_CUTOFF, quality, torch.zeros_like(quality))
+    else:
+        covered = torch.zeros(b, size, size, dtype=torch.bool, device=g.device)
+        for k in range(m):
+            along, across = grasp_frame(r[None, :], r[:, None], x[:, k], y[:, k], theta[:, k])   # B, S, S
+            # a pixel centre on the boundary is inside (EDGE_TOL absorbs float rounding of cos/sin at right angles)
+            inside = ((along.abs() <= quality_fraction * w[:, k] / 2 + EDGE_TOL)
+                      & (across.abs() <= h[:, k] / 2 + EDGE_TOL) & valid[:, k, None, None])
+            last.masked_fill_(inside, k)     # the last rectangle (in label order) covering a pixel sets angle and width
+            covered |= inside
+        quality = covered.float()
+    support = (quality > 0).float()
 
     def pick(v):                                                               # v: B, M, 1, 1
-        return v[:, :, 0, 0].gather(1, last.reshape(b, -1)).reshape(b, size, size) * quality
+        return v[:, :, 0, 0].gather(1, last.reshape(b, -1)).reshape(b, size, size) * support
 
     return {"quality": quality, "cos2": pick(torch.cos(2 * theta)), "sin2": pick(torch.sin(2 * theta)),
             "width": pick(w / size)}

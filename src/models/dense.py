@@ -36,7 +36,7 @@ from torch import nn
 
 from ..data.view import View
 from ..errors import ConfigError
-from ..maps import JAW_RULES, RANKS, decode_maps, rasterise
+from ..maps import JAW_RULES, QUALITY_SHAPES, RANKS, decode_maps, rasterise
 from .dense_nets import ENCODER_UNET, NO_BACKBONE, EncoderUNet, build_dense_net, list_dense_nets, net_options
 from .family import GraspModel, constructor_args, register_family
 
@@ -65,8 +65,8 @@ class DenseGraspModule(GraspModel):
 
     def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
                  freeze: bool = False, quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
-                 quality_fraction: float = 1 / 3, loss_weights: dict | None = None, decode: dict | None = None,
-                 **shared):
+                 quality_fraction: float = 1 / 3, quality_shape: str = "box", loss_weights: dict | None = None,
+                 decode: dict | None = None, **shared):
         """The dense family's own arguments; ``shared``: every family's (:data:`~.family.SHARED_DEFAULTS`)."""
         own = constructor_args(locals())
         if quality_loss not in QUALITY_LOSSES:
@@ -75,6 +75,8 @@ class DenseGraspModule(GraspModel):
             raise ConfigError(f"unknown model.loss {loss!r}; choose one of {', '.join(MAP_LOSSES)}")
         if not 0 < quality_fraction <= 1:
             raise ConfigError(f"model.quality_fraction must be in (0, 1], got {quality_fraction}")
+        if quality_shape not in QUALITY_SHAPES:
+            raise ConfigError(f"unknown model.quality_shape {quality_shape!r}; choose one of {', '.join(QUALITY_SHAPES)}")
         decode = checked_decode({**DECODE_DEFAULTS, **(decode or {})})
         loss_weights = checked_loss_weights({**LOSS_WEIGHT_DEFAULTS, **(loss_weights or {})})
         preprocessing = shared.get("preprocessing")
@@ -174,10 +176,11 @@ class DenseGraspModule(GraspModel):
     # ---------------------------------------------------------------- loss
     def _loss_maps(self, raw: torch.Tensor, gts: torch.Tensor):
         """Per view: the quality loss ``(B,)``; per pixel: the angle and width losses ``(B, S, S)``, the
-        pixels' weight (the grasp pixels when masked) and its sum per view."""
+        pixels' weight (the grasp pixels when masked, each by its target quality: 1 for the box shape) and its
+        sum per view."""
         hp = self.hparams
         raw = raw.float()
-        t = rasterise(gts, raw.shape[-1], hp.quality_fraction)
+        t = rasterise(gts, raw.shape[-1], hp.quality_fraction, hp.get("quality_shape", "box"))
         q = t["quality"]
         if hp.quality_loss == "bce":
             lq = F.binary_cross_entropy_with_logits(raw[:, 0], q, reduction="none")

@@ -61,3 +61,26 @@ def test_the_weights_are_saved_with_the_model_and_the_defaults_fill_the_rest():
 def test_a_bad_weight_is_refused_naming_the_key(weights, words):
     with pytest.raises(ConfigError, match=words.replace("(", r"\(").replace(")", r"\)")):
         _model(loss_weights=weights)
+
+
+def test_a_gaussian_quality_target_enters_the_loss_with_its_mass():
+    """model.quality_shape=gaussian: with every quality logit x, each pixel's BCE is softplus(x) - x q, so the
+    view's quality loss is softplus(x) - x mean(q); a Gaussian of std 3 and 3 px (w 12, half the opening; h 6)
+    cut at 3 std holds 2 pi 3 3 (1 - exp(-4.5)) of quality (the integral; the pixel sum agrees to 1 %)."""
+    x = 2.0
+    raw = torch.zeros(1, 4, S, S)
+    raw[:, 0] = x
+    _, terms = _model(quality_fraction=0.5, quality_shape="gaussian").eval_loss_and_terms(raw, {"gts": _one_grasp(12.0)})
+    mass = 2 * math.pi * 3 * 3 * (1 - math.exp(-4.5))
+    assert float(terms["quality"]) == pytest.approx(math.log1p(math.exp(x)) - x * mass / S ** 2, rel=1e-2)
+    # the angle and width terms are quality-weighted means over the grasp pixels: one rectangle, so exactly
+    # cos² + sin² = 1 and (w / S)² as with the box
+    assert float(terms["angle"]) == pytest.approx(1.0, rel=1e-6)
+    assert float(terms["width"]) == pytest.approx((12.0 / S) ** 2, rel=1e-6)
+    _, box = _model(quality_fraction=0.5).eval_loss_and_terms(raw, {"gts": _one_grasp(12.0)})
+    assert float(box["quality"]) > float(terms["quality"]) + 0.01        # the 6 x 6 box holds less quality
+
+
+def test_an_unknown_quality_shape_is_refused_naming_the_key():
+    with pytest.raises(ConfigError, match="model.quality_shape 'disc'"):
+        _model(quality_shape="disc")

@@ -163,6 +163,63 @@ def test_overlapping_rectangles_and_padding_match_a_pixel_loop():
     assert t["quality"][0].sum() > 20 and t["quality"][2].sum() == 0
 
 
+def test_gaussian_quality_by_hand():
+    # centre (8, 8), theta 0, opening w = 8 along x, jaws h = 4 along y, half the opening: the standard
+    # deviations are 0.5 * 8 / 2 = 2 px along x and 4 / 2 = 2 px along y, so the box's edge is at one std
+    t = rasterise(torch.tensor([[[8.0, 8.0, 0.0, 8.0, 4.0], NAN]]), 16, 0.5, "gaussian")
+    q = t["quality"][0].numpy()
+    assert q[8, 8] == pytest.approx(1.0)
+    assert q[8, 10] == pytest.approx(math.exp(-0.5), rel=1e-5)            # 2 px along: one std
+    assert q[10, 8] == pytest.approx(math.exp(-0.5), rel=1e-5)            # 2 px across: one std
+    assert q[9, 9] == pytest.approx(math.exp(-0.25), rel=1e-5)            # half a std each way: exp(-1/8 - 1/8)
+    # the cutoff is three std, exp(-4.5): 5 px along (2.5 std) is kept, 7 px (3.5 std) is background
+    assert q[8, 13] == pytest.approx(math.exp(-0.5 * 2.5 ** 2), rel=1e-5) and q[8, 15] == 0
+    assert q[8, 1] == 0 and q[1, 8] == 0
+    support = q > 0
+    np.testing.assert_allclose(t["cos2"][0].numpy(), support.astype(float))          # angle 0 where quality > 0
+    np.testing.assert_allclose(t["width"][0].numpy(), support * 8 / 16, atol=1e-7)
+
+
+def _loop_gaussian(grasps, size, fraction):
+    """Gaussian targets pixel by pixel in plain Python: each pixel's highest rectangle (the later on a tie)."""
+    out = {k: np.zeros((size, size)) for k in ("quality", "cos2", "sin2", "width")}
+    for row in range(size):
+        for col in range(size):
+            best, arg = 0.0, None
+            for x, y, t, w, h in grasps:
+                if not np.isfinite([x, y, t, w, h]).all():
+                    continue
+                dx, dy = col - x, row - y
+                along, across = dx * math.cos(t) + dy * math.sin(t), -dx * math.sin(t) + dy * math.cos(t)
+                v = math.exp(-0.5 * ((along / (fraction * w / 2)) ** 2 + (across / (h / 2)) ** 2))
+                if v >= best and v > 0:
+                    best, arg = v, (t, w)
+            if best >= math.exp(-4.5):
+                out["quality"][row, col] = best
+                out["cos2"][row, col], out["sin2"][row, col] = math.cos(2 * arg[0]), math.sin(2 * arg[0])
+                out["width"][row, col] = arg[1] / size
+    return out
+
+
+def test_gaussian_overlaps_and_padding_match_a_pixel_loop():
+    rng = np.random.default_rng(5)
+    size, m = 20, 5
+    batch = np.full((2, m, 5), np.nan)
+    for i, n in enumerate((5, 2)):
+        batch[i, :n] = np.c_[rng.uniform(4, 16, (n, 2)), rng.uniform(-1.5, 1.5, n), rng.uniform(4, 14, n),
+                             rng.uniform(2, 8, n)]
+    t = rasterise(torch.tensor(batch, dtype=torch.float32), size, 0.5, "gaussian")
+    for i in range(2):
+        ref = _loop_gaussian(batch[i], size, 0.5)
+        # pixels within rounding of the cutoff may fall either side of it: leave them out of the comparison
+        near_cutoff = np.abs(ref["quality"] - math.exp(-4.5)) < 1e-4
+        for k in ref:
+            np.testing.assert_allclose(np.where(near_cutoff, 0, t[k][i].numpy()), np.where(near_cutoff, 0, ref[k]),
+                                       atol=1e-5, err_msg=f"image {i}, map {k}")
+    with pytest.raises(ValueError, match="quality shape 'disc'"):
+        rasterise(torch.tensor(batch, dtype=torch.float32), size, 0.5, "disc")
+
+
 def test_angle_sigma_reads_angle_and_width_as_the_grasp_pixels_vote():
     """decode angle_sigma: the angle and width come from the quality-weighted neighbourhood of the peak, so one
     wrong pixel at the peak is outvoted, and the background (quality 0, never trained under the masked loss)
