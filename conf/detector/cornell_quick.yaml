@@ -1,27 +1,41 @@
 # @package _global_
 # The quick tier on real Cornell (docs/results.md, "Real Cornell"): a U-Net from scratch (0.47M
 # parameters, width 24, a strided stem: every level at half the 112-px input's resolution, 1.00 GFLOP
-# a training view) predicting grasp maps (the middle half of each rectangle's opening as grasp pixels),
-# every training image in 8 rotations (45-degree steps) with black borders (as the rotated crops
-# themselves have), BCE on quality and masked MSE on angle and width,
+# a training view) predicting grasp maps (a Gaussian quality peak at each rectangle's centre over the middle
+# half of its opening), every training image in 8 rotations (45-degree steps) with black borders (as the
+# rotated crops themselves have), BCE on quality and masked MSE on angle and width,
 # decoded as _cornell.yaml says (mirror averaging, peaks ranked by the raw quality, the angle vote, jaws h =
-# the labels' median h / w times w); Adam with a cosine schedule over 9 epochs. Its budget is 15 minutes of
-# training on a 2-core AVX2 CPU: on a 2-core AMD EPYC (Zen 3, AVX2 only, fp32) a run took 10.6-11.0 min.
-# Label-free, image-wise 5-fold: 86.5 % last-5, 87.3 % at the last epoch, top-5 90.7 %, GT-centred 73.6 %;
-# one fixed grasp 8.3 / 40.6 %; object-wise 86.9 % last-5, 87.3 % final (floor 8.6 %). Width 32 (model.net.channels=32, the tier until the width was measured on
-# real AVX2 CPUs) scores 87.6 % last-5 and 89.2 % final, and takes 17 min on that EPYC (32 min on a Zen 1)
+# the labels' median h / w times w) but with the peaks found on the quality map smoothed by 1 px and no quality
+# on black borders; Adam with a cosine schedule over 9 epochs. Its budget is 15 minutes of training on a 2-core
+# AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 and 13.7-15.7 on a Zen 2 (AVX2 only, fp32).
+# Label-free, image-wise 5-fold: 86.9 % last-5, 89.2 % at the last epoch, top-5 94.5 %, GT-centred 87.1 %;
+# one fixed grasp 8.3 / 40.7 %. With the box quality target it replaced (model.quality_shape=box
+# model.decode.sigma=4 model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred
+# 73.6 %, object-wise 86.9 % last-5 (the Gaussian target's object-wise folds are not measured yet).
+# Width 32 (model.net.channels=32, the tier until the width was measured on real AVX2 CPUs; box target) scores
+# 87.6 % last-5 and 89.2 % final, and takes 17 min on that Zen 3 (32 min on a Zen 1)
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
-# The minutes width 24 leaves on that EPYC, measured: trainer.max_epochs=11 gave 87.1 % last-5 over the same five
-# folds (+0.6, within their noise) and view.input_size=128 86.4 % on fold 0 (-0.8); neither adopted.
+# The minutes width 24 leaves on the Zen 3, measured (box target): trainer.max_epochs=11 gave 87.1 % last-5 over
+# the same five folds (+0.6, within their noise) and view.input_size=128 86.4 % on fold 0 (-0.8); neither adopted.
 # Measured with:
 #   python -m src.train -m experiment=cornell_quick data.root=<Cornell crops> depth=none \
-#       data.split=image,object data.fold=0,1,2,3,4
+#       data.split=image data.fold=0,1,2,3,4
 defaults:
   - _cornell
   - override /model/net: unet
   - _self_
 detector_name: cornell_quick
 model:
+  # the quality target: a Gaussian at each rectangle's centre (the box's edge at one std), decoded from the quality
+  # map smoothed by 1 px, not 4. Over the 5 image-wise folds (label-free, one run each, 2-core Zen 2 EPYC, fp32):
+  # last-5 86.9 % against the box target's 86.5, final 89.2 against 87.3 (four folds up), top-5 94.5 against 90.7
+  # (every fold up); decode.sigma=1 chosen on fold 0's last checkpoint (0.922 against 0.891 at 2 and 0.867 at 4)
+  quality_shape: gaussian
+  decode:
+    sigma: 1.0
+    # no grasp quality where the view holds no data (black borders): label-free the same on each of the five
+    # folds' last checkpoints; with the GT-centred crop 87.1 % against 50.4 without (docs/results.md, "Real Cornell")
+    mask_no_data: true
   net:
     channels: 24        # 0.56 of width 32's FLOPs, 0.62 of its time on a 2-core Zen 3 EPYC; 1.1 points lower last-5 over the 5 image-wise folds
     stem_stride: 2      # on fold 0: 0.805 after 9 epochs, as fast per epoch as stride 1 (0.734 after 3) in 40 % of the time

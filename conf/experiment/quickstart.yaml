@@ -11,6 +11,7 @@
 # 0.759 label-free, against 0.766 for 5 epochs at lr 1e-3 (6 min 15 s), 0.751 for 3 and 0.747 for 2 at
 # lr 1e-3, 0.716 for 2 at 3e-3; 3 min 1-9 s on a 2-core AMD EPYC Zen 3 (fp32), generation included
 # (docs/results.md, "The quickstart, measured").
+# The tier's Gaussian quality target is left out: at 2 epochs it scores lower (0.720 held out), see model: below.
 # The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 128 px, continuous
 # rotations and zooms; 58.6 % label-free on the same real folds).
 defaults:
@@ -20,6 +21,14 @@ defaults:
 experiment_name: quickstart
 view:
   crop_center: image     # 400 px: data=synthetic's view (conf/view/synthetic.yaml)
+model:
+  # the box quality target the tier had, not its Gaussian one: at this 2-epoch budget the Gaussian target scored
+  # 0.720 on the 885 held-out images (one fixed grasp 0.071) against the box's 0.759, and on real Cornell its
+  # first epochs are the lower ones too (fold 0 after 1 and 2 epochs: 0.531 / 0.734 against 0.734 / 0.789)
+  quality_shape: box
+  decode:
+    sigma: 4.0
+    mask_no_data: false
 trainer:
   max_epochs: 2
 optimizer:

@@ -255,11 +255,17 @@ def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
         job = _compose([f"experiment={tier}", "data.root=/some/crops", "depth=none", "data.split=object"])
         assert (job.data.root, job.depth.placement, job.data.split) == ("/some/crops", "none", "object")
     quick, full = _compose(["experiment=cornell_quick"]), _compose(["experiment=cornell_full"])
-    # the tiers share the views, maps, loss, decoding and budget in epochs (_cornell.yaml); the full one puts a
-    # U-Net decoder on frozen ImageNet Lite0 where the quick one trains a U-Net from scratch
-    for key in ("view", "augmentation", "model.decode", "model.quality_fraction", "model.quality_loss",
+    # the tiers share the views, loss, budget in epochs and most of the decoding (_cornell.yaml); the full one puts
+    # a U-Net decoder on frozen ImageNet Lite0 where the quick one trains a U-Net from scratch, and the quick one
+    # alone was measured with the Gaussian quality target, its 1-px peak smoothing and the no-data mask
+    for key in ("view", "augmentation", "model.quality_fraction", "model.quality_loss",
                 "data.batches_per_epoch", "trainer.max_epochs", "optimizer.lr"):
         assert _select(quick, key) == _select(full, key), key
+    own = {"sigma", "mask_no_data"}
+    assert ({k: v for k, v in quick.model.decode.items() if k not in own}
+            == {k: v for k, v in full.model.decode.items() if k not in own})
+    assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("gaussian", 1.0, True)
+    assert (full.model.quality_shape, full.model.decode.sigma, full.model.decode.mask_no_data) == ("box", 4.0, False)
     assert (quick.model.net.name, quick.backbone.name) == ("unet", "none")
     assert (full.model.net.name, full.backbone.name, full.backbone.freeze) == ("encoder_unet", "efficientnet_lite0", True)
 
@@ -288,8 +294,14 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     assert quick.detector_name == "cornell_quick" and quick.data.source == "synthetic"
     assert quick.view.crop_center == "image" and quick.view.crop_size == 400     # data=synthetic's view: where its objects stand
     for key in ("model.family", "backbone.name", "model.net.channels", "model.net.stem_stride", "view.input_size",
-                "view.border", "augmentation.name", "depth.placement", "model.decode.sigma", "data.batch_size",
+                "view.border", "augmentation.name", "depth.placement", "data.batch_size",
                 "data.batches_per_epoch", "scheduler._target_"):
         assert _select(quick, key) == _select(real, key), key
     assert (quick.trainer.max_epochs, real.trainer.max_epochs) == (2, 9)
+    # the tier's Gaussian quality target learns slower in its first epochs, so the 2-epoch quickstart keeps the
+    # box target and its decoding (0.759 held out against the Gaussian's 0.720)
+    assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("box", 4.0, False)
+    assert (real.model.quality_shape, real.model.decode.sigma, real.model.decode.mask_no_data) == ("gaussian", 1.0, True)
+    assert {k: v for k, v in quick.model.decode.items() if k not in ("sigma", "mask_no_data")} == \
+        {k: v for k, v in real.model.decode.items() if k not in ("sigma", "mask_no_data")}
     assert quick.optimizer.lr == 2 * real.optimizer.lr
