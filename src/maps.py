@@ -91,27 +91,24 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
     # pixel column is a (1, S) term plus an (S, 1) term, so each pass touches (B, S, S) values that stay in
     # cache (a (B, M, S, S) block at once was 5-7x slower at batch 32, 112 px, for the same numbers)
     last = torch.zeros(b, size, size, dtype=torch.long, device=g.device)
-    if shape == "gaussian":
-        quality = torch.zeros(b, size, size, device=g.device)
-        for k in range(m):
-            along, across = grasp_frame(r[None, :], r[:, None], x[:, k], y[:, k], theta[:, k])   # B, S, S
+    quality = torch.zeros(b, size, size, device=g.device)
+    for k in range(m):
+        along, across = grasp_frame(r[None, :], r[:, None], x[:, k], y[:, k], theta[:, k])   # B, S, S
+        if shape == "gaussian":
             sa = (quality_fraction * w[:, k] / 2).clamp(min=EDGE_TOL)
             sc = (h[:, k] / 2).clamp(min=EDGE_TOL)
             value = torch.exp(-0.5 * ((along / sa) ** 2 + (across / sc) ** 2)) * valid[:, k, None, None]
-            higher = value >= quality        # the highest rectangle at a pixel (the later on a tie) sets the rest
-            last.masked_fill_(higher & (value > 0), k)
+            # the highest rectangle at a pixel (the later on a tie) sets angle and width
+            last.masked_fill_((value >= quality) & (value > 0), k)
             quality = torch.maximum(quality, value)
-        quality = torch.where(quality >= GAUSSIAN_CUTOFF, quality, torch.zeros_like(quality))
-    else:
-        covered = torch.zeros(b, size, size, dtype=torch.bool, device=g.device)
-        for k in range(m):
-            along, across = grasp_frame(r[None, :], r[:, None], x[:, k], y[:, k], theta[:, k])   # B, S, S
+        else:
             # a pixel centre on the boundary is inside (EDGE_TOL absorbs float rounding of cos/sin at right angles)
             inside = ((along.abs() <= quality_fraction * w[:, k] / 2 + EDGE_TOL)
                       & (across.abs() <= h[:, k] / 2 + EDGE_TOL) & valid[:, k, None, None])
             last.masked_fill_(inside, k)     # the last rectangle (in label order) covering a pixel sets angle and width
-            covered |= inside
-        quality = covered.float()
+            quality.masked_fill_(inside, 1.0)
+    if shape == "gaussian":
+        quality = torch.where(quality >= GAUSSIAN_CUTOFF, quality, torch.zeros_like(quality))
     support = (quality > 0).float()
 
     def pick(v):                                                               # v: B, M, 1, 1
