@@ -22,9 +22,10 @@ experiment_name: quickstart
 view:
   crop_center: image     # 400 px: data=synthetic's view (conf/view/synthetic.yaml)
 model:
-  # the box quality target the tier had, not its Gaussian one: at this 2-epoch budget the Gaussian target scored
-  # 0.720 on the 885 held-out images (one fixed grasp 0.071) against the box's 0.759, and on real Cornell its
-  # first epochs are the lower ones too (fold 0 after 1 and 2 epochs: 0.531 / 0.734 against 0.734 / 0.789)
+  # the box quality target the tier had, not its Gaussian one: at this 2-epoch budget the Gaussian target (decoded
+  # with sigma 1) scored 0.720 on the 885 held-out images (one fixed grasp 0.071) against the box's 0.759; on real
+  # Cornell fold 0 its first two epochs decoded with sigma 1 scored 0.531 / 0.734, with sigma 4 0.734 / 0.789
+  # (the Gaussian target with sigma 4 at this budget: not measured)
   quality_shape: box
   decode:
     sigma: 4.0

@@ -298,8 +298,8 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
                 "data.batches_per_epoch", "scheduler._target_"):
         assert _select(quick, key) == _select(real, key), key
     assert (quick.trainer.max_epochs, real.trainer.max_epochs) == (2, 9)
-    # the tier's Gaussian quality target learns slower in its first epochs, so the 2-epoch quickstart keeps the
-    # box target and its decoding (0.759 held out against the Gaussian's 0.720)
+    # at 2 epochs the tier's Gaussian quality target (decoded with sigma 1) scores lower, so the quickstart keeps
+    # the box target and its decoding (0.759 held out against the Gaussian's 0.720)
     assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("box", 4.0, False)
     assert (real.model.quality_shape, real.model.decode.sigma, real.model.decode.mask_no_data) == ("gaussian", 1.0, True)
     assert {k: v for k, v in quick.model.decode.items() if k not in ("sigma", "mask_no_data")} == \
