@@ -11,7 +11,7 @@
 # Label-free, image-wise 5-fold: 86.9 % last-5, 89.2 % at the last epoch, top-5 94.5 %, GT-centred 87.1 %;
 # one fixed grasp 8.3 / 40.7 %. With the box quality target it replaced (model.quality_shape=box
 # model.decode.sigma=4 model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred
-# 73.6 %, object-wise 86.9 % last-5 (the Gaussian target object-wise: fold 0 only, 90.2 % last-5 against the box's 88.8).
+# 73.6 %, object-wise 86.9 % last-5 (the Gaussian target object-wise: folds 0-1 only, 89.5 % last-5 against the box's 90.4).
 # Width 32 (model.net.channels=32, the tier until the width was measured on real AVX2 CPUs; box target) scores
 # 87.6 % last-5 and 89.2 % final, and takes 17 min on that Zen 3 (32 min on a Zen 1)
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
