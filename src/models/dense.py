@@ -180,7 +180,7 @@ class DenseGraspModule(GraspModel):
         sum per view."""
         hp = self.hparams
         raw = raw.float()
-        t = rasterise(gts, raw.shape[-1], hp.quality_fraction, hp.get("quality_shape", "box"))
+        t = rasterise(gts, raw.shape[-1], hp.quality_fraction, hp.quality_shape)
         q = t["quality"]
         if hp.quality_loss == "bce":
             lq = F.binary_cross_entropy_with_logits(raw[:, 0], q, reduction="none")
