@@ -25,7 +25,7 @@ model:
   # the box quality target the tier had, not its Gaussian one: at this 2-epoch budget the Gaussian target (decoded
   # with sigma 1) scored 0.720 on the 885 held-out images (one fixed grasp 0.071) against the box's 0.759; on real
   # Cornell fold 0 its first two epochs decoded with sigma 1 scored 0.531 / 0.734, with sigma 4 0.734 / 0.789
-  # (the Gaussian target with sigma 4 at this budget: not measured)
+  # (the same Gaussian checkpoint decoded with sigma 4: 0.736 held out, still below the box's 0.759)
   quality_shape: box
   decode:
     sigma: 4.0
