@@ -5,7 +5,9 @@
 # as grasp pixels), BCE on quality and masked MSE on angle and width; decoding: each view's maps averaged with
 # its mirror image's, peaks found on the smoothed quality map and ranked by the raw quality at the peak, angle
 # and width by the grasp pixels' vote, jaws h = the labels' median h / w times w; Adam with a cosine schedule
-# over 9 epochs of 4,576 views. docs/results.md, "Real Cornell".
+# over 9 epochs of 4,576 views. docs/results.md, "Real Cornell". The quality target here is the box (and its
+# decoding sigma 4, no mask on black borders): cornell_full's and the quickstart's; cornell_quick overrides
+# model.quality_shape (gaussian), model.decode.sigma (1) and model.decode.mask_no_data (true).
 defaults:
   - override /model: dense
   - override /depth: blue
