@@ -7,12 +7,14 @@
 # decoded as _cornell.yaml says (mirror averaging, peaks ranked by the raw quality, the angle vote, jaws h =
 # the labels' median h / w times w) but with the peaks found on the quality map smoothed by 1 px and no quality
 # on black borders; Adam with a cosine schedule over 9 epochs. Its budget is 15 minutes of training on a 2-core
-# AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 13.7-15.7 on a
+# AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
 # Zen 2 (AVX2 only, fp32).
 # Label-free, image-wise 5-fold: 86.9 % last-5, 89.2 % at the last epoch, top-5 94.5 %, GT-centred 87.1 %;
 # one fixed grasp 8.3 / 40.7 %. With the box quality target it replaced (model.quality_shape=box
 # model.decode.sigma=4 model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred
-# 73.6 %, object-wise 86.9 % last-5 (the Gaussian target object-wise: folds 0-1 only, 89.5 % last-5 against the box's 90.4).
+# 73.6 %, object-wise 86.9 % last-5 and 87.3 final (the Gaussian target object-wise, 5 folds: 85.2 % last-5, 86.1 final,
+# top-5 93.7, GT-centred 88.7; over the ten runs top-1 is level with the box, and the Gaussian is kept for top-5 and
+# the GT-centred crop).
 # Width 32 (model.net.channels=32, the tier until the width was measured on real AVX2 CPUs; box target) scores
 # 87.6 % last-5 and 89.2 % final (5 folds, bf16 on the README's Xeon), and takes 17 min on that Zen 3 (32 min on a Zen 1)
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
@@ -20,7 +22,7 @@
 # the same five folds (+0.6, within their noise) and view.input_size=128 86.4 % on fold 0 (-0.8); neither adopted.
 # Measured with:
 #   python -m src.train -m experiment=cornell_quick data.root=<Cornell crops> depth=none \
-#       data.split=image data.fold=0,1,2,3,4
+#       data.split=image,object data.fold=0,1,2,3,4
 defaults:
   - _cornell
   - override /model/net: unet
