@@ -50,6 +50,18 @@ def full_run(synth_root, tmp_path_factory):
     return base / "run", record, cfg
 
 
+def pytest_collection_finish(session):
+    """Once every test module is imported (torch, Lightning, Hydra and the project: ~0.5M objects that live as
+    long as the session), move them out of the cyclic collector's reach: a full collection, which every training's
+    end runs (``src.record``) and Python runs as the heap grows, then scans only what the tests made since
+    (0.3 s a collection on a 2-core EPYC before, about nothing after). Nothing in the suite needs those objects
+    collected."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
 def pytest_collection_modifyitems(config, items):
     """Every test under ``tests/integration/`` is ``slow`` (it trains or runs a command line), so that
     ``pytest -m "not slow"`` is the quick loop of the unit tests (a unit test that takes over 0.8 s alone

@@ -86,11 +86,19 @@ def _finish(code: int) -> None:
 
 
 def serve() -> None:
+    import gc
+
     import cv2  # noqa: F401
     import hydra  # noqa: F401
     import lightning  # noqa: F401
     import shapely  # noqa: F401
     import torchvision  # noqa: F401
+
+    # the imports' objects live as long as the server: out of the collector's reach, every full collection in a
+    # child (a run's end collects, src.record) skips their ~0.5M objects (0.3 s each time on a 2-core EPYC), and
+    # the children's pages stay shared (a collection writes the header of every object it scans)
+    gc.collect()
+    gc.freeze()
 
     reply = sys.stdout
     print(json.dumps({"ready": os.getpid()}), file=reply, flush=True)
