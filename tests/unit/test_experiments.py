@@ -299,7 +299,7 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
         assert _select(quick, key) == _select(real, key), key
     assert (quick.trainer.max_epochs, real.trainer.max_epochs) == (2, 9)
     # at 2 epochs the tier's Gaussian quality target (decoded with sigma 1) scores lower, so the quickstart keeps
-    # the box target and its decoding (0.759 held out against the Gaussian's 0.720)
+    # the box target and its decoding (0.759 held out against the Gaussian's 0.720 decoded with sigma 1, 0.736 with 4)
     assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("box", 4.0, False)
     assert (real.model.quality_shape, real.model.decode.sigma, real.model.decode.mask_no_data) == ("gaussian", 1.0, True)
     assert {k: v for k, v in quick.model.decode.items() if k not in ("sigma", "mask_no_data")} == \
