@@ -59,6 +59,8 @@ EDGE_TOL = 1e-4    # pixels
 #: a Gaussian target's pixels below this value are background (quality, angle and width 0): three standard
 #: deviations out
 GAUSSIAN_CUTOFF = math.exp(-4.5)
+#: the largest exponent the Gaussian target computes (:func:`rasterise`): exp(-10) < GAUSSIAN_CUTOFF
+GAUSSIAN_CLAMP = 10.0
 
 
 def pixel_grid(size: int, device=None, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
@@ -97,7 +99,10 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
         if shape == "gaussian":
             sa = (quality_fraction * w[:, k] / 2).clamp(min=EDGE_TOL)
             sc = (h[:, k] / 2).clamp(min=EDGE_TOL)
-            value = torch.exp(-0.5 * ((along / sa) ** 2 + (across / sc) ** 2)) * valid[:, k, None, None]
+            q = (along / sa) ** 2 + (across / sc) ** 2
+            # beyond 20 (exp(-10), far under the cutoff, so 0 either way) the exponent is clamped: exp of a
+            # large negative number underflows to subnormals, 3-4x slower on x86 CPUs (36 ms of a 440-ms step)
+            value = torch.exp(q.clamp_(max=2 * GAUSSIAN_CLAMP).mul_(-0.5)) * valid[:, k, None, None]
             # the highest rectangle at a pixel (the later on a tie) sets angle and width
             last.masked_fill_((value >= quality) & (value > 0), k)
             quality = torch.maximum(quality, value)

@@ -107,7 +107,14 @@ class Heads(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = self.dropout(x)
-        return torch.cat([h(x) for h in self.heads], 1)
+        # one convolution with the four kernels stacked: the maps of four 1-channel convolutions (the same
+        # parameters and checkpoints), in a third of their forward + backward time on a CPU, where a
+        # 1-output convolution leaves most of each vector unused (10 against 31 ms at batch 32, 24 channels,
+        # 56 px, channels_last, on a 2-core Zen 2: docs/results.md, "Where a training step goes")
+        first = self.heads[0]
+        weight = torch.cat([h.weight for h in self.heads])
+        bias = torch.cat([h.bias for h in self.heads])
+        return F.conv2d(x, weight, bias, first.stride, first.padding)
 
 
 def _to_size(y: torch.Tensor, x: torch.Tensor) -> torch.Tensor:

@@ -15,8 +15,8 @@ from src.build import build_module
 from src.errors import ConfigError
 from src.inference import load_model
 from src.models.dense import DenseGraspModule
-from src.models.dense_nets import (DENSE_NETS, ENCODER_UNET, build_dense_net, list_dense_nets, net_options,
-                                   register_dense_net)
+from src.models.dense_nets import (DENSE_NETS, ENCODER_UNET, Heads, build_dense_net, list_dense_nets,
+                                   net_options, register_dense_net)
 from src.renamed import check_config, check_overrides, current_overrides
 
 VIEW = {"input_size": 32, "crop_size": 32, "crop_center": "image", "depth": "blue"}
@@ -90,6 +90,27 @@ def test_a_1x1_fuse_drops_exactly_the_decoders_3x3_taps_and_keeps_the_maps_size(
     assert one.up0.conv[0][0].kernel_size == (1, 1) and one.up0.conv[1][0].kernel_size == (3, 3)
     assert params(build_dense_net({"name": "unet", "channels": 4, "stem_stride": 2, "fuse_kernel": 3}, 3)) == params(three)
     assert one(torch.zeros(2, 3, 40, 40)).shape == (2, 4, 40, 40)
+
+
+@pytest.mark.parametrize("kernel", [1, 3])
+def test_the_four_heads_run_as_one_convolution_with_each_heads_own_maps_and_gradients(kernel):
+    """Heads stacks its four 1-channel kernels into one convolution (speed): each output map must be what
+    that head's own nn.Conv2d gives alone, and each head's weights must get the gradient they would alone."""
+    torch.manual_seed(0)
+    heads = Heads(6, kernel=kernel)
+    x = torch.randn(2, 6, 9, 11)
+    out = heads(x)
+    assert out.shape == (2, 4, 9, 11)
+    alone = torch.cat([h(x) for h in heads.heads], 1)
+    torch.testing.assert_close(out, alone, rtol=0, atol=1e-6)
+    g = torch.randn_like(out)
+    (out * g).sum().backward()
+    fused = [h.weight.grad.clone() for h in heads.heads]
+    heads.zero_grad()
+    (alone * g).sum().backward()
+    for a, b in zip(fused, [h.weight.grad for h in heads.heads]):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+    assert sorted(heads.state_dict()) == sorted(f"heads.{i}.{p}" for i in range(4) for p in ("weight", "bias"))
 
 
 def test_swapping_a_recipes_network_names_the_option_to_drop():
