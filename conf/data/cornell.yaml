@@ -13,6 +13,7 @@ batch_size: 128
 batches_per_epoch: 100
 val_batch_size: 64
 num_workers: 0         # DataLoader workers for online preprocessing
+prefetch: 2            # with no workers: training batches made this many steps ahead in a thread (0: off)
 decode_workers: 2      # threads decoding images at setup
 in_memory: auto        # keep decoded images in memory: auto (unless over half the free memory) | true | false
 max_images: null       # use only the first N usable images (quick tests)

@@ -26,6 +26,7 @@ from torch.utils.data import DataLoader
 from ..errors import ConfigError
 from . import cache as C
 from .sampling import DrawBatches, EpochDraws, EvalViews, TrainBatches, plain_view_grasps, view_grasps
+from .prefetch import PrefetchLoader
 from .registry import build_source
 from .sources import GraspSource
 from .splits import make_split
@@ -60,7 +61,7 @@ class GraspDataModule(L.LightningDataModule):
                  eval_augment: bool = False, eval_augment_batches: int = 100,
                  eval_augment_batch_size: int = 10, seed: int = 0, max_images: int | None = None,
                  source_options: dict | None = None,
-                 decode_workers: int = 2, in_memory: str = "auto"):
+                 decode_workers: int = 2, in_memory: str = "auto", prefetch: int = 2):
         super().__init__()
         self.source_name, self.root = source, str(Path(str(root)).absolute()) if str(root) else ""
         self.split, self.val_fraction, self.test_fraction = split, val_fraction, test_fraction
@@ -75,11 +76,15 @@ class GraspDataModule(L.LightningDataModule):
         self.source_options = dict(source_options or {})
         self.decode_workers = decode_workers
         self.in_memory = str(in_memory).lower()
+        self.prefetch = int(prefetch)
         for key in ("batch_size", "batches_per_epoch", "val_batch_size"):
             if getattr(self, key) < 1:
                 raise DataConfigError(f"data.{key} must be a positive integer, got {getattr(self, key)}")
         if self.num_workers < 0:
             raise DataConfigError(f"data.num_workers must be >= 0, got {self.num_workers}")
+        if self.prefetch < 0:
+            raise DataConfigError(f"data.prefetch must be >= 0 (training batches made ahead in a thread; 0: off), "
+                                  f"got {self.prefetch}")
         self.view = view if isinstance(view, View) else View.from_dict(view) if view is not None else View()
         if self.view.crop_center == "point":
             raise DataConfigError("view.crop_center=point needs a point per image; use gt, image or depth "
@@ -227,20 +232,22 @@ class GraspDataModule(L.LightningDataModule):
             self.cache_grasps[part] = view_grasps(store, self.view, variants)
 
     # ---------------------------------------------------------- dataloaders
-    def _loader(self, ds, batch_size, sampler=None):
-        return DataLoader(ds, batch_size=batch_size, sampler=sampler, shuffle=False,
-                          num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
-                          pin_memory=torch.cuda.is_available())
+    def _loader(self, ds, batch_size, sampler=None, prefetch: int = 0):
+        return PrefetchLoader(ds, batch_size=batch_size, sampler=sampler, shuffle=False,
+                              num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
+                              pin_memory=torch.cuda.is_available(), prefetch=prefetch)
 
     def train_dataloader(self):
         draws = self.train_draws()
+        # without worker processes, the batches are made ahead in a thread (src.data.prefetch); workers do it
+        ahead = self.prefetch if self.num_workers == 0 else 0
         if self.caches:
             ds = C.CachedTrainBatches(self.caches["train"], self.cache_grasps["train"], self.input_size,
                                       self.max_gts)
-            return DataLoader(ds, sampler=DrawBatches(draws, self.batch_size), batch_size=None)
+            return PrefetchLoader(ds, sampler=DrawBatches(draws, self.batch_size), batch_size=None, prefetch=ahead)
         # whole batches (View.make_batch): one dataset call per batch, no per-sample collation
         return self._loader(TrainBatches(self.stores["train"], self.view, self.max_gts), None,
-                            DrawBatches(draws, self.batch_size))
+                            DrawBatches(draws, self.batch_size), prefetch=ahead)
 
     def eval_dataset(self, part: str, view: View | None = None):
         """The evaluation views of ``part``: as training evaluates them, or made online with ``view``
