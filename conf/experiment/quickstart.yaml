@@ -10,7 +10,8 @@
 # (python -m src.evaluate ckpt=<run>/checkpoints/last.ckpt data=synthetic data.source_options.seed=1 split=all):
 # 0.759 label-free, against 0.766 for 5 epochs at lr 1e-3 (6 min 15 s), 0.751 for 3 and 0.747 for 2 at
 # lr 1e-3, 0.716 for 2 at 3e-3; 3 min 1-9 s on a 2-core AMD EPYC Zen 3 (fp32), generation included
-# (docs/results.md, "The quickstart, measured").
+# (docs/results.md, "The quickstart, measured"). With the output heads as one convolution and the batches made
+# ahead in a thread (a later session): 0.763 held out, 2 min 47 s on a 2-core AMD EPYC Zen 2, generation included.
 # The tier's Gaussian quality target is left out: at 2 epochs it scores lower (0.720 held out), see model: below.
 # The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 128 px, continuous
 # rotations and zooms; 58.6 % label-free on the same real folds).

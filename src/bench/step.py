@@ -3,11 +3,15 @@
 For each recipe (any training command line's overrides, e.g. ``experiment=quickstart`` or
 ``experiment=cornell_quick data.root=...``), on its real data pipeline and model:
 
-* **data**: the time to make one training batch, measured alone (the loader's own iteration: decode is
-  done at setup, so this is the warp, the depth placement and the normalisation of every view);
+* **data**: the time to make one training batch, measured alone (the loader's own iteration, without the
+  thread that makes batches ahead: decode is done at setup, so this is the warp, the depth placement and
+  the normalisation of every view);
 * **fwd+bwd**: forward, loss and backward on a batch already made;
-* **step**: the step as trained: the next batch from the loader, forward, loss, backward, optimiser;
-* **wait**: the share of the step spent making data (data / step);
+* **step**: the step as trained: the next batch from the loader (made ahead in a thread where the recipe's
+  ``data.prefetch`` says so, :mod:`src.data.prefetch`), forward, loss, backward, optimiser;
+* **wait**: the share of the step spent waiting for its batch: the step less the same step on a batch
+  already made (forward, loss, backward, optimiser), over the step; without the thread this is about
+  data / step, with it only what the thread could not hide;
 * **GFLOP/view**: forward and backward, counted by :class:`torch.utils.flop_counter.FlopCounterMode`;
 * **GFLOP/s**: achieved by fwd+bwd, and as a share of the measured peak below.
 
@@ -84,20 +88,25 @@ def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> 
         model.net = torch.compile(model.net)
     dm = build_datamodule(cfg)
     dm.setup("fit")
+    ahead = dm.prefetch
+    dm.prefetch = 0
+    plain = dm.train_dataloader()
+    dm.prefetch = ahead
     loader = dm.train_dataloader()
 
-    def forever():      # epoch after epoch, however short the recipe's epochs are
+    def forever(loader):      # epoch after epoch, however short the recipe's epochs are
         while True:
             yield from loader
 
-    it = forever()
-    batches = [next(it) for _ in range(2)]
+    alone = forever(plain)
+    batches = [next(alone) for _ in range(2)]
     bs = len(batches[0]["x"])
-    # data alone: the loader's next batch, with nothing else running
+    # data alone: the loader's next batch, made when asked for, with nothing else running
     t0 = time.perf_counter()
     for _ in range(steps):
-        next(it)
+        next(alone)
     data_s = (time.perf_counter() - t0) / steps
+    del alone
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-3)
 
     def fwd_bwd(batch):
@@ -111,6 +120,13 @@ def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> 
     first_s = time.perf_counter() - t0
     fb_s = median_time(lambda: fwd_bwd(batches[0]), steps, warmup=1)
 
+    def compute():
+        fwd_bwd(batches[0])
+        opt.step()
+
+    compute_s = median_time(compute, steps, warmup=1)
+    it = forever(loader)
+
     def full_step():
         batch = next(it)
         fwd_bwd(batch)
@@ -121,8 +137,9 @@ def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> 
     return {"recipe": (" ".join(overrides) or "(defaults)") + (" (compiled)" if compiled else ""),
             "first_s": first_s, "batch": bs, "input": int(dm.input_size),
             "params": sum(p.numel() for p in model.parameters()), "bf16": bool(getattr(model, "autocast", False)),
-            "data_ms": data_s * 1e3, "fb_ms": fb_s * 1e3, "step_ms": step_s * 1e3,
-            "wait": data_s / step_s if step_s > 0 else float("nan"), "views_s": bs / step_s,
+            "data_ms": data_s * 1e3, "fb_ms": fb_s * 1e3, "step_ms": step_s * 1e3, "compute_ms": compute_s * 1e3,
+            "prefetch": int(ahead),
+            "wait": max(0.0, step_s - compute_s) / step_s if step_s > 0 else float("nan"), "views_s": bs / step_s,
             "gflop_view": flops / 1e9, "gflops": flops * bs / fb_s / 1e9}
 
 

@@ -37,9 +37,12 @@ def test_measure_recipe_times_the_parts_of_a_real_step(synth_root):
                                                     "data.batch_size=4"]
     r = measure_recipe(overrides, steps=1)
     assert r["batch"] == 4 and r["input"] == 64 and r["params"] > 1000
-    assert r["data_ms"] > 0 and r["fb_ms"] > 0 and r["step_ms"] > 0
-    # the share is data over step, both timed alone: under load it can pass 1, so only its definition is checked
-    assert r["wait"] == pytest.approx(r["data_ms"] / r["step_ms"]) and r["views_s"] == 4 / (r["step_ms"] / 1e3)
+    assert r["data_ms"] > 0 and r["fb_ms"] > 0 and r["step_ms"] > 0 and r["compute_ms"] > 0
+    assert r["prefetch"] == 2                     # the recipe's data.prefetch: the step is timed as trained
+    # the wait is what the step takes beyond the same step on a batch already made, over the step: timings
+    # under load, so only its definition is checked
+    assert r["wait"] == pytest.approx(max(0.0, r["step_ms"] - r["compute_ms"]) / r["step_ms"])
+    assert r["views_s"] == 4 / (r["step_ms"] / 1e3)
     # the strided stem: a quarter of the full-resolution network's FLOPs, give or take the first layer
     full = measure_recipe(overrides[:-2] + ["model.net.stem_stride=1", "data.batch_size=4"], steps=1)
     assert 0.2 < r["gflop_view"] / full["gflop_view"] < 0.3
