@@ -100,8 +100,9 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
             sa = (quality_fraction * w[:, k] / 2).clamp(min=EDGE_TOL)
             sc = (h[:, k] / 2).clamp(min=EDGE_TOL)
             q = (along / sa) ** 2 + (across / sc) ** 2
-            # beyond 20 (exp(-10), far under the cutoff, so 0 either way) the exponent is clamped: exp of a
-            # large negative number underflows to subnormals, 3-4x slower on x86 CPUs (36 ms of a 440-ms step)
+            # beyond 20 (exp(-10), far under the cutoff, so 0 either way) the exponent is clamped: exp of the far
+            # pixels' large negative arguments takes its slow underflow path, 3-4x slower on an AVX2 CPU whether
+            # or not subnormals are flushed (36 ms of a 440-ms step; docs/results.md, "Where a training step goes")
             value = torch.exp(q.clamp_(max=2 * GAUSSIAN_CLAMP).mul_(-0.5)) * valid[:, k, None, None]
             # the highest rectangle at a pixel (the later on a tie) sets angle and width
             last.masked_fill_((value >= quality) & (value > 0), k)
