@@ -8,11 +8,13 @@
 # the labels' median h / w times w) but with the peaks found on the quality map smoothed by 1 px and no quality
 # on black borders; Adam with a cosine schedule over 9 epochs. Its budget is 15 minutes of training on a 2-core
 # AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
-# Zen 2 (AVX2 only, fp32).
+# Zen 2 (AVX2 only, fp32); 8.3-8.9 min on that Zen 2 on a faster day, with the step's fixes (docs/results.md, "Where a
+# training step goes").
 # Label-free, image-wise 5-fold: 86.9 % last-5, 89.2 % at the last epoch, top-5 94.5 %, GT-centred 87.1 %;
-# one fixed grasp 8.3 / 40.7 %. With the box quality target it replaced (model.quality_shape=box
-# model.decode.sigma=4 model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred
-# 73.6 %, object-wise 86.9 % last-5 and 87.3 final (the Gaussian target object-wise, 5 folds: 85.2 % last-5, 86.1 final,
+# one fixed grasp 8.3 / 40.7 %. A second run of the five folds (later code: the heads sum in another order): 85.9 %
+# last-5, 86.8 final, top-5 92.8, GT-centred 86.2, so a 5-fold mean moves by about a point last-5 between runs.
+# With the box quality target it replaced (model.quality_shape=box model.decode.sigma=4
+# model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred 73.6 %, object-wise 86.9 % last-5 and 87.3 final (the Gaussian target object-wise, 5 folds: 85.2 % last-5, 86.1 final,
 # top-5 93.7, GT-centred 88.7; over the ten runs top-1 is level with the box, and the Gaussian is kept for top-5 and
 # the GT-centred crop).
 # Width 32 (model.net.channels=32, the tier until the width was measured on real AVX2 CPUs; box target) scores
