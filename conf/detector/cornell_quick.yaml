@@ -14,9 +14,9 @@
 # one fixed grasp 8.3 / 40.7 %. A second run of the five folds (later code: the heads sum in another order): 85.9 %
 # last-5, 86.8 final, top-5 92.8, GT-centred 86.2, so a 5-fold mean moves by about a point last-5 between runs.
 # With the box quality target it replaced (model.quality_shape=box model.decode.sigma=4
-# model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred 73.6 %, object-wise 86.9 % last-5
-# and 87.3 final (the Gaussian target object-wise, 5 folds: 85.2 % last-5, 86.1 final, top-5 93.7, GT-centred 88.7; over the ten runs top-1 is level with the box, and the Gaussian is kept for top-5 and
-# the GT-centred crop).
+# model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred 73.6 %, object-wise 86.9 %
+# last-5 and 87.3 final (the Gaussian target object-wise, 5 folds: 85.2 % last-5, 86.1 final, top-5 93.7, GT-centred
+# 88.7; over the ten runs top-1 is level with the box, and the Gaussian is kept for top-5 and the GT-centred crop).
 # Width 32 (model.net.channels=32, the tier until the width was measured on real AVX2 CPUs; box target) scores
 # 87.6 % last-5 and 89.2 % final (5 folds, bf16 on the README's Xeon), and takes 17 min on that Zen 3 (32 min on a Zen 1)
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
