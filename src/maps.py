@@ -59,8 +59,8 @@ EDGE_TOL = 1e-4    # pixels
 #: a Gaussian target's pixels below this value are background (quality, angle and width 0): three standard
 #: deviations out
 GAUSSIAN_CUTOFF = math.exp(-4.5)
-#: the largest exponent the Gaussian target computes (:func:`rasterise`): exp(-10) < GAUSSIAN_CUTOFF
-GAUSSIAN_CLAMP = 10.0
+#: the most negative exponent the Gaussian target computes (:func:`rasterise`): exp(-10) < GAUSSIAN_CUTOFF
+GAUSSIAN_MIN_EXPONENT = -10.0
 
 
 def pixel_grid(size: int, device=None, dtype=torch.float32) -> tuple[torch.Tensor, torch.Tensor]:
@@ -99,11 +99,11 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
         if shape == "gaussian":
             sa = (quality_fraction * w[:, k] / 2).clamp(min=EDGE_TOL)
             sc = (h[:, k] / 2).clamp(min=EDGE_TOL)
-            q = (along / sa) ** 2 + (across / sc) ** 2
-            # beyond 20 (exp(-10), far under the cutoff, so 0 either way) the exponent is clamped: exp of the far
+            exponent = -0.5 * ((along / sa) ** 2 + (across / sc) ** 2)
+            # clamped at -10 (exp(-10) is far under the cutoff, so those pixels are 0 either way): exp of the far
             # pixels' large negative arguments takes its slow underflow path, 3-4x slower on an AVX2 CPU whether
             # or not subnormals are flushed (36 ms of a 440-ms step; docs/results.md, "Where a training step goes")
-            value = torch.exp(q.clamp_(max=2 * GAUSSIAN_CLAMP).mul_(-0.5)) * valid[:, k, None, None]
+            value = torch.exp(exponent.clamp_(min=GAUSSIAN_MIN_EXPONENT)) * valid[:, k, None, None]
             # the highest rectangle at a pixel (the later on a tie) sets angle and width
             last.masked_fill_((value >= quality) & (value > 0), k)
             quality = torch.maximum(quality, value)

@@ -88,10 +88,7 @@ def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> 
         model.net = torch.compile(model.net)
     dm = build_datamodule(cfg)
     dm.setup("fit")
-    ahead = dm.prefetch
-    dm.prefetch = 0
-    plain = dm.train_dataloader()
-    dm.prefetch = ahead
+    plain = dm.train_dataloader(prefetch=0)
     loader = dm.train_dataloader()
 
     def forever(loader):      # epoch after epoch, however short the recipe's epochs are
@@ -138,7 +135,7 @@ def measure_recipe(overrides: list[str], steps: int, compiled: bool = False) -> 
             "first_s": first_s, "batch": bs, "input": int(dm.input_size),
             "params": sum(p.numel() for p in model.parameters()), "bf16": bool(getattr(model, "autocast", False)),
             "data_ms": data_s * 1e3, "fb_ms": fb_s * 1e3, "step_ms": step_s * 1e3, "compute_ms": compute_s * 1e3,
-            "prefetch": int(ahead),
+            "prefetch": int(getattr(loader, "prefetch", 0)),
             "wait": max(0.0, step_s - compute_s) / step_s if step_s > 0 else float("nan"), "views_s": bs / step_s,
             "gflop_view": flops / 1e9, "gflops": flops * bs / fb_s / 1e9}
 

@@ -237,10 +237,12 @@ class GraspDataModule(L.LightningDataModule):
                               num_workers=self.num_workers, persistent_workers=self.num_workers > 0,
                               pin_memory=torch.cuda.is_available(), prefetch=prefetch)
 
-    def train_dataloader(self):
+    def train_dataloader(self, prefetch: int | None = None):
+        """The training batches; ``prefetch`` overrides ``data.prefetch`` (``src.bench step`` times making a
+        batch with 0)."""
         draws = self.train_draws()
         # without worker processes, the batches are made ahead in a thread (src.data.prefetch); workers do it
-        ahead = self.prefetch if self.num_workers == 0 else 0
+        ahead = (self.prefetch if prefetch is None else int(prefetch)) if self.num_workers == 0 else 0
         if self.caches:
             ds = C.CachedTrainBatches(self.caches["train"], self.cache_grasps["train"], self.input_size,
                                       self.max_gts)
