@@ -24,9 +24,12 @@ Writes, atomically, into ``out`` (default ``<run>/eval/<ckpt>-<split>-<centre>/`
   view, scores on the same images: on the run's validation split, the record's
   ``val/acc_constant`` at its own crop, ``val_labelfree/acc_constant`` or
   ``val_gt/acc_constant`` at the other), scored as a training scores its
-  checkpoint after fit (:func:`src.scoring.score_detector`);
+  checkpoint after fit (:func:`src.scoring.score_detector`), and why the
+  top-1 rectangles fail (``failures``: off every label, the angle, the size,
+  both, or the centre's offset, :func:`src.metrics.failure_kinds`, and how
+  many of them a lower-ranked rectangle of the top 5 gets right);
 * ``predictions.csv``: per image, the predicted rectangle in original and in
-  view pixels, its best IoU, angle error and success;
+  view pixels, its best IoU, angle error, success and failure kind;
 * ``gallery.png``: correct predictions on the left, failures on the right
   (ground truth green, prediction red), like the paper's Fig. 5.
 
@@ -65,7 +68,8 @@ from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
 from .errors import ConfigError, positive_int, run_or_exit
 from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners, transform_grasps, transform_points
 from .inference import Detector, to_image
-from .metrics import best_iou_and_angle, pair_scores, success_from_pairs
+from .metrics import (FAILURE_KINDS, FAILURE_KINDS_NOTE, best_iou_and_angle, failure_kinds, pair_scores,
+                      success_from_pairs, topk_success)
 from .record import RECORD_NAME, write_record
 from .scoring import floor_encoding, score_detector
 from .utils import encode_png, instantiate, writable_folder
@@ -215,6 +219,9 @@ def evaluate(cfg) -> dict[str, Any]:
     scores = pair_scores(preds, gts)
     success = success_from_pairs(scores)
     best_iou, best_angle = best_iou_and_angle(scores)
+    kinds = failure_kinds(preds, gts)
+    recover_k = min(5, int(grasps.shape[1]))
+    recovered = topk_success(grasps, gts, recover_k) & ~success
     n, k = len(success), int(success.sum())
     lo, hi = wilson_interval(k, n)
     metrics = {
@@ -235,6 +242,8 @@ def evaluate(cfg) -> dict[str, Any]:
         "loss_note": "mean over images of the loss to the nearest ground truth (training's val/loss)",
         "mean_angle_error_deg": float(np.degrees(np.nanmean(best_angle))),
         "angle_error": "per image, the smallest angle difference to any of its ground truths",
+        "failures": {"n": n - k, "kinds": {c: int((kinds == c).sum()) for c in FAILURE_KINDS},
+                     "recovered_by_top_k": {str(recover_k): int(recovered.sum())}, "note": FAILURE_KINDS_NOTE},
         "crop_center": crop,
         "crop_center_note": GT_STATEMENT,
         "checkpoint_crop_center": trained_view.crop_center,
@@ -252,10 +261,10 @@ def evaluate(cfg) -> dict[str, Any]:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["image", "x", "y", "theta_deg", "w", "h", "view_x", "view_y", "view_theta_deg", "view_w", "view_h",
-                "crop_cx", "crop_cy", "best_iou", "angle_error_deg", "success"])
-    for name, o, v, c, iou, ang, ok in zip(names, orig, preds, centers, best_iou, best_angle, success):
+                "crop_cx", "crop_cy", "best_iou", "angle_error_deg", "success", "failure"])
+    for name, o, v, c, iou, ang, ok, kind in zip(names, orig, preds, centers, best_iou, best_angle, success, kinds):
         w.writerow([name, *_fmt_grasp(o), *_fmt_grasp(v), f"{c[0]:.3f}", f"{c[1]:.3f}", f"{iou:.5f}",
-                    f"{math.degrees(ang):.4f}", int(ok)])
+                    f"{math.degrees(ang):.4f}", int(ok), "" if ok else kind])
     g = cfg.get("gallery", {}) or {}
     png = gallery_png(rgbs, positives, orig, centers, success, best_iou, best_angle, names, view,
                       int(g.get("correct", 6)), int(g.get("failures", 6)), int(g.get("columns", 3)),
@@ -388,6 +397,11 @@ def _main(cfg) -> None:
     print(f"accuracy {m['accuracy']:.4f} (95% CI {lo:.3f}-{hi:.3f}{floor}) on {m['n_images']} {m['split']} images, "
           f"crop centre {m['crop_center']}; mean best IoU {m['mean_best_iou']:.3f}, mean angle error "
           f"{m['mean_angle_error_deg']:.1f} deg | {Path(m['files']['metrics']).parent}", flush=True)
+    f = m["failures"]
+    if f["n"]:
+        kinds = ", ".join(f"{c} {v}" for c, v in f["kinds"].items() if v)
+        (k, r), = f["recovered_by_top_k"].items()
+        print(f"failures {f['n']}: {kinds}; {r} of them right within the top {k}", flush=True)
 
 
 def main() -> None:

@@ -152,6 +152,51 @@ def topk_success(preds, gts, k: int = 1, iou_threshold: float = IOU_THRESHOLD,
     return ok.reshape(n, k).any(1)
 
 
+#: what :func:`failure_kinds` calls each failure, in the order it tests them (``success`` is not a failure)
+FAILURE_KINDS = ("off_label", "angle", "size", "angle_and_size", "offset")
+#: the definitions ``src.evaluate`` writes beside the counts
+FAILURE_KINDS_NOTE = (
+    "each failed top-1 rectangle against the ground truth whose centre is nearest to its own: off_label = no "
+    "ground truth's centre lies within half that ground truth's opening (w / 2) of the rectangle's centre (a grasp "
+    "elsewhere: an unlabelled part, another object, the background); angle = it passes with that ground truth's "
+    "angle; size = it passes with that ground truth's w and h; angle_and_size = with both; offset = near a ground "
+    "truth, and fails even with its angle and size (the centre is off); recovered_by_top_k = failures that a "
+    "lower-ranked rectangle of the same image's top k gets right")
+
+
+def failure_kinds(preds, gts, iou_threshold: float = IOU_THRESHOLD,
+                  angle_threshold: float = ANGLE_THRESHOLD_DEG) -> np.ndarray:
+    """Why each prediction fails the metric: ``(N,)`` strings, ``"success"`` or one of :data:`FAILURE_KINDS`.
+
+    A failed rectangle is compared with the ground truth whose centre is nearest to its own. If no ground
+    truth's centre lies within half that ground truth's opening of it, it is ``off_label`` (it grasps
+    somewhere no label is). Otherwise it is given the nearest ground truth's angle, then its size (w, h),
+    then both, and the first of those that passes names the cause (``angle``, ``size``,
+    ``angle_and_size``); one that still fails is ``offset``. An image without ground truth is
+    ``off_label``. ``preds`` is ``(N, 5)`` grasps ``(x, y, theta, w, h)``; ``gts`` as :func:`pair_scores`.
+    """
+    p = _to_numpy(preds).reshape(-1, 5).astype(np.float64)
+    g_list = _split_gts(gts, len(p))
+    ok = rectangle_success(p, g_list, iou_threshold, angle_threshold)
+    out = np.full(len(p), "success", dtype=object)
+    for i in np.flatnonzero(~ok):
+        g = np.asarray(g_list[i], dtype=np.float64)
+        dist = np.hypot(g[:, 0] - p[i, 0], g[:, 1] - p[i, 1]) if len(g) else np.zeros(0)
+        if not (dist < g[:, 3] / 2).any():
+            out[i] = "off_label"
+            continue
+        near = g[int(np.argmin(dist))]
+        tries = []
+        for kind, cols in (("angle", [2]), ("size", [3, 4]), ("angle_and_size", [2, 3, 4])):
+            q = p[i].copy()
+            q[cols] = near[cols]
+            tries.append((kind, q))
+        passed = rectangle_success(np.stack([q for _, q in tries]), [g] * len(tries), iou_threshold,
+                                   angle_threshold)
+        out[i] = next((kind for (kind, _), hit in zip(tries, passed) if hit), "offset")
+    return out
+
+
 def fixed_grasp_floor(train_grasps: Sequence[np.ndarray], eval_grasps: Sequence[np.ndarray], input_size: int,
                       output_norm: bool = True, angle: str = "sincos2",
                       iou_threshold: float = IOU_THRESHOLD, angle_threshold: float = ANGLE_THRESHOLD_DEG) -> dict:

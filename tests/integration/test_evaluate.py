@@ -73,6 +73,12 @@ def test_cli_reproduces_best_val_acc_and_writes_outputs(trained, synth_root, tmp
 
     rows = list(csv.DictReader((out / "predictions.csv").open()))
     assert len(rows) == 16 and sum(int(r["success"]) for r in rows) == m["n_correct"]
+    # every failure has one kind, in the CSV and counted in metrics.json; top-5 minus top-1 is what it recovers
+    f = m["failures"]
+    assert f["n"] == 16 - m["n_correct"] == sum(f["kinds"].values())
+    assert all((r["failure"] == "") == (r["success"] == "1") for r in rows)
+    assert {c: sum(r["failure"] == c for r in rows) for c in f["kinds"]} == f["kinds"]
+    assert f["recovered_by_top_k"]["5"] == round(m["accuracy_top_k"]["5"] * 16) - m["n_correct"]
     # original-pixel columns are the view-pixel ones through the inverse view (geometry module)
     from src.grasp import invert, transform_grasps, view_matrix
     r = rows[0]

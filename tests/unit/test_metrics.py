@@ -13,8 +13,8 @@ import pytest
 import torch
 
 from geometry_cases import KINDS, as_kind
-from src.metrics import (RectangleAccuracy, best_iou_and_angle, pair_scores, rectangle_success,
-                         success_from_pairs)
+from src.metrics import (FAILURE_KINDS, RectangleAccuracy, best_iou_and_angle, failure_kinds, pair_scores,
+                         rectangle_success, success_from_pairs)
 
 DEG = math.pi / 180
 BASE = (100.0, 100.0, 0.0, 40.0, 20.0)      # a 40 x 20 axis-aligned grasp, opening along x
@@ -203,6 +203,39 @@ def test_best_iou_and_angle_hand_cases():
     assert np.isnan(best_iou[2]) and np.isnan(best_ang[2])
     # a prediction without ground truth fails
     assert rectangle_success(preds, gts)[2] == False  # noqa: E712
+
+
+def test_failure_kinds_hand_cases():
+    # one 40 x 20 ground truth at (100, 100), opening along x; every prediction is judged against it
+    label = [g()]
+    preds = np.array([
+        g(),                        # the label itself: success
+        g(102, 101, 10 * DEG),      # 2 px off, 10 deg: IoU > 0.25 and angle < 30: success
+        g(200, 100),                # 100 px away, beyond half the label's opening (20 px): off_label
+        g(100, 100, 60 * DEG),      # in place, 60 deg off: passes with the label's angle -> angle
+        g(100, 100, 0.0, 120, 60),  # in place, 3x the size: IoU 800 / 7200 = 0.11; with the label's size 1 -> size
+        g(100, 100, 60 * DEG, 120, 60),  # both wrong: neither fix alone passes (angle 60; IoU < 0.25) -> angle_and_size
+        g(100, 113),                # 13 px across the jaws: overlap 40 x 7 = 280, IoU 280 / 1320 = 0.21 -> offset
+        g(119, 100),                # 19 px along the opening (< 20: near): IoU 21 x 20 / (1600 - 420) = 0.36 -> success
+    ])
+    kinds = failure_kinds(preds, [label] * len(preds))
+    assert list(kinds) == ["success", "success", "off_label", "angle", "size", "angle_and_size", "offset",
+                           "success"]
+    assert set(kinds) - {"success"} <= set(FAILURE_KINDS)
+    # the failures are exactly the metric's, and an image without ground truth is off every label
+    np.testing.assert_array_equal(kinds == "success", rectangle_success(preds, [label] * len(preds)))
+    assert list(failure_kinds(np.array([g()]), [[]])) == ["off_label"]
+
+
+def test_failure_kinds_use_the_nearest_ground_truth():
+    # two labels: a 40 x 20 one at (100, 100) and a 40 x 20 one at 90 deg at (140, 100); the prediction at
+    # (135, 100), 0 deg, fails both (90 deg off the second; IoU 5 x 20 / 1500 = 0.07 with the first) and is 5 px
+    # from the second (nearest) and 35 from the first: with the second's angle it passes (5 px across that
+    # label's jaws: IoU 15 x 40 / (1600 - 600) = 0.6)
+    labels = [g(), g(140, 100, 90 * DEG)]
+    pred = np.array([g(135, 100)])
+    assert not rectangle_success(pred, [labels])[0]
+    assert list(failure_kinds(pred, [labels])) == ["angle"]
 
 
 # --------------------------------------------------------------------------
