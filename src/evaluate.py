@@ -401,7 +401,8 @@ def _main(cfg) -> None:
     if f["n"]:
         kinds = ", ".join(f"{c} {v}" for c, v in f["kinds"].items() if v)
         (k, r), = f["recovered_by_top_k"].items()
-        print(f"failures {f['n']}: {kinds}; {r} of them right within the top {k}", flush=True)
+        topk = f"; {r} of them right within the top {k}" if int(k) > 1 else ""    # a regressor gives one rectangle
+        print(f"failures {f['n']}: {kinds}{topk}", flush=True)
 
 
 def main() -> None:

@@ -12,6 +12,8 @@
 # lr 1e-3, 0.716 for 2 at 3e-3; 3 min 1-9 s on a 2-core AMD EPYC Zen 3 (fp32), generation included
 # (docs/results.md, "The quickstart, measured"). With the output heads as one convolution and the batches made
 # ahead in a thread (a later session): 0.763 held out, 2 min 47 s on a 2-core AMD EPYC Zen 2, generation included.
+# Each view decoded as the mean of its four quarter turns, as the tier now decodes (decode.tta=rot4, inherited; the
+# same training): 0.775 held out (0.708 on the 89 validation images), 2 min 46 s on that Zen 2.
 # The tier's Gaussian quality target is left out: at 2 epochs it scores lower (0.720 held out), see model: below.
 # The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 128 px, continuous
 # rotations and zooms; 58.6 % label-free on the same real folds).

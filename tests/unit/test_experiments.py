@@ -257,11 +257,13 @@ def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
     quick, full = _compose(["experiment=cornell_quick"]), _compose(["experiment=cornell_full"])
     # the tiers share the views, loss, budget in epochs and most of the decoding (_cornell.yaml); the full one puts
     # a U-Net decoder on frozen ImageNet Lite0 where the quick one trains a U-Net from scratch, and the quick one
-    # alone was measured with the Gaussian quality target, its 1-px peak smoothing and the no-data mask
+    # alone was measured with the Gaussian quality target, its 1-px peak smoothing, the no-data mask and the
+    # quarter-turn averaging (rot4: on the same five trainings 87.6 % last-5 against 85.9 with flip)
     for key in ("view", "augmentation", "model.quality_fraction", "model.quality_loss",
                 "data.batches_per_epoch", "trainer.max_epochs", "optimizer.lr"):
         assert _select(quick, key) == _select(full, key), key
-    own = {"sigma", "mask_no_data"}
+    own = {"sigma", "mask_no_data", "tta"}
+    assert (quick.model.decode.tta, full.model.decode.tta) == ("rot4", "flip")
     assert ({k: v for k, v in quick.model.decode.items() if k not in own}
             == {k: v for k, v in full.model.decode.items() if k not in own})
     assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("gaussian", 1.0, True)
@@ -304,4 +306,6 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     assert (real.model.quality_shape, real.model.decode.sigma, real.model.decode.mask_no_data) == ("gaussian", 1.0, True)
     assert {k: v for k, v in quick.model.decode.items() if k not in ("sigma", "mask_no_data")} == \
         {k: v for k, v in real.model.decode.items() if k not in ("sigma", "mask_no_data")}
+    # the tier's quarter-turn averaging it does take (the same checkpoint held out: 0.775 against 0.763 with flip)
+    assert quick.model.decode.tta == real.model.decode.tta == "rot4"
     assert quick.optimizer.lr == 2 * real.optimizer.lr

@@ -124,6 +124,29 @@ def test_warp_matches_opencvs_float_warp(border, angle, zoom, center):
     np.testing.assert_allclose(got.permute(1, 2, 0).numpy(), ref, atol=5e-3)
 
 
+@pytest.mark.parametrize("constant", [True, False])
+@pytest.mark.parametrize("center,crop,angle", [((320, 240), 400, 0.0), ((320, 240), 400, math.pi / 4),
+                                               ((10, 470), 224, 0.3), ((900, -300), 224, 1.0),
+                                               ((320, 240), 60, 2.5)])
+def test_the_window_equals_the_whole_image(constant, center, crop, angle):
+    """warp_planes' two paths: the window a view reads, converted from uint8 and float16 planes (training,
+    inference), and the whole image (the ONNX graph), on views inside, across the edge, wholly outside the
+    frame, downscaled 400 -> 48 and upscaled 60 -> 48."""
+    rng = np.random.default_rng(3)
+    rgb = torch.from_numpy((rng.random((480, 640, 3)) * 255).astype(np.uint8))
+    depth = torch.from_numpy(rng.uniform(0.5, 1.5, (480, 640)).astype(np.float16))
+    planes = [rgb.permute(2, 0, 1), depth.unsqueeze(0)]
+    inv = torch.from_numpy(invert(view_matrix(center, crop, 48, angle)))
+    grid = viewops.pixel_grid(48)
+    win = viewops.warp_planes(planes, inv, grid, 48, constant, True)
+    whole = viewops.warp_planes(planes, inv, grid, 48, constant, False)
+    assert win.shape == whole.shape == (4, 48, 48) and win.dtype == torch.float32
+    # the two normalise positions over different widths (float32, ~1e-5 px): at most ~255 levels a pixel here
+    np.testing.assert_allclose(win.numpy(), whole.numpy(), atol=2e-2)
+    if center == (900, -300) and constant:
+        assert not win.any()                  # a view wholly outside the frame is black
+
+
 def test_minmax_is_eq4_per_channel_of_each_view():
     x = torch.tensor([[[0.0, 5.0], [10.0, 2.5]], [[7.0, 7.0], [7.0, 7.0]], [[-1.0, 1.0], [0.0, 3.0]]])
     want = [[[-1, 0], [1, -0.5]], [[0, 0], [0, 0]], [[-1, 0], [-0.5, 1]]]
