@@ -121,6 +121,10 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     best = next(r for r in record["history"] if r["epoch"] == record["best_epoch"])
     assert m["accuracy"] == pytest.approx(best["val/acc"])
     assert m["accuracy_top_k"]["5"] >= m["accuracy"]
+    # the failures a lower peak gets right are exactly top-5's gain over top-1
+    n = m["n_images"]
+    assert m["failures"]["recovered_by_top_k"] == {"5": round(m["accuracy_top_k"]["5"] * n) - m["n_correct"]}
+    assert sum(m["failures"]["kinds"].values()) == m["failures"]["n"] == n - m["n_correct"]
     # the decoding, changed for one evaluation: a fixed jaw of 5 px in every rectangle
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose(config_name="evaluate", overrides=[f"ckpt={ckpt}", "data=cornell", f"data.root={synth_root}",
