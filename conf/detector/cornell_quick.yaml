@@ -6,13 +6,14 @@
 # rotated crops themselves have), BCE on quality and masked MSE on angle and width,
 # decoded as _cornell.yaml says (peaks ranked by the raw quality, the angle vote, jaws h = the labels' median
 # h / w times w) but with the four quarter turns of each view averaged instead of its mirror image, the peaks
-# found on the quality map smoothed by 1 px and no quality on black borders; Adam with a cosine schedule over 9 epochs. Its budget is 15 minutes of training on a 2-core
-# AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
+# found on the quality map smoothed by 1 px and no quality on black borders; Adam with a cosine schedule over 9
+# epochs. Its budget is 15 minutes of training on a 2-core AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
 # Zen 2 (AVX2 only, fp32); 8.3-8.9 min on that Zen 2 on a faster day, with the step's fixes (docs/results.md, "Where a
 # training step goes").
 # Label-free, image-wise 5-fold, as it stands (each view decoded as the mean of its four quarter turns,
-# decode.tta=rot4): 87.6 % last-5, 89.2 % at the last epoch, top-5 95.0 %, GT-centred 88.8 %; one fixed grasp
-# 8.3 / 40.7 %. The same trainings decoded with the mirror image (decode.tta=flip, the tier before): 85.9 % last-5,
+# decode.tta=rot4): 87.6 % last-5, 89.2 % at the last epoch, top-5 95.0 %, GT-centred 89.3 %; one fixed grasp
+# 8.3 / 40.7 %; object-wise 87.3 % last-5, 88.3 % final (floor 8.6 %). The same image-wise trainings decoded with
+# the mirror image (decode.tta=flip, the tier before): 85.9 % last-5,
 # 86.8 final, top-5 92.8, GT-centred 86.2; the first run of that tier: 86.9 % last-5, 89.2 final, top-5 94.5,
 # GT-centred 87.1, so a 5-fold mean moves by about a point last-5 between runs.
 # With the box quality target it replaced (model.quality_shape=box model.decode.sigma=4
@@ -45,7 +46,8 @@ model:
     mask_no_data: true
     # the view's four quarter turns averaged (4 forwards), not the view and its mirror image (_cornell.yaml's flip, 2):
     # the same five image-wise trainings (the same losses, epoch by epoch) validated with rot4 give last-5 87.6 %
-    # against 85.9 (18 of the 25 last-5 validations up, 7 down), final 89.2 against 86.8, top-5 95.0 against 92.8; on
+    # against 85.9 (18 of the 25 last-5 validations up, 7 down), final 89.2 against 86.8, top-5 95.0 against 92.8;
+    # the five object-wise ones 87.3 against 85.3 (19 up, 5 down, 1 level); on
     # 20 last checkpoints decoded again (both runs, both splits) 88.5 against 87.1, the 10 object-wise ones 87.8
     # against 86.1 (docs/results.md, "Real Cornell"); its validations cost a few seconds more a run
     tta: rot4
