@@ -68,6 +68,7 @@ from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
 from .errors import ConfigError, positive_int, run_or_exit
 from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners, transform_grasps, transform_points
 from .inference import Detector, to_image
+from .models.dense import AveragedNets
 from .metrics import (FAILURE_KINDS, FAILURE_KINDS_NOTE, best_iou_and_angle, failure_kinds, pair_scores,
                       success_from_pairs, topk_success)
 from .record import RECORD_NAME, write_record
@@ -168,6 +169,31 @@ def build_datamodule(cfg, view):
     return dm, {**data, "seed": int(cfg.seed), "root": dm.root}
 
 
+def average_networks(detector: Detector, ckpt: Path, members: list[Path]) -> None:
+    """``ensemble=``: the networks of ``members`` (more checkpoints of the same dense recipe: the same view, the
+    same maps) averaged with ``detector``'s, in place (:class:`src.models.dense.AveragedNets`); the decoding stays
+    ``detector``'s checkpoint's."""
+    first = detector.model
+    if first.family != "dense":
+        raise EvaluateError(f"ensemble= averages dense grasp maps; ckpt={ckpt} is a {first.family} "
+                            "checkpoint: drop ensemble=, or give dense checkpoints")
+    nets = [first.net]
+    for path in members:
+        if not path.is_file():
+            raise EvaluateError(f"ensemble: checkpoint {path} does not exist")
+        model = Detector.from_checkpoint(path).model
+        if model.family != "dense":
+            raise EvaluateError(f"ensemble: {path} is a {model.family} checkpoint; every member must be a dense one")
+        theirs, ours = model.view.to_dict(), first.view.to_dict()
+        differ = sorted(k for k in set(theirs) | set(ours) if theirs.get(k) != ours.get(k))
+        if differ:
+            raise EvaluateError(f"ensemble: {path} makes its views differently from ckpt's ("
+                                + ", ".join(f"view.{k} {theirs.get(k)!r} against {ours.get(k)!r}" for k in differ)
+                                + "): every member must see the same input")
+        nets.append(model.net)
+    first.net = AveragedNets(nets).eval()
+
+
 def evaluate(cfg) -> dict[str, Any]:
     """Evaluate ``cfg.ckpt`` on ``cfg.split`` of ``cfg.data``; returns what ``metrics.json`` holds."""
 
@@ -182,6 +208,9 @@ def evaluate(cfg) -> dict[str, Any]:
         raise EvaluateError(f"jacquard_grasps must be at least 1, got {cfg.jacquard_grasps}")
     ckpt = Path(_abs(cfg.ckpt))
     detector = Detector.from_checkpoint(ckpt)
+    members = [Path(_abs(p)) for p in (cfg.get("ensemble") or [])]
+    if members:
+        average_networks(detector, ckpt, members)
     changes = {k: v for k, v in (cfg.get("decode") or {}).items() if v is not None}
     if changes:
         detector.model.set_decode(**changes)
@@ -226,6 +255,7 @@ def evaluate(cfg) -> dict[str, Any]:
     lo, hi = wilson_interval(k, n)
     metrics = {
         "checkpoint": str(ckpt),
+        "ensemble": [str(p) for p in members],
         "checkpoint_epoch": None, "checkpoint_step": None,
         "split": split, "parts": parts, "n_images": n, "n_correct": k,
         "accuracy": k / n,

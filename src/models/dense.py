@@ -279,6 +279,22 @@ def tta_averaged(net: nn.Module, x: torch.Tensor, views: tuple = ()) -> torch.Te
     return out / (1 + len(views))
 
 
+class AveragedNets(nn.Module):
+    """Several networks of one recipe as one: their raw maps averaged as :func:`tta_averaged` averages views
+    (quality as logits, the angle as its (cos 2θ, sin 2θ) vector, the width as a number). ``src.evaluate``'s
+    ``ensemble=``: several trainings' networks decoded as one detector."""
+
+    def __init__(self, nets):
+        super().__init__()
+        self.nets = nn.ModuleList(nets)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out = self.nets[0](x)
+        for net in self.nets[1:]:
+            out = out + net(x)
+        return out / len(self.nets)
+
+
 class _TTAveraged(nn.Module):
     """The network under :func:`tta_averaged` (what ``forward`` does with ``decode.tta``, for export)."""
 

@@ -342,3 +342,20 @@ def test_a_trained_encoder_gets_its_own_learning_rate_and_a_frozen_one_none(fami
     assert not {id(p) for p in frozen.param_groups()[0]["params"]} & {id(p) for p in encoder(frozen).parameters()}
     scratch = DenseGraspModule(preprocessing=VIEW).param_groups()
     assert len(scratch) == 1 and len(scratch[0]["params"]) == len(list(DenseGraspModule(preprocessing=VIEW).parameters()))
+
+
+def test_averaged_nets_are_the_mean_of_their_raw_maps():
+    """src.models.dense.AveragedNets (evaluate's ensemble=): two 1x1 convolutions of weights 1 and 3 (no bias)
+    average to weight 2: 2 x the channel sum, by hand."""
+    import torch
+    from torch import nn
+    from src.models.dense import AveragedNets
+    a, b = nn.Conv2d(3, 4, 1, bias=False), nn.Conv2d(3, 4, 1, bias=False)
+    with torch.no_grad():
+        a.weight.fill_(1.0)
+        b.weight.fill_(3.0)
+    x = torch.arange(2 * 3 * 5 * 5, dtype=torch.float32).reshape(2, 3, 5, 5)
+    out = AveragedNets([a, b])(x)
+    want = 2.0 * x.sum(1, keepdim=True).expand(2, 4, 5, 5)
+    assert torch.equal(out, want)
+    assert torch.equal(AveragedNets([a])(x), a(x))
