@@ -208,7 +208,8 @@ def evaluate(cfg) -> dict[str, Any]:
         raise EvaluateError(f"jacquard_grasps must be at least 1, got {cfg.jacquard_grasps}")
     ckpt = Path(_abs(cfg.ckpt))
     detector = Detector.from_checkpoint(ckpt)
-    members = [Path(_abs(p)) for p in (cfg.get("ensemble") or [])]
+    members = cfg.get("ensemble") or []
+    members = [Path(_abs(p)) for p in ([members] if isinstance(members, str) else members)]   # one path, or a list
     if members:
         average_networks(detector, ckpt, members)
     changes = {k: v for k, v in (cfg.get("decode") or {}).items() if v is not None}

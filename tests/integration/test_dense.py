@@ -127,12 +127,12 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     assert sum(m["failures"]["kinds"].values()) == m["failures"]["n"] == n - m["n_correct"]
     # ensemble=: the same checkpoint twice averages to its own maps exactly (the same predictions); another
     # checkpoint is named in the record; a missing member or a regressor is refused, naming it
-    for name, members in (("ens_same", f"[{ckpt}]"), ("ens_last", f"[{run / 'checkpoints' / 'last.ckpt'}]")):
+    for name, members in (("ens_same", f"{ckpt}"), ("ens_last", f"[{run / 'checkpoints' / 'last.ckpt'}]")):
         with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
             cfg = compose(config_name="evaluate", overrides=[f"ckpt={ckpt}", "data=cornell", f"data.root={synth_root}",
                                                               f"out={tmp_path / name}", f"ensemble={members}"])
         me = evaluate(cfg)
-        assert me["ensemble"] == [members[1:-1]] and m["ensemble"] == []
+        assert me["ensemble"] == [members.strip("[]")] and m["ensemble"] == []     # one path, or a list of them
         if name == "ens_same":
             assert me["accuracy"] == m["accuracy"] and me["accuracy_top_k"] == m["accuracy_top_k"]
             assert (tmp_path / name / "predictions.csv").read_text() == (tmp_path / "eval" / "predictions.csv").read_text()
