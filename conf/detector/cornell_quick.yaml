@@ -49,7 +49,7 @@ model:
     # against 85.9 (18 of the 25 last-5 validations up, 7 down), final 89.2 against 86.8, top-5 95.0 against 92.8;
     # the five object-wise ones 87.3 against 85.3 (19 up, 5 down, 1 level); on
     # 20 last checkpoints decoded again (both runs, both splits) 88.5 against 87.1, the 10 object-wise ones 87.8
-    # against 86.1 (docs/results.md, "Real Cornell"); its validations cost a few seconds more a run
+    # against 86.1 (label-free; floor 8.3 / 8.6 %; docs/results.md, "Real Cornell"); runs 8.3-8.7 min, as with flip
     tta: rot4
   net:
     channels: 24        # 0.56 of width 32's FLOPs, 0.62 of its time on a 2-core Zen 3 EPYC; 1.1 points lower last-5 over the 5 image-wise folds (box target at both widths)
