@@ -68,7 +68,7 @@ from .data.jacquard import frame_matrix, grasps_file_name, write_grasps
 from .errors import ConfigError, positive_int, run_or_exit
 from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners, transform_grasps, transform_points
 from .inference import Detector, to_image
-from .models.dense import AveragedNets
+from .models.dense_nets import AveragedNets
 from .metrics import (FAILURE_KINDS, FAILURE_KINDS_NOTE, best_iou_and_angle, failure_kinds, pair_scores,
                       success_from_pairs, topk_success)
 from .record import RECORD_NAME, write_record
@@ -171,13 +171,14 @@ def build_datamodule(cfg, view):
 
 def average_networks(detector: Detector, ckpt: Path, members: list[Path]) -> None:
     """``ensemble=``: the networks of ``members`` (more checkpoints of the same dense recipe: the same view, the
-    same maps) averaged with ``detector``'s, in place (:class:`src.models.dense.AveragedNets`); the decoding stays
+    same maps) averaged with ``detector``'s, in place (:class:`src.models.dense_nets.AveragedNets`), each network
+    weighing the same: a checkpoint of ``model.net.members: K`` counts as its K networks; the decoding stays
     ``detector``'s checkpoint's."""
     first = detector.model
     if first.family != "dense":
         raise EvaluateError(f"ensemble= averages dense grasp maps; ckpt={ckpt} is a {first.family} "
                             "checkpoint: drop ensemble=, or give dense checkpoints")
-    nets = [first.net]
+    nets = list(_networks(first.net))
     for path in members:
         if not path.is_file():
             raise EvaluateError(f"ensemble: checkpoint {path} does not exist")
@@ -190,8 +191,13 @@ def average_networks(detector: Detector, ckpt: Path, members: list[Path]) -> Non
             raise EvaluateError(f"ensemble: {path} makes its views differently from ckpt's ("
                                 + ", ".join(f"view.{k} {theirs.get(k)!r} against {ours.get(k)!r}" for k in differ)
                                 + "): every member must see the same input")
-        nets.append(model.net)
+        nets.extend(_networks(model.net))
     first.net = AveragedNets(nets).eval()
+
+
+def _networks(net):
+    """The networks a dense model averages: its members (``model.net.members``), or itself."""
+    return list(net.nets) if isinstance(net, AveragedNets) else [net]
 
 
 def evaluate(cfg) -> dict[str, Any]:

@@ -1,21 +1,22 @@
 # @package _global_
-# The full tier on real Cornell (docs/results.md, "Real Cornell"): _cornell.yaml's views, maps (the box quality
-# target), loss and decoding (sigma 4), the quick tier's before its Gaussian target, with a U-Net decoder on frozen ImageNet EfficientNet-Lite0 features instead of
-# the U-Net from scratch: 4.22M parameters, 0.85M of them trained. Image-wise 5-fold, label-free: 87.7 % last-5
-# as trained (fold 0 before decode.angle_sigma), 90.0 % at the last checkpoints decoded with decode.rank=raw,
-# where the quick tier of the time (width 32, box target) scores 86.1 and 89.2; top-5 92.3; GT-centred 79.1 (that
-# quick tier: 75.0); one fixed grasp 8.3 % label-free, 40.7 % GT-centred. Object-wise 5-fold, trained as it stands:
-# 88.2 % last-5, 88.8 % final (that quick tier: 86.3, 87.3), floor 8.6 %. An epoch takes 3.6 times the width-32
-# quick tier's (bf16; epochs of 103-132 s alone on the README's Xeon); on that Xeon with the AVX2 cap in fp32,
-# `python -m src.bench step` measures 11.5 views/s against the quick tier's 53.2: 9 x 4,576 views are
-# 60 min of training steps, the 60-minute budget.
-# The earlier full tier (the quick tier's U-Net with 36 epochs: 85.8 % last-5 on fold 0 with the decoding of
-# its time; its last checkpoint decoded as now: 90.6 %) is `detector=cornell_quick trainer.max_epochs=36`.
-# Measured with:
-#   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none data.fold=0,1,2,3,4
+# The full tier on real Cornell (docs/results.md, "Real Cornell"): four of the quick tier's networks
+# (detector=cornell_quick: the U-Net from scratch of width 24, its views, Gaussian maps, loss, 9 epochs and
+# decoding) trained side by side, each from its own initial weights, on the same batches, each on its own
+# loss, and decoded as one: their raw maps averaged (model.net.members; 4 x 0.47M parameters), as
+# `src.evaluate ensemble=` averages separate trainings. Its budget is 60 minutes of training on a 2-core AVX2
+# CPU: four times the quick tier's step (a run of the quick tier takes 8.3-8.7 min on a 2-core AMD EPYC Zen 2,
+# fp32, 10.6-11.0 on a Zen 3, 18-20.5 on a Zen 1, where neither tier fits its budget).
+# Why: two separate trainings of the quick tier averaged score 90.6 % image-wise (label-free, last checkpoints)
+# against 89.2 and 89.3 alone, object-wise 88.5 against 88.3 and 87.3 (docs/results.md, "Two runs averaged");
+# the former full tier (frozen ImageNet Lite0 with a U-Net decoder, now detector=cornell_lite0) scored 87.7 %
+# last-5 and 90.0 % final image-wise, no more than one quick network, and takes 92 min on a Zen 1.
+# Measured with (docs/results.md gives the folds measured and their figures):
+#   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none \
+#       data.split=image,object data.fold=0,1,2,3,4
 defaults:
-  - _cornell
-  - override /model/net: encoder_unet
-  - override /backbone: efficientnet_lite0
+  - cornell_quick
   - _self_
 detector_name: cornell_full
+model:
+  net:
+    members: 4

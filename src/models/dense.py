@@ -37,7 +37,8 @@ from torch import nn
 from ..data.view import View
 from ..errors import ConfigError
 from ..maps import JAW_RULES, QUALITY_SHAPES, RANKS, decode_maps, rasterise
-from .dense_nets import ENCODER_UNET, NO_BACKBONE, EncoderUNet, build_dense_net, list_dense_nets, net_options
+from .dense_nets import (ENCODER_UNET, NO_BACKBONE, AveragedNets, EncoderUNet, build_dense_net, list_dense_nets,
+                         net_options)
 from .family import GraspModel, constructor_args, register_family
 
 log = logging.getLogger(__name__)
@@ -100,7 +101,10 @@ class DenseGraspModule(GraspModel):
             x = x.contiguous(memory_format=torch.channels_last)
         tta = () if self.training else TTA_VIEWS[self.hparams.decode.get("tta", "none")]
         with self.autocast_context(x.device):
-            out = tta_averaged(self.net, x, tta)
+            if self.training and isinstance(self.net, AveragedNets):
+                out = self.net.members_forward(x)       # (K, B, 4, S, S): each member is trained on its own maps
+            else:
+                out = tta_averaged(self.net, x, tta)
         out = out.float().contiguous()
         if self.hparams.decode.get("mask_no_data", False):
             out = mask_no_data(out, x, self.hparams.quality_loss)
@@ -174,13 +178,14 @@ class DenseGraspModule(GraspModel):
         return self.maps(raw)[:, 0]
 
     # ---------------------------------------------------------------- loss
-    def _loss_maps(self, raw: torch.Tensor, gts: torch.Tensor):
+    def _loss_maps(self, raw: torch.Tensor, gts: torch.Tensor, t: dict | None = None):
         """Per view: the quality loss ``(B,)``; per pixel: the angle and width losses ``(B, S, S)``, the
         pixels' weight (the grasp pixels when masked, each by its target quality: 1 for the box shape) and its
         sum per view."""
         hp = self.hparams
         raw = raw.float()
-        t = rasterise(gts, raw.shape[-1], hp.quality_fraction, hp.quality_shape)
+        if t is None:
+            t = self._targets(gts, raw.shape[-1])
         q = t["quality"]
         if hp.quality_loss == "bce":
             lq = F.binary_cross_entropy_with_logits(raw[:, 0], q, reduction="none")
@@ -192,14 +197,24 @@ class DenseGraspModule(GraspModel):
         width = self.map_loss(raw[:, 3], t["width"], reduction="none")
         return lq.flatten(1).mean(1), angle, width, weight, weight.flatten(1).sum(1).clamp(min=1.0)
 
+    def _targets(self, gts: torch.Tensor, size: int) -> dict:
+        return rasterise(gts, size, self.hparams.quality_fraction, self.hparams.quality_shape)
+
     def per_sample_loss(self, raw: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
         """``(B,)``: the quality loss plus the angle (cos 2θ and sin 2θ) and width losses of each view, each
         times its ``loss_weights`` entry."""
         return self._loss_and_terms(raw, gts, terms=False)[0]
 
-    def _loss_and_terms(self, raw: torch.Tensor, gts: torch.Tensor, terms: bool):
+    def _loss_and_terms(self, raw: torch.Tensor, gts: torch.Tensor, terms: bool, t: dict | None = None):
+        if raw.dim() == 5:
+            # the members of model.net.members, trained side by side: each one's loss against the same maps,
+            # averaged (the members share no weights, so each one's gradient is its own loss's)
+            t = self._targets(gts, raw.shape[-1])
+            parts = [self._loss_and_terms(r, gts, terms, t) for r in raw]
+            loss = torch.stack([p[0] for p in parts]).mean(0)
+            return loss, {k: torch.stack([p[1][k] for p in parts]).mean(0) for k in parts[0][1]}
         w = self.hparams.loss_weights
-        lq, angle, width, weight, norm = self._loss_maps(raw, gts)
+        lq, angle, width, weight, norm = self._loss_maps(raw, gts, t)
         rest = w["angle"] * angle + w["width"] * width
         loss = w["quality"] * lq + (rest * weight).flatten(1).sum(1) / norm
         if not terms:
@@ -279,22 +294,6 @@ def tta_averaged(net: nn.Module, x: torch.Tensor, views: tuple = ()) -> torch.Te
     return out / (1 + len(views))
 
 
-class AveragedNets(nn.Module):
-    """Several networks of one recipe as one: their raw maps averaged as :func:`tta_averaged` averages views
-    (quality as logits, the angle as its (cos 2θ, sin 2θ) vector, the width as a number). ``src.evaluate``'s
-    ``ensemble=``: several trainings' networks decoded as one detector."""
-
-    def __init__(self, nets):
-        super().__init__()
-        self.nets = nn.ModuleList(nets)
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        out = self.nets[0](x)
-        for net in self.nets[1:]:
-            out = out + net(x)
-        return out / len(self.nets)
-
-
 class _TTAveraged(nn.Module):
     """The network under :func:`tta_averaged` (what ``forward`` does with ``decode.tta``, for export)."""
 
@@ -319,8 +318,9 @@ def mask_no_data(raw: torch.Tensor, x: torch.Tensor, quality_loss: str) -> torch
     """``raw`` with no grasp quality where the view ``x`` holds no data (a logit of -30 for BCE, 0 else):
     the quality map's peak can never sit on a black border, which the network never saw labelled."""
     off = -30.0 if quality_loss == "bce" else 0.0
-    q = torch.where(no_data_pixels(x)[:, None], torch.full_like(raw[:, :1], off), raw[:, :1])
-    return torch.cat([q, raw[:, 1:]], 1)
+    q = raw[..., :1, :, :]          # raw may be (B, 4, S, S) or the members' (K, B, 4, S, S)
+    q = torch.where(no_data_pixels(x)[:, None], torch.full_like(q, off), q)
+    return torch.cat([q, raw[..., 1:, :, :]], -3)
 
 
 class _MaskNoData(nn.Module):

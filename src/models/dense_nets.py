@@ -60,15 +60,30 @@ def net_options(name: str) -> tuple[str, ...]:
     if name == ENCODER_UNET:
         return ("channels",)
     params = inspect.signature(DENSE_NETS.get_or_raise(name, ConfigError)).parameters.values()
-    return tuple(p.name for p in params if p.name != "in_channels" and p.kind is p.POSITIONAL_OR_KEYWORD)
+    own = tuple(p.name for p in params if p.name != "in_channels" and p.kind is p.POSITIONAL_OR_KEYWORD)
+    return (*own, "members")       # build_dense_net's: that many of it, trained side by side
 
 
 def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBONE, pretrained: bool = False,
                     freeze: bool = False) -> nn.Module:
     """The network of ``model.net`` (``{"name": ..., **options}``, or a bare name): one trained from scratch,
-    which takes no backbone, or ``encoder_unet`` over the image backbone ``backbone``."""
+    which takes no backbone, or ``encoder_unet`` over the image backbone ``backbone``. ``members: K`` (any
+    network trained from scratch; 1 by default) builds K of them, each from its own draw of the initial weights,
+    as one :class:`AveragedNets`."""
     spec = {"name": net} if isinstance(net, str) else dict(net)
     name = str(spec.pop("name", None))
+    members = spec.pop("members", 1)
+    if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+        raise ConfigError(f"model.net.members={members!r}: the number of networks trained side by side and "
+                          "averaged must be a whole number >= 1 (1: one network)")
+    if members > 1:
+        if name == ENCODER_UNET:
+            raise ConfigError(f"model.net.members={members} trains several networks from scratch side by side; "
+                              f"model/net={ENCODER_UNET} (over {backbone}) is not supported (its members would "
+                              "repeat one frozen encoder): set model.net.members=1, or pick a network trained "
+                              f"from scratch ({', '.join(list_dense_nets())})")
+        return AveragedNets([build_dense_net({"name": name, **spec}, in_channels, backbone, pretrained, freeze)
+                             for _ in range(members)])
     choices = f"{', '.join(list_dense_nets())} (from scratch, backbone=none) or {ENCODER_UNET} (over an image backbone)"
     if name != ENCODER_UNET and name not in DENSE_NETS:
         raise ConfigError(f"unknown dense network model.net.name={name!r}; choose model/net= {choices}")
@@ -90,6 +105,24 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
                           f"backbone={backbone}; set backbone=none, or model/net={ENCODER_UNET} for a U-Net decoder "
                           f"over {backbone}'s features")
     return DENSE_NETS[name](in_channels=in_channels, **spec)
+
+
+class AveragedNets(nn.Module):
+    """Several networks of one recipe as one: their raw maps averaged as ``src.models.dense.tta_averaged``
+    averages views (quality as logits, the angle as its (cos 2θ, sin 2θ) vector, the width as a number).
+    ``model.net.members: K`` trains K of them side by side (``members_forward``: each its own maps and its
+    own loss); ``src.evaluate``'s ``ensemble=``: several trainings' networks decoded as one detector."""
+
+    def __init__(self, nets):
+        super().__init__()
+        self.nets = nn.ModuleList(nets)
+
+    def members_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """``(K, B, 4, S, S)``: each member's raw maps."""
+        return torch.stack([net(x) for net in self.nets])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([net(x) for net in self.nets]).mean(0)
 
 
 def conv_bn(cin: int, cout: int, k: int = 3, stride: int = 1, padding: int | None = None) -> nn.Sequential:

@@ -182,6 +182,49 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     assert grasps.shape == (5, 5) and got_scores.shape == (5,)
 
 
+def test_members_train_as_one_checkpoint_and_export_as_one_detector(dense_run, synth_root, tmp_path):
+    """model.net.members=2 (the full tier's side-by-side training): one run, one checkpoint holding both
+    networks (twice the one-network run's parameters); loaded, its maps are the mean of the two members'
+    own, and its TorchScript export picks the grasp the Python pipeline does."""
+    from src.data.synthetic import render
+    from src.export import build_export, python_reference
+    from src.inference import load_model
+    from src.models.dense_nets import AveragedNets
+    from src.train import train
+
+    _, one = dense_run
+    record = train(compose_cfg(tiny_dense_overrides(synth_root, "ggcnn") + DENSE
+                               + ["model.net.members=2", "trainer.max_epochs=1"], run_dir=tmp_path / "run"))
+    assert record["status"] == "completed" and record["config"]["net"] == "ggcnn"
+    assert record["model"]["parameters"] == 2 * one["model"]["parameters"]
+    assert all(math.isfinite(record["metrics"][k]) for k in ("train/loss", "val/loss", "val/acc"))
+    model = load_model(tmp_path / "run" / "checkpoints" / "last.ckpt")
+    assert isinstance(model.net, AveragedNets) and len(model.net.nets) == 2
+    x = torch.randn(2, 1, 48, 48)
+    with torch.no_grad():
+        torch.testing.assert_close(model.net(x), (model.net.nets[0](x) + model.net.nets[1](x)) / 2)
+    sc = render(107, 0)
+    rgb, depth = sc.rgb, sc.depth.astype(np.float32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        exported = torch.jit.script(build_export(model))
+    with torch.no_grad():
+        grasps, _ = exported(torch.from_numpy(rgb), torch.from_numpy(depth), torch.tensor([320.0, 240.0]))
+    _, ref = python_reference(model, rgb, depth, (320.0, 240.0))
+    assert math.hypot(*(grasps[0].double().numpy()[:2] - ref[0][:2])) <= 1.0
+    # evaluate's ensemble= counts the checkpoint as its two networks: with a one-network run, three equal parts
+    from src.evaluate import average_networks
+    from src.inference import Detector
+    ckpt = tmp_path / "run" / "checkpoints" / "last.ckpt"
+    det = Detector.from_checkpoint(ckpt)
+    single = load_model(dense_run[0] / "checkpoints" / "last.ckpt").net.eval()
+    average_networks(det, ckpt, [dense_run[0] / "checkpoints" / "last.ckpt"])
+    nets = det.model.net.nets
+    assert len(nets) == 3 and not any(isinstance(n, AveragedNets) for n in nets)
+    with torch.no_grad():
+        torch.testing.assert_close(det.model.net(x), (model.net.nets[0](x) + model.net.nets[1](x) + single(x)) / 3)
+
+
 def test_image_grid_shows_the_quality_map_beside_each_view():
     """grasp_grid: ground truth green, the best rectangle bold red, the others light red, and a dense
     model's quality map (viridis) beside its view."""

@@ -255,21 +255,30 @@ def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
         job = _compose([f"experiment={tier}", "data.root=/some/crops", "depth=none", "data.split=object"])
         assert (job.data.root, job.depth.placement, job.data.split) == ("/some/crops", "none", "object")
     quick, full = _compose(["experiment=cornell_quick"]), _compose(["experiment=cornell_full"])
-    # the tiers share the views, loss, budget in epochs and most of the decoding (_cornell.yaml); the full one puts
-    # a U-Net decoder on frozen ImageNet Lite0 where the quick one trains a U-Net from scratch, and the quick one
-    # alone was measured with the Gaussian quality target, its 1-px peak smoothing, the no-data mask and the
-    # quarter-turn averaging (rot4: on the same five trainings 87.6 % last-5 against 85.9 with flip)
+    lite0 = _compose(["experiment=cornell_full", "detector=cornell_lite0"])
+    # the full tier is the quick one with four networks trained side by side (model.net.members): everything
+    # else, network, maps, loss, views, epochs and decoding, the same
+    assert full.model.net.members == 4 and quick.model.net.members == 1
+    assert OmegaConf.to_container(full.model.net) == {**OmegaConf.to_container(quick.model.net), "members": 4}
+    for part in ("view", "augmentation", "data", "trainer", "optimizer", "scheduler", "backbone"):
+        assert _select(quick, part) == _select(full, part), part
+    assert ({k: v for k, v in quick.model.items() if k != "net"} == {k: v for k, v in full.model.items() if k != "net"})
+    # the former full tier (detector=cornell_lite0) shares the views, loss, budget in epochs and most of the
+    # decoding (_cornell.yaml) and puts a U-Net decoder on frozen ImageNet Lite0; the quick one alone was
+    # measured with the Gaussian quality target, its 1-px peak smoothing, the no-data mask and the quarter-turn
+    # averaging (rot4: on the same five trainings 87.6 % last-5 against 85.9 with flip)
     for key in ("view", "augmentation", "model.quality_fraction", "model.quality_loss",
                 "data.batches_per_epoch", "trainer.max_epochs", "optimizer.lr"):
-        assert _select(quick, key) == _select(full, key), key
+        assert _select(quick, key) == _select(lite0, key), key
     own = {"sigma", "mask_no_data", "tta"}
-    assert (quick.model.decode.tta, full.model.decode.tta) == ("rot4", "flip")
+    assert (quick.model.decode.tta, lite0.model.decode.tta) == ("rot4", "flip")
     assert ({k: v for k, v in quick.model.decode.items() if k not in own}
-            == {k: v for k, v in full.model.decode.items() if k not in own})
+            == {k: v for k, v in lite0.model.decode.items() if k not in own})
     assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("gaussian", 1.0, True)
-    assert (full.model.quality_shape, full.model.decode.sigma, full.model.decode.mask_no_data) == ("box", 4.0, False)
+    assert (lite0.model.quality_shape, lite0.model.decode.sigma, lite0.model.decode.mask_no_data) == ("box", 4.0, False)
     assert (quick.model.net.name, quick.backbone.name) == ("unet", "none")
-    assert (full.model.net.name, full.backbone.name, full.backbone.freeze) == ("encoder_unet", "efficientnet_lite0", True)
+    assert (lite0.model.net.name, lite0.backbone.name, lite0.backbone.freeze) == ("encoder_unet", "efficientnet_lite0", True)
+    assert lite0.detector_name == "cornell_lite0"
 
 
 @pytest.mark.slow      # over 0.8 s alone (docs/tests.md)

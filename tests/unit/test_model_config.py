@@ -345,11 +345,11 @@ def test_a_trained_encoder_gets_its_own_learning_rate_and_a_frozen_one_none(fami
 
 
 def test_averaged_nets_are_the_mean_of_their_raw_maps():
-    """src.models.dense.AveragedNets (evaluate's ensemble=): two 1x1 convolutions of weights 1 and 3 (no bias)
+    """src.models.dense_nets.AveragedNets (evaluate's ensemble=): two 1x1 convolutions of weights 1 and 3 (no bias)
     average to weight 2: 2 x the channel sum, by hand."""
     import torch
     from torch import nn
-    from src.models.dense import AveragedNets
+    from src.models.dense_nets import AveragedNets
     a, b = nn.Conv2d(3, 4, 1, bias=False), nn.Conv2d(3, 4, 1, bias=False)
     with torch.no_grad():
         a.weight.fill_(1.0)
@@ -359,3 +359,60 @@ def test_averaged_nets_are_the_mean_of_their_raw_maps():
     want = 2.0 * x.sum(1, keepdim=True).expand(2, 4, 5, 5)
     assert torch.equal(out, want)
     assert torch.equal(AveragedNets([a])(x), a(x))
+
+
+def test_members_are_trained_side_by_side_each_on_its_own_loss():
+    """model.net.members=2: two U-Nets from two draws of the initial weights. Trained, each member's raw maps
+    and loss are its own (checked against two one-network modules loaded with the members' weights): the loss
+    is the mean of theirs and each member's gradient half its own module's; evaluated, the maps are the mean
+    of the two modules' (with the quarter turns and the no-data mask, both linear in the raw maps or applied
+    after the mean)."""
+    import torch
+    from src.errors import ConfigError
+    from src.models.dense import DenseGraspModule
+    from src.models.dense_nets import AveragedNets, build_dense_net
+
+    view = {"input_size": 48, "crop_size": 300, "crop_center": "image", "depth": "rgbd4"}
+    decode = {"tta": "rot4", "mask_no_data": True}
+    spec = {"name": "unet", "channels": 8}
+    torch.manual_seed(0)
+    two = DenseGraspModule(net={**spec, "members": 2}, preprocessing=view, decode=decode, backbone_autocast="off")
+    ones = [DenseGraspModule(net=spec, preprocessing=view, decode=decode, backbone_autocast="off") for _ in range(2)]
+    assert isinstance(two.net, AveragedNets) and len(two.net.nets) == 2
+    assert two.parameter_counts()["parameters"] == 2 * ones[0].parameter_counts()["parameters"]
+    first = [next(m.parameters()) for m in two.net.nets]         # the first convolution's weights
+    assert first[0].shape == first[1].shape and not torch.equal(first[0], first[1])
+    for one, member in zip(ones, two.net.nets):
+        one.net.load_state_dict(member.state_dict())
+    x = torch.randn(3, 4, 48, 48)
+    x[0, :, :, :10] = -1.0                      # a black border: no quality there
+    batch = {"gts": torch.tensor([[[24.0, 24.0, 0.3, 20.0, 10.0]]] * 3)}
+    two.train()
+    raw = two(x)
+    assert raw.shape == (2, 3, 4, 48, 48)
+    own = []
+    for one in ones:
+        one.train()
+        own.append(one.loss(one(x), batch))
+    loss = two.loss(raw, batch)
+    assert loss.item() == pytest.approx(sum(v.item() for v in own) / 2, rel=1e-5)
+    loss.backward()
+    for one, member, l1 in zip(ones, two.net.nets, own):
+        l1.backward()
+        for (name, p), q in zip(member.named_parameters(), one.net.parameters()):
+            torch.testing.assert_close(p.grad, q.grad / 2, rtol=1e-4, atol=1e-7, msg=name)
+    per_view, terms = two.eval_loss_and_terms(raw.detach(), batch)
+    assert per_view.shape == (3,) and set(terms) == {"quality", "angle", "width"}
+    two.eval()
+    with torch.no_grad():
+        want = (ones[0].eval()(x) + ones[1].eval()(x)) / 2
+        got = two(x)
+    torch.testing.assert_close(got, want, rtol=1e-5, atol=1e-5)
+    assert float(got[0, 0, :, :10].max()) == -30.0           # the mask, after the mean
+    # bad counts and a network that cannot take members name the key
+    for bad in (0, -1, 1.5, "2", True):
+        with pytest.raises(ConfigError, match="model.net.members"):
+            build_dense_net({**spec, "members": bad}, 4)
+    with pytest.raises(ConfigError, match="model.net.members=2 .*encoder_unet"):
+        build_dense_net({"name": "encoder_unet", "members": 2}, 4, backbone="resnet18")
+    assert not isinstance(build_dense_net({**spec, "members": 1}, 4), AveragedNets)

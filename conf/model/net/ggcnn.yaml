@@ -3,3 +3,4 @@
 defaults:
   - override /backbone@_global_.backbone: none
 name: ggcnn
+members: 1         # K > 1: K of this network, each from its own initial weights, trained side by side on the same batches (each on its own loss) and averaged as one (their raw maps)

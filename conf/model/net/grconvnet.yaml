@@ -5,3 +5,4 @@ defaults:
 name: grconvnet
 channels: 32       # 32: about 1.9M parameters, as in the paper
 dropout: 0.0
+members: 1         # K > 1: K of this network, each from its own initial weights, trained side by side on the same batches (each on its own loss) and averaged as one (their raw maps)

@@ -7,3 +7,4 @@ channels: 32       # 32: about 0.84M parameters on RGB
 dropout: 0.0
 stem_stride: 1     # 2: a strided first convolution, every level at half resolution (a quarter of the FLOPs)
 fuse_kernel: 3     # 1: each decoder level mixes its skip connection with a 1x1 convolution (a third fewer FLOPs)
+members: 1         # K > 1: K of this network, each from its own initial weights, trained side by side on the same batches (each on its own loss) and averaged as one (their raw maps)
