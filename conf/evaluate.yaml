@@ -18,6 +18,7 @@ threads: null                    # torch threads; null: torch's default
 jacquard_output: null            # a folder: one <view>_<hash>_grasps.txt per image, Jacquard's x;y;theta;w;h
 jacquard_grasps: 1               # rectangles per file, most confident first (GR-ConvNet writes the top one)
 ensemble: []                     # more checkpoints of ckpt's dense recipe (the same view): their raw maps averaged with ckpt's, decoded as ckpt decodes
+member: null                     # k: only the k-th network (0-based) of a checkpoint trained with model.net.members > 1, decoded alone
 decode:                          # a dense model's decoding, changed for this evaluation (null: the checkpoint's)
   sigma: null
   min_distance: null

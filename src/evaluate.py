@@ -195,6 +195,18 @@ def average_networks(detector: Detector, ckpt: Path, members: list[Path]) -> Non
     first.net = AveragedNets(nets).eval()
 
 
+def keep_member(detector: Detector, ckpt: Path, member) -> None:
+    """``member=k``: only the k-th network of a checkpoint trained with ``model.net.members`` > 1, in place."""
+    net = getattr(detector.model, "net", None)
+    if not isinstance(net, AveragedNets):
+        raise EvaluateError(f"member={member}: ckpt={ckpt} holds one network (it was not trained with "
+                            "model.net.members > 1); drop member=")
+    if isinstance(member, bool) or not isinstance(member, int) or not 0 <= member < len(net.nets):
+        raise EvaluateError(f"member={member!r}: ckpt={ckpt} holds {len(net.nets)} networks; give a whole number "
+                            f"from 0 to {len(net.nets) - 1}")
+    detector.model.net = net.nets[member].eval()
+
+
 def _networks(net):
     """The networks a dense model averages: its members (``model.net.members``), or itself."""
     return list(net.nets) if isinstance(net, AveragedNets) else [net]
@@ -214,6 +226,8 @@ def evaluate(cfg) -> dict[str, Any]:
         raise EvaluateError(f"jacquard_grasps must be at least 1, got {cfg.jacquard_grasps}")
     ckpt = Path(_abs(cfg.ckpt))
     detector = Detector.from_checkpoint(ckpt)
+    if cfg.get("member") is not None:
+        keep_member(detector, ckpt, cfg.member)
     members = cfg.get("ensemble") or []
     members = [Path(_abs(p)) for p in ([members] if isinstance(members, str) else members)]   # one path, or a list
     if members:
@@ -263,6 +277,7 @@ def evaluate(cfg) -> dict[str, Any]:
     metrics = {
         "checkpoint": str(ckpt),
         "ensemble": [str(p) for p in members],
+        "member": cfg.get("member"),
         "checkpoint_epoch": None, "checkpoint_step": None,
         "split": split, "parts": parts, "n_images": n, "n_correct": k,
         "accuracy": k / n,

@@ -223,6 +223,23 @@ def test_members_train_as_one_checkpoint_and_export_as_one_detector(dense_run, s
     assert len(nets) == 3 and not any(isinstance(n, AveragedNets) for n in nets)
     with torch.no_grad():
         torch.testing.assert_close(det.model.net(x), (model.net.nets[0](x) + model.net.nets[1](x) + single(x)) / 3)
+    # member=k: one network of the checkpoint, decoded alone; a one-network checkpoint or a k out of range is refused
+    from hydra import compose, initialize_config_dir
+    from src.evaluate import EvaluateError, evaluate, keep_member
+    alone = Detector.from_checkpoint(ckpt)
+    keep_member(alone, ckpt, 1)
+    assert not isinstance(alone.model.net, AveragedNets)
+    with torch.no_grad():
+        torch.testing.assert_close(alone.model.net(x), model.net.nets[1](x))
+    for bad in (2, -1, True):
+        with pytest.raises(EvaluateError, match="holds 2 networks"):
+            keep_member(Detector.from_checkpoint(ckpt), ckpt, bad)
+    with pytest.raises(EvaluateError, match="holds one network"):
+        keep_member(Detector.from_checkpoint(dense_run[0] / "checkpoints" / "last.ckpt"), ckpt, 0)
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(config_name="evaluate", overrides=[f"ckpt={ckpt}", "data=cornell", f"data.root={synth_root}",
+                                                          f"out={tmp_path / 'm0'}", "member=0"])
+    assert evaluate(cfg)["member"] == 0
 
 
 def test_image_grid_shows_the_quality_map_beside_each_view():
