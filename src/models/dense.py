@@ -208,7 +208,8 @@ class DenseGraspModule(GraspModel):
     def _loss_and_terms(self, raw: torch.Tensor, gts: torch.Tensor, terms: bool, t: dict | None = None):
         if raw.dim() == 5:
             # the members of model.net.members, trained side by side: each one's loss against the same maps,
-            # averaged (the members share no weights, so each one's gradient is its own loss's)
+            # averaged (the members share no weights, so each one's gradient is its own loss's over K, a scale
+            # Adam's steps do not depend on)
             t = self._targets(gts, raw.shape[-1])
             parts = [self._loss_and_terms(r, gts, terms, t) for r in raw]
             loss = torch.stack([p[0] for p in parts]).mean(0)
