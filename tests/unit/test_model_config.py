@@ -72,10 +72,11 @@ def test_a_mismatched_family_network_and_backbone_is_refused_naming_the_fix(over
 def test_unknown_networks_and_options_are_refused_with_the_choices():
     with pytest.raises(ConfigError, match="grconvnet.*encoder_unet"):
         build_dense_net({"name": "resnet"}, 3)
-    with pytest.raises(ConfigError, match="model.net=ggcnn has no option channels; its options: none"):
+    with pytest.raises(ConfigError, match="model.net=ggcnn has no option channels; its options: members "):
         build_dense_net({"name": "ggcnn", "channels": 8}, 1)
-    assert net_options("unet") == ("channels", "dropout", "stem_stride", "fuse_kernel")
-    assert net_options("grconvnet") == ("channels", "dropout") and net_options(ENCODER_UNET) == ("channels",)
+    # every network from scratch also takes members (build_dense_net's: that many of it side by side)
+    assert net_options("unet") == ("channels", "dropout", "stem_stride", "fuse_kernel", "members")
+    assert net_options("grconvnet") == ("channels", "dropout", "members") and net_options(ENCODER_UNET) == ("channels",)
 
 
 def test_a_1x1_fuse_drops_exactly_the_decoders_3x3_taps_and_keeps_the_maps_size():
@@ -143,7 +144,7 @@ def test_a_new_network_is_one_registered_builder():
     try:
         model = DenseGraspModule(net={"name": "tiny", "channels": 4}, preprocessing=VIEW, backbone_autocast="off")
         assert tuple(model(torch.zeros(2, 3, 32, 32)).shape) == (2, 4, 32, 32)
-        assert "tiny" in list_dense_nets() and net_options("tiny") == ("channels",)
+        assert "tiny" in list_dense_nets() and net_options("tiny") == ("channels", "members")
     finally:            # registered for this test only
         del DENSE_NETS["tiny"]
 
