@@ -5,12 +5,15 @@
 # loss, and decoded as one: their raw maps averaged (model.net.members; 4 x 0.47M parameters), as
 # `src.evaluate ensemble=` averages separate trainings. Its budget is 60 minutes of training on a 2-core AVX2
 # CPU: four times the quick tier's step (a run of the quick tier takes 8.3-8.7 min on a 2-core AMD EPYC Zen 2,
-# fp32, 10.6-11.0 on a Zen 3, 18-20.5 on a Zen 1, where neither tier fits its budget).
+# fp32, 10.6-11.0 on a Zen 3, 18-20.5 on a Zen 1, where neither tier fits its budget; this one 29.8 on the Zen 2).
 # Why: two separate trainings of the quick tier averaged score 90.6 % image-wise (label-free, last checkpoints)
 # against 89.2 and 89.3 alone, object-wise 88.5 against 88.3 and 87.3 (docs/results.md, "Two runs averaged");
 # the former full tier (frozen ImageNet Lite0 with a U-Net decoder, now detector=cornell_lite0) scored 87.7 %
 # last-5 and 90.0 % final image-wise, no more than one quick network, and takes 92 min on a Zen 1.
-# Measured with (docs/results.md gives the folds measured and their figures):
+# Measured, label-free, image-wise folds 0-3 (fold 4 and object-wise not run yet), one run each, on the 2-core Zen 2
+# EPYC in fp32: last-5 88.9 +- 1.7 %, final 90.4 +- 0.9, top-5 95.1, GT-centred 90.8 (floors 9.1 / 40.6), against the
+# quick tier's run on the same folds 87.2 / 88.4 / 94.9 / 89.6; the 16 members alone 88.0 +- 1.6 % at the last epoch
+# (src.evaluate ... member=k); 29.8 min a run alone, 2.4 GB peak memory (docs/results.md, "Real Cornell"). With:
 #   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
 defaults:
