@@ -178,7 +178,7 @@ def average_networks(detector: Detector, ckpt: Path, members: list[Path]) -> Non
     if first.family != "dense":
         raise EvaluateError(f"ensemble= averages dense grasp maps; ckpt={ckpt} is a {first.family} "
                             "checkpoint: drop ensemble=, or give dense checkpoints")
-    nets = list(_networks(first.net))
+    nets = _networks(first.net)
     for path in members:
         if not path.is_file():
             raise EvaluateError(f"ensemble: checkpoint {path} does not exist")

@@ -122,7 +122,7 @@ class AveragedNets(nn.Module):
         return torch.stack([net(x) for net in self.nets])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.stack([net(x) for net in self.nets]).mean(0)
+        return self.members_forward(x).mean(0)
 
 
 def conv_bn(cin: int, cout: int, k: int = 3, stride: int = 1, padding: int | None = None) -> nn.Sequential:
