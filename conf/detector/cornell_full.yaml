@@ -10,10 +10,11 @@
 # against 89.2 and 89.3 alone, object-wise 88.5 against 88.3 and 87.3 (docs/results.md, "Two runs averaged");
 # the former full tier (frozen ImageNet Lite0 with a U-Net decoder, now detector=cornell_lite0) scored 87.7 %
 # last-5 and 90.0 % final image-wise, no more than one quick network, and takes 92 min on a Zen 1.
-# Measured, label-free, image-wise folds 0-3 (fold 4 and object-wise not run yet), one run each, on the 2-core Zen 2
-# EPYC in fp32: last-5 88.9 +- 1.7 %, final 90.4 +- 0.9, top-5 95.1, GT-centred 90.8 (floors 9.1 / 40.6), against the
-# quick tier's run on the same folds 87.2 / 88.4 / 94.9 / 89.6; the 16 members alone 88.0 +- 1.6 % at the last epoch
-# (src.evaluate ... member=k); 29.8 min a run alone, 2.4 GB peak memory (docs/results.md, "Real Cornell"). With:
+# Measured, label-free, image-wise 5-fold, one run each, fp32 (folds 0-3 on a 2-core AMD EPYC Zen 2, fold 4 on a
+# 2-core Zen 5 with backbone_autocast=off): last-5 88.3 +- 2.0 %, final 89.6 +- 1.9, top-5 94.7, GT-centred 89.5
+# (floors 8.3 / 40.6), against the quick tier's 87.6 / 89.2 / 95.0 / 89.3: +0.7 last-5 (+1.7 over folds 0-3, -3.2 on
+# fold 4); the 20 members alone 87.7 +- 1.6 % at the last epoch (src.evaluate ... member=k); 29.8 min a run alone on
+# the Zen 2, 25.0 on the Zen 5, 2.4 GB peak memory (docs/results.md, "Real Cornell"). With:
 #   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
 defaults:
