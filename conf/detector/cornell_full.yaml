@@ -14,7 +14,9 @@
 # 2-core Zen 5 with backbone_autocast=off): last-5 88.3 +- 2.0 %, final 89.6 +- 1.9, top-5 94.7, GT-centred 89.5
 # (floors 8.3 / 40.6), against the quick tier's 87.6 / 89.2 / 95.0 / 89.3: +0.7 last-5 (+1.7 over folds 0-3, -3.2 on
 # fold 4); the 20 members alone 87.7 +- 1.6 % at the last epoch (src.evaluate ... member=k); 29.8 min a run alone on
-# the Zen 2, 25.0 on the Zen 5, 2.4 GB peak memory (docs/results.md, "Real Cornell"). With:
+# the Zen 2, 25.0 on the Zen 5, 2.4 GB peak memory. Object-wise 5-fold on the Zen 5 (fp32): last-5 87.7 +- 4.6 %,
+# final 89.1 +- 4.2, top-5 95.0, GT-centred 88.3 (floors 8.6 / 40.2), against the quick tier's 87.3 / 88.3 / 93.7 /
+# 88.3, 23.5-27.4 min a run (docs/results.md, "Real Cornell"). With:
 #   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
 defaults:
