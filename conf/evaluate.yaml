@@ -12,7 +12,7 @@ ckpt: ???                        # a rectgrasp checkpoint, e.g. <run>/checkpoint
 split: val                       # val | test | train | all
 crop_center: null                # null: the checkpoint's | gt (uses labels: optimistic) | image | depth
 out: null                        # null: <run>/eval/<ckpt name>-<split>-<crop centre>/
-seed: 0                          # the training seed (random splits depend on it)
+seed: 0                          # the training seed (a random split depends on it where data.split_seed is null)
 batch_size: null                 # null: data.val_batch_size, as in training's validation
 threads: null                    # torch threads; null: torch's default
 jacquard_output: null            # a folder: one <view>_<hash>_grasps.txt per image, Jacquard's x;y;theta;w;h

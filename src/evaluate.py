@@ -153,9 +153,19 @@ def data_differences(train_cfg: dict | None, data: dict, seed: int) -> list[str]
             a, b = str(Path(a).resolve()) if a else a, str(Path(b).resolve()) if b else b
         if a != b:
             out.append(f"data.{key}={b!r} (training: {a!r})")
-    if "seed" in train_cfg and int(train_cfg["seed"]) != int(seed) and data.get("split") != "sequential":
-        out.append(f"seed={seed} (training: {train_cfg['seed']})")
+    if "seed" in train_cfg and data.get("split") != "sequential":
+        ours, theirs = split_seed_of(data, seed), split_seed_of(tdata, train_cfg["seed"])
+        if ours != theirs:
+            out.append(f"split seed {ours} (training: {theirs}; the split's seed is data.split_seed, or seed= "
+                       f"where that is null)")
     return out
+
+
+def split_seed_of(data: dict, seed) -> int:
+    """The seed a random split was drawn with: ``data.split_seed``, or the run's ``seed`` where it is null (or a
+    run's record predates it)."""
+    value = data.get("split_seed")
+    return int(seed) if value is None else int(value)
 
 
 def build_datamodule(cfg, view):

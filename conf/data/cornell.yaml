@@ -9,11 +9,12 @@ val_fraction: 0.1
 test_fraction: 0.0
 folds: 1               # k > 1: k-fold cross-validation, validating on fold `fold`
 fold: 0
+split_seed: null       # the image / object split's seed; null: the run's seed=. Fix it to train seeds 0,1,2 on one split
 batch_size: 128
 batches_per_epoch: 100
 val_batch_size: 64
 num_workers: 0         # DataLoader workers for online preprocessing
-prefetch: 2            # with no workers: training batches made this many steps ahead in a thread (0: off)
+prefetch: auto         # with no workers: training batches made this many steps ahead in a thread (0: off; auto: 2, or 0 on AVX-512 CPUs)
 decode_workers: 2      # threads decoding images at setup
 in_memory: auto        # keep decoded images in memory: auto (unless over half the free memory) | true | false
 max_images: null       # use only the first N usable images (quick tests)

@@ -14,7 +14,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from .. import renamed
-from ..models.speed import cpu_name
+from ..cpu import cpu_name
 from ..utils import REPO
 
 

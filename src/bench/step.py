@@ -30,7 +30,7 @@ import torch.nn.functional as F
 from torch.utils.flop_counter import FlopCounterMode
 
 from ..build import build_datamodule, build_module
-from ..models.speed import cpu_bf16_supported, cpu_flags
+from ..cpu import cpu_bf16_supported, cpu_flags
 from .common import compose_train, median_time, positive_int, print_machine
 
 DEFAULT_RECIPES = ("experiment=quickstart",)

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
+from ..cpu import resolve_prefetch
 from ..errors import ConfigError
 from . import cache as C
 from .sampling import DrawBatches, EpochDraws, EvalViews, TrainBatches, plain_view_grasps, view_grasps
@@ -59,9 +60,10 @@ class GraspDataModule(L.LightningDataModule):
                  view: View | dict | None = None, num_workers: int = 0,
                  augmentation: Augmentation | None = None,
                  eval_augment: bool = False, eval_augment_batches: int = 100,
-                 eval_augment_batch_size: int = 10, seed: int = 0, max_images: int | None = None,
+                 eval_augment_batch_size: int = 10, seed: int = 0, split_seed: int | None = None,
+                 max_images: int | None = None,
                  source_options: dict | None = None,
-                 decode_workers: int = 2, in_memory: str = "auto", prefetch: int = 2):
+                 decode_workers: int = 2, in_memory: str = "auto", prefetch: int | str = "auto"):
         super().__init__()
         self.source_name, self.root = source, str(Path(str(root)).absolute()) if str(root) else ""
         self.split, self.val_fraction, self.test_fraction = split, val_fraction, test_fraction
@@ -73,18 +75,20 @@ class GraspDataModule(L.LightningDataModule):
         self.eval_augment = bool(eval_augment)
         self.eval_augment_batches, self.eval_augment_batch_size = eval_augment_batches, eval_augment_batch_size
         self.seed, self.max_images = int(seed), max_images
+        # the random split's own seed: None follows ``seed``; fixed, runs of several seeds share their folds
+        self.split_seed = self.seed if split_seed is None else int(split_seed)
         self.source_options = dict(source_options or {})
         self.decode_workers = decode_workers
         self.in_memory = str(in_memory).lower()
-        self.prefetch = int(prefetch)
+        try:
+            self.prefetch = resolve_prefetch(prefetch)       # auto: by what the CPU reports (src.cpu)
+        except ValueError as exc:
+            raise DataConfigError(str(exc)) from exc
         for key in ("batch_size", "batches_per_epoch", "val_batch_size"):
             if getattr(self, key) < 1:
                 raise DataConfigError(f"data.{key} must be a positive integer, got {getattr(self, key)}")
         if self.num_workers < 0:
             raise DataConfigError(f"data.num_workers must be >= 0, got {self.num_workers}")
-        if self.prefetch < 0:
-            raise DataConfigError(f"data.prefetch must be >= 0 (training batches made ahead in a thread; 0: off), "
-                                  f"got {self.prefetch}")
         self.view = view if isinstance(view, View) else View.from_dict(view) if view is not None else View()
         if self.view.crop_center == "point":
             raise DataConfigError("view.crop_center=point needs a point per image; use gt, image or depth "
@@ -142,7 +146,7 @@ class GraspDataModule(L.LightningDataModule):
         objects = [src.object_id(i) for i in usable] if self.split == "object" else None
         try:
             split = make_split(len(usable), self.split, self.val_fraction, self.test_fraction,
-                               self.folds, self.fold, objects, self.seed)
+                               self.folds, self.fold, objects, self.split_seed)
         except ValueError as exc:
             raise DataConfigError(f"{exc} (data.root={self.root})") from exc
         usable = np.asarray(usable)

@@ -46,7 +46,7 @@ from ..data.view import View
 from ..errors import ConfigError
 from ..metrics import RectangleAccuracy
 from ..utils import Registry
-from .speed import resolve_autocast
+from ..cpu import resolve_autocast
 
 _FAMILIES: Registry = Registry("model family", "model families")
 

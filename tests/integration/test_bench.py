@@ -34,7 +34,7 @@ def test_flops_per_view_is_the_hand_count_of_forward_and_weight_gradient():
 
 def test_measure_recipe_times_the_parts_of_a_real_step(synth_root):
     overrides = tiny_dense_overrides(synth_root) + ["model.net.channels=4", "model.net.stem_stride=2",
-                                                    "data.batch_size=4"]
+                                                    "data.batch_size=4", "data.prefetch=2"]
     r = measure_recipe(overrides, steps=1)
     assert r["batch"] == 4 and r["input"] == 64 and r["params"] > 1000
     assert r["data_ms"] > 0 and r["fb_ms"] > 0 and r["step_ms"] > 0 and r["compute_ms"] > 0
@@ -44,7 +44,7 @@ def test_measure_recipe_times_the_parts_of_a_real_step(synth_root):
     assert r["wait"] == pytest.approx(max(0.0, r["step_ms"] - r["compute_ms"]) / r["step_ms"])
     assert r["views_s"] == 4 / (r["step_ms"] / 1e3)
     # the strided stem: a quarter of the full-resolution network's FLOPs, give or take the first layer
-    full = measure_recipe(overrides[:-2] + ["model.net.stem_stride=1", "data.batch_size=4"], steps=1)
+    full = measure_recipe(overrides[:-3] + ["model.net.stem_stride=1", "data.batch_size=4"], steps=1)
     assert 0.2 < r["gflop_view"] / full["gflop_view"] < 0.3
 
 

@@ -10,6 +10,7 @@ import time
 import pytest
 import torch
 
+from src import cpu
 from src.data.datamodule import DataConfigError, GraspDataModule
 from src.data.prefetch import PrefetchIterator, PrefetchLoader
 
@@ -89,6 +90,19 @@ def test_the_training_loader_gives_the_plain_loaders_batches(synth_root):
                     torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, equal_nan=True)
 
 
-def test_a_negative_prefetch_is_refused_naming_the_key(synth_root):
-    with pytest.raises(DataConfigError, match="data.prefetch must be >= 0"):
-        GraspDataModule(root=str(synth_root), prefetch=-1)
+@pytest.mark.parametrize("bad", [-1, "two", True, 1.5])
+def test_a_bad_prefetch_is_refused_naming_the_key(synth_root, bad):
+    with pytest.raises(DataConfigError, match=r"data.prefetch must be auto or a count >= 0 .*got"):
+        GraspDataModule(root=str(synth_root), prefetch=bad)
+
+
+@pytest.mark.parametrize("flags, want", [({"avx2", "fma"}, 2), ({"avx2", "avx512f", "avx512_bf16"}, 0),
+                                         (set(), 2)])
+def test_auto_prefetch_follows_what_the_cpu_reports(synth_root, monkeypatch, flags, want):
+    # the thread helped on an AVX2-only Zen 2 and slowed an AVX-512 Zen 5 (src.cpu.PREFETCH_AHEAD's comment);
+    # counts pass through whatever the CPU
+    monkeypatch.setattr(cpu, "cpu_flags", lambda: frozenset(flags))
+    assert GraspDataModule(root=str(synth_root), prefetch="auto").prefetch == want
+    assert GraspDataModule(root=str(synth_root), prefetch=" AUTO ").prefetch == want
+    assert GraspDataModule(root=str(synth_root), prefetch=3).prefetch == 3
+    assert GraspDataModule(root=str(synth_root), prefetch="1").prefetch == 1

@@ -171,6 +171,44 @@ def test_object_split_on_the_synthetic_set(synth_root):
     assert len(dm.stores["val"]) >= 8
 
 
+def test_split_seed_holds_the_folds_while_the_seed_varies(synth_root):
+    # seed= draws both the split and the training order; data.split_seed fixes the split alone, so seeds 0, 1
+    # and 2 train on the same fold (the folds of make_split(seed=0), computed independently here)
+    from src.data.datamodule import GraspDataModule
+
+    def module(seed, split_seed=None):
+        dm = GraspDataModule(root=str(synth_root), split="image", folds=4, fold=1, seed=seed, split_seed=split_seed,
+                             batch_size=4, batches_per_epoch=2, view={"input_size": 32})
+        dm.setup()
+        return dm
+
+    n = len(module(0).source)
+    want = [f"pcd{100 + i:04d}" for i in make_split(n, "image", folds=4, fold=1, seed=0).val]
+    base, fixed, free = module(0), module(1, split_seed=0), module(1)
+    assert base.stores["val"].names == want == fixed.stores["val"].names
+    assert free.stores["val"].names != want, "with split_seed null the split follows seed="
+    # the training order still follows seed=: epoch 0's draws differ between seeds 0 and 1 on the one split
+    assert not np.array_equal(base.train_draws().draws(0), fixed.train_draws().draws(0))
+    assert np.array_equal(fixed.train_draws().draws(0), free.train_draws().draws(0))
+
+
+def test_evaluation_compares_the_split_seed_not_the_seed():
+    from src.evaluate import data_differences
+
+    run = {"seed": 1, "data": {"split": "image", "split_seed": 0}}
+    assert data_differences(run, {"split": "image", "split_seed": None}, seed=0) == []
+    assert data_differences(run, {"split": "image", "split_seed": 0}, seed=3) == []
+    (diff,) = data_differences(run, {"split": "image", "split_seed": None}, seed=1)
+    assert "split seed 1 (training: 0" in diff and "data.split_seed" in diff
+    # a record from before split_seed: its seed drew the split
+    old = {"seed": 2, "data": {"split": "object"}}
+    assert data_differences(old, {"split": "object", "split_seed": 2}, seed=0) == []
+    assert len(data_differences(old, {"split": "object", "split_seed": None}, seed=0)) == 1
+    # the sequential split draws nothing
+    seq = {"seed": 2, "data": {"split": "sequential", "split_seed": 5}}
+    assert data_differences(seq, {"split": "sequential", "split_seed": None}, seed=0) == []
+
+
 # --------------------------------------------------------------------------
 # errors
 # --------------------------------------------------------------------------

@@ -1,4 +1,5 @@
-"""Where bf16 pays off: CPU feature detection for autocast."""
+"""The CPU a run has, and the defaults it sets: its name and flags, where bf16 autocast pays off, and
+whether the training batches are made ahead in a thread (``data.prefetch: auto``)."""
 
 from __future__ import annotations
 
@@ -59,3 +60,24 @@ def resolve_autocast(setting: str | bool) -> bool:
     if s in ("off", "false", "fp32"):
         return False
     raise ValueError(f"model.backbone_autocast must be auto, on or off, got {setting!r}")
+
+
+#: ``data.prefetch: auto``: how many training batches a thread makes ahead of the step. Measured with the
+#: quickstart's training (docs/results.md, "Where a training step goes"): on a 2-core AMD EPYC Zen 2 (AVX2 only)
+#: the thread took its epochs from 58-62 to 52-53 s; on a 2-core Zen 5 (AVX-512) it made them slower,
+#: 49 against 44 s in fp32 and 39 against 35 s in bf16, so CPUs that report AVX-512 make them when asked.
+PREFETCH_AHEAD = 2
+
+
+def resolve_prefetch(setting: str | int) -> int:
+    """``data.prefetch``: ``auto`` (2 ahead, or 0 on a CPU that reports AVX-512: :data:`PREFETCH_AHEAD`), or a
+    count (0: off)."""
+    text = setting.strip().lower() if isinstance(setting, str) else None
+    if text == "auto":
+        return 0 if "avx512f" in cpu_flags() else PREFETCH_AHEAD
+    n = int(text) if text is not None and text.isdigit() else \
+        setting if isinstance(setting, int) and not isinstance(setting, bool) else -1
+    if n < 0:
+        raise ValueError(f"data.prefetch must be auto or a count >= 0 (training batches made ahead in a thread; "
+                         f"0: off), got {setting!r}")
+    return n
