@@ -102,7 +102,7 @@ class DenseGraspModule(GraspModel):
         tta = () if self.training else TTA_VIEWS[self.hparams.decode.get("tta", "none")]
         with self.autocast_context(x.device):
             if self.training and isinstance(self.net, AveragedNets):
-                out = self.net.members_forward(x)       # (K, B, 4, S, S): each member is trained on its own maps
+                out = self.net.training_forward(x)      # each member is trained on its own maps
             else:
                 out = tta_averaged(self.net, x, tta)
         out = out.float().contiguous()

@@ -55,13 +55,17 @@ def list_dense_nets() -> list[str]:
     return DENSE_NETS.names()
 
 
+#: ``model.net.member_batches``: what each of ``model.net.members`` trains on
+MEMBER_BATCHES = ("shared", "own")
+
+
 def net_options(name: str) -> tuple[str, ...]:
     """The options (``model.net.*`` besides ``name``) network ``name`` takes."""
     if name == ENCODER_UNET:
         return ("channels",)
     params = inspect.signature(DENSE_NETS.get_or_raise(name, ConfigError)).parameters.values()
     own = tuple(p.name for p in params if p.name != "in_channels" and p.kind is p.POSITIONAL_OR_KEYWORD)
-    return (*own, "members")       # build_dense_net's: that many of it, trained side by side
+    return (*own, "members", "member_batches")       # build_dense_net's: that many of it, trained side by side
 
 
 def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBONE, pretrained: bool = False,
@@ -69,13 +73,18 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
     """The network of ``model.net`` (``{"name": ..., **options}``, or a bare name): one trained from scratch,
     which takes no backbone, or ``encoder_unet`` over the image backbone ``backbone``. ``members: K`` (any
     network trained from scratch; 1 by default) builds K of them, each from its own draw of the initial weights,
-    as one :class:`AveragedNets`."""
+    as one :class:`AveragedNets`, which trains each on the whole batch (``member_batches: shared``) or on its own
+    K-th of it (``own``)."""
     spec = {"name": net} if isinstance(net, str) else dict(net)
     name = str(spec.pop("name", None))
     members = spec.pop("members", 1)
     if isinstance(members, bool) or not isinstance(members, int) or members < 1:
         raise ConfigError(f"model.net.members={members!r}: the number of networks trained side by side and "
                           "averaged must be a whole number >= 1 (1: one network)")
+    batches = spec.pop("member_batches", "shared")
+    if batches not in MEMBER_BATCHES:
+        raise ConfigError(f"model.net.member_batches={batches!r}: choose shared (every member trains on the whole "
+                          f"batch) or own (the batch split into model.net.members parts, one a member)")
     if members > 1:
         if name == ENCODER_UNET:
             raise ConfigError(f"model.net.members={members} trains several networks from scratch side by side; "
@@ -83,7 +92,7 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
                               "repeat one frozen encoder): set model.net.members=1, or pick a network trained "
                               f"from scratch ({', '.join(list_dense_nets())})")
         return AveragedNets([build_dense_net({"name": name, **spec}, in_channels, backbone, pretrained, freeze)
-                             for _ in range(members)])
+                             for _ in range(members)], own_batches=batches == "own")
     choices = f"{', '.join(list_dense_nets())} (from scratch, backbone=none) or {ENCODER_UNET} (over an image backbone)"
     if name != ENCODER_UNET and name not in DENSE_NETS:
         raise ConfigError(f"unknown dense network model.net.name={name!r}; choose model/net= {choices}")
@@ -111,15 +120,31 @@ class AveragedNets(nn.Module):
     """Several networks of one recipe as one: their raw maps averaged as ``src.models.dense.tta_averaged``
     averages views (quality as logits, the angle as its (cos 2θ, sin 2θ) vector, the width as a number).
     ``model.net.members: K`` trains K of them side by side (``members_forward``: each its own maps and its
-    own loss); ``src.evaluate``'s ``ensemble=``: several trainings' networks decoded as one detector."""
+    own loss); ``src.evaluate``'s ``ensemble=``: several trainings' networks decoded as one detector.
+    ``own_batches`` (``model.net.member_batches: own``): in training, member k sees only the k-th of K equal parts
+    of each batch, so the members draw their views independently, as K separate trainings would."""
 
-    def __init__(self, nets):
+    def __init__(self, nets, own_batches: bool = False):
         super().__init__()
         self.nets = nn.ModuleList(nets)
+        self.own_batches = bool(own_batches)
 
     def members_forward(self, x: torch.Tensor) -> torch.Tensor:
         """``(K, B, 4, S, S)``: each member's raw maps."""
         return torch.stack([net(x) for net in self.nets])
+
+    def training_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """The maps each member is trained on: ``(K, B, 4, S, S)``, every member's on the whole batch; with
+        ``own_batches``, ``(B, 4, S, S)``, the k-th K-th of the batch's views through member k only (so each
+        view has one member's maps, and the plain per-view loss trains each member on its part alone)."""
+        if not self.own_batches:
+            return self.members_forward(x)
+        k = len(self.nets)
+        if x.shape[0] % k:
+            raise ConfigError(f"model.net.member_batches=own splits each training batch among the {k} members, but "
+                              f"a batch holds {x.shape[0]} views: set data.batch_size to a multiple of {k} (K times "
+                              f"one network's batch)")
+        return torch.cat([net(part) for net, part in zip(self.nets, x.chunk(k))])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.members_forward(x).mean(0)

@@ -72,11 +72,11 @@ def test_a_mismatched_family_network_and_backbone_is_refused_naming_the_fix(over
 def test_unknown_networks_and_options_are_refused_with_the_choices():
     with pytest.raises(ConfigError, match="grconvnet.*encoder_unet"):
         build_dense_net({"name": "resnet"}, 3)
-    with pytest.raises(ConfigError, match="model.net=ggcnn has no option channels; its options: members "):
+    with pytest.raises(ConfigError, match="model.net=ggcnn has no option channels; its options: members, member_batches "):
         build_dense_net({"name": "ggcnn", "channels": 8}, 1)
-    # every network from scratch also takes members (build_dense_net's: that many of it side by side)
-    assert net_options("unet") == ("channels", "dropout", "stem_stride", "fuse_kernel", "members")
-    assert net_options("grconvnet") == ("channels", "dropout", "members") and net_options(ENCODER_UNET) == ("channels",)
+    # every network from scratch also takes members and member_batches (build_dense_net's: that many of it side by side)
+    assert net_options("unet") == ("channels", "dropout", "stem_stride", "fuse_kernel", "members", "member_batches")
+    assert net_options("grconvnet") == ("channels", "dropout", "members", "member_batches") and net_options(ENCODER_UNET) == ("channels",)
 
 
 def test_a_1x1_fuse_drops_exactly_the_decoders_3x3_taps_and_keeps_the_maps_size():
@@ -144,7 +144,7 @@ def test_a_new_network_is_one_registered_builder():
     try:
         model = DenseGraspModule(net={"name": "tiny", "channels": 4}, preprocessing=VIEW, backbone_autocast="off")
         assert tuple(model(torch.zeros(2, 3, 32, 32)).shape) == (2, 4, 32, 32)
-        assert "tiny" in list_dense_nets() and net_options("tiny") == ("channels", "members")
+        assert "tiny" in list_dense_nets() and net_options("tiny") == ("channels", "members", "member_batches")
     finally:            # registered for this test only
         del DENSE_NETS["tiny"]
 
@@ -362,6 +362,17 @@ def test_averaged_nets_are_the_mean_of_their_raw_maps():
     assert torch.equal(AveragedNets([a])(x), a(x))
 
 
+def _assert_the_mean_of_the_members_losses(two, ones, loss, own) -> None:
+    """``loss`` (two members') is the mean of the one-network modules' losses ``own``, and backward gives each
+    member half its module's gradient."""
+    assert loss.item() == pytest.approx(sum(v.item() for v in own) / 2, rel=1e-5)
+    loss.backward()
+    for one, member, l1 in zip(ones, two.net.nets, own):
+        l1.backward()
+        for (name, p), q in zip(member.named_parameters(), one.net.parameters()):
+            torch.testing.assert_close(p.grad, q.grad / 2, rtol=1e-4, atol=1e-7, msg=name)
+
+
 def test_members_are_trained_side_by_side_each_on_its_own_loss():
     """model.net.members=2: two U-Nets from two draws of the initial weights. Trained, each member's raw maps
     and loss are its own (checked against two one-network modules loaded with the members' weights): the loss
@@ -395,13 +406,7 @@ def test_members_are_trained_side_by_side_each_on_its_own_loss():
     for one in ones:
         one.train()
         own.append(one.loss(one(x), batch))
-    loss = two.loss(raw, batch)
-    assert loss.item() == pytest.approx(sum(v.item() for v in own) / 2, rel=1e-5)
-    loss.backward()
-    for one, member, l1 in zip(ones, two.net.nets, own):
-        l1.backward()
-        for (name, p), q in zip(member.named_parameters(), one.net.parameters()):
-            torch.testing.assert_close(p.grad, q.grad / 2, rtol=1e-4, atol=1e-7, msg=name)
+    _assert_the_mean_of_the_members_losses(two, ones, two.loss(raw, batch), own)
     per_view, terms = two.eval_loss_and_terms(raw.detach(), batch)
     assert per_view.shape == (3,) and set(terms) == {"quality", "angle", "width"}
     two.eval()
@@ -417,3 +422,58 @@ def test_members_are_trained_side_by_side_each_on_its_own_loss():
     with pytest.raises(ConfigError, match="model.net.members=2 .*encoder_unet"):
         build_dense_net({"name": "encoder_unet", "members": 2}, 4, backbone="resnet18")
     assert not isinstance(build_dense_net({**spec, "members": 1}, 4), AveragedNets)
+
+
+def test_members_with_own_batches_each_train_on_their_part_of_the_batch_alone():
+    """model.net.member_batches=own: member k's maps in training are member k's alone on the k-th K-th of the
+    batch (checked against one-network modules loaded with the members' weights, each given only its part), the
+    loss is the plain mean over the views, so each member's gradient is its own module's on its part, halved;
+    and nothing that another member's part holds reaches it. Evaluated, the members average as with shared."""
+    import torch
+    from src.errors import ConfigError
+    from src.models.dense import DenseGraspModule
+    from src.models.dense_nets import AveragedNets, build_dense_net
+
+    view = {"input_size": 32, "crop_size": 300, "crop_center": "image", "depth": "blue"}
+    spec = {"name": "unet", "channels": 8}
+    torch.manual_seed(1)
+    two = DenseGraspModule(net={**spec, "members": 2, "member_batches": "own"}, preprocessing=view,
+                           backbone_autocast="off")
+    ones = [DenseGraspModule(net=spec, preprocessing=view, backbone_autocast="off") for _ in range(2)]
+    assert isinstance(two.net, AveragedNets) and two.net.own_batches
+    for one, member in zip(ones, two.net.nets):
+        one.net.load_state_dict(member.state_dict())
+    x = torch.randn(4, 3, 32, 32)
+    gts = torch.tensor([[[16.0, 16.0, 0.3, 12.0, 6.0]], [[10.0, 20.0, -0.5, 10.0, 5.0]],
+                        [[20.0, 12.0, 1.0, 14.0, 7.0]], [[16.0, 10.0, 0.0, 8.0, 4.0]]])
+    two.train()
+    raw = two(x)
+    assert raw.shape == (4, 4, 32, 32)                    # one member's maps per view, not (2, 4, ...)
+    own = []
+    for k, one in enumerate(ones):
+        one.train()
+        part = slice(2 * k, 2 * k + 2)
+        out = one(x[part])
+        torch.testing.assert_close(raw[part], out, rtol=1e-5, atol=1e-6)
+        own.append(one.loss(out, {"gts": gts[part]}))
+    _assert_the_mean_of_the_members_losses(two, ones, two.loss(raw, {"gts": gts}), own)
+    # member 0 never sees views 2 and 3: changing them leaves its maps and its gradient as they were
+    g0 = [p.grad.clone() for p in two.net.nets[0].parameters()]
+    two.zero_grad()
+    y = x.clone()
+    y[2:] = torch.randn(2, 3, 32, 32)
+    two.loss(two(y), {"gts": gts}).backward()
+    for a, b in zip(g0, (p.grad for p in two.net.nets[0].parameters())):
+        torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-8)
+    two.eval()
+    for one, member in zip(ones, two.net.nets):          # the batch norms' running statistics as they are now
+        one.net.load_state_dict(member.state_dict())
+    with torch.no_grad():
+        torch.testing.assert_close(two(x), (ones[0].eval()(x) + ones[1].eval()(x)) / 2, rtol=1e-5, atol=1e-5)
+    # a batch the members cannot share evenly, and an unknown setting, name the keys
+    two.train()
+    with pytest.raises(ConfigError, match="member_batches=own .* 3 views: set data.batch_size to a multiple of 2"):
+        two(torch.randn(3, 3, 32, 32))
+    with pytest.raises(ConfigError, match="model.net.member_batches='mine'"):
+        build_dense_net({**spec, "members": 2, "member_batches": "mine"}, 3)
+    assert not build_dense_net({**spec, "members": 2}, 3).own_batches
