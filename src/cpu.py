@@ -65,7 +65,8 @@ def resolve_autocast(setting: str | bool) -> bool:
 #: ``data.prefetch: auto``: how many training batches a thread makes ahead of the step. Measured with the
 #: quickstart's training (docs/results.md, "Where a training step goes"): on a 2-core AMD EPYC Zen 2 (AVX2 only)
 #: the thread took its epochs from 58-62 to 52-53 s; on a 2-core Zen 5 (AVX-512) it made them slower,
-#: 49 against 44 s in fp32 and 39 against 35 s in bf16, so CPUs that report AVX-512 make them when asked.
+#: 49 against 44 s in fp32 and 39 against 35 s in bf16, so where the CPU reports AVX-512 each batch is made when
+#: the step asks for it.
 PREFETCH_AHEAD = 2
 
 

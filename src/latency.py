@@ -37,11 +37,11 @@ import numpy as np
 import torch
 
 from .data.synthetic import render
+from .cpu import cpu_bf16_supported, cpu_name
 from .errors import ConfigError
 from .inference import Detector
 from .models import family_class
 from .models.dense_nets import ENCODER_UNET, NO_BACKBONE, list_dense_nets
-from .cpu import cpu_bf16_supported, cpu_name
 
 DEFAULT_BACKBONES = ("alexnet", "resnet50", "vgg19_bn", "efficientnet_lite0")
 VARIANTS = ("fp32-eager", "bf16-eager", "fp32-compile", "bf16-compile")

@@ -35,10 +35,10 @@ import torch
 from omegaconf import open_dict
 
 from ..build import attach_cache, build_datamodule, build_module, threads_per_job
+from ..cpu import cpu_bf16_supported
 from ..errors import run_or_exit
 from ..latency import add_latency_parser
 from ..metrics import rectangle_success
-from ..cpu import cpu_bf16_supported
 from ..paper import BATCH_SIZE as PAPER_BATCH, BATCHES_PER_EPOCH as PAPER_BATCHES, MAX_EPOCHS as PAPER_EPOCHS
 from ..train import train
 from .common import compose_train, positive_int, print_machine, print_table

@@ -84,7 +84,7 @@ def build_dense_net(net: dict | str, in_channels: int, backbone: str = NO_BACKBO
     batches = spec.pop("member_batches", "shared")
     if batches not in MEMBER_BATCHES:
         raise ConfigError(f"model.net.member_batches={batches!r}: choose shared (every member trains on the whole "
-                          f"batch) or own (the batch split into model.net.members parts, one a member)")
+                          f"batch) or own (the batch split into model.net.members parts, one per member)")
     if members > 1:
         if name == ENCODER_UNET:
             raise ConfigError(f"model.net.members={members} trains several networks from scratch side by side; "

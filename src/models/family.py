@@ -42,11 +42,11 @@ from hydra.utils import instantiate
 from torch import nn
 from torchmetrics import MaxMetric, MeanMetric
 
+from ..cpu import resolve_autocast
 from ..data.view import View
 from ..errors import ConfigError
 from ..metrics import RectangleAccuracy
 from ..utils import Registry
-from ..cpu import resolve_autocast
 
 _FAMILIES: Registry = Registry("model family", "model families")
 
