@@ -19,7 +19,8 @@
 # 88.3, 23.5-27.4 min a run (docs/results.md, "Real Cornell"). On image-wise fold 4, where the members on shared batches
 # each scored below a network trained alone (86.6 against four seeds' 88.4), model.net.member_batches=own
 # data.batch_size=128 (each member its own 32 views of each batch) gave 89.9 % last-5 and 89.8 final against 85.8 / 86.6,
-# its members alone 88.4 on average (one run, Zen 5, fp32; epochs 182-195 s against 153-186). With:
+# its members alone 88.4 on average (one run, Zen 5, fp32; epochs 182-195 s against 153-186); on fold 0, 85.8 / 88.3
+# against 86.7 / 89.1, so the tier keeps shared batches until all five folds are run both ways. With:
 #   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
 defaults:
