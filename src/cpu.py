@@ -73,11 +73,13 @@ PREFETCH_AHEAD = 2
 def resolve_prefetch(setting: str | int) -> int:
     """``data.prefetch``: ``auto`` (2 ahead, or 0 on a CPU that reports AVX-512: :data:`PREFETCH_AHEAD`), or a
     count (0: off)."""
-    text = setting.strip().lower() if isinstance(setting, str) else None
-    if text == "auto":
-        return 0 if "avx512f" in cpu_flags() else PREFETCH_AHEAD
-    n = int(text) if text is not None and text.isdigit() else \
-        setting if isinstance(setting, int) and not isinstance(setting, bool) else -1
+    if isinstance(setting, str):
+        text = setting.strip().lower()
+        if text == "auto":
+            return 0 if "avx512f" in cpu_flags() else PREFETCH_AHEAD
+        n = int(text) if text.isdigit() else -1
+    else:
+        n = setting if isinstance(setting, int) and not isinstance(setting, bool) else -1
     if n < 0:
         raise ValueError(f"data.prefetch must be auto or a count >= 0 (training batches made ahead in a thread; "
                          f"0: off), got {setting!r}")
