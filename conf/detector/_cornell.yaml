@@ -1,13 +1,15 @@
 # @package _global_
-# What the real-Cornell recipes share (detector=cornell_quick and cornell_full extend it with their network):
+# What the real-Cornell recipes share (detector=cornell_quick and cornell_lite0 extend it with their network;
+# cornell_full extends cornell_quick):
 # 112-px views of the image-centred crop, every training image in 8 rotations (45-degree steps) with black
 # borders (as the rotated crops themselves have), grasp maps (the middle half of each rectangle's opening
 # as grasp pixels), BCE on quality and masked MSE on angle and width; decoding: each view's maps averaged with
 # its mirror image's, peaks found on the smoothed quality map and ranked by the raw quality at the peak, angle
 # and width by the grasp pixels' vote, jaws h = the labels' median h / w times w; Adam with a cosine schedule
 # over 9 epochs of 4,576 views. docs/results.md, "Real Cornell". The quality target here is the box (and its
-# decoding sigma 4, no mask on black borders): cornell_full's and the quickstart's; cornell_quick overrides
-# model.quality_shape (gaussian), model.decode.sigma (1) and model.decode.mask_no_data (true).
+# decoding sigma 4, no mask on black borders): cornell_lite0's and the quickstart's; cornell_quick (and so
+# cornell_full) overrides model.quality_shape (gaussian), model.decode.sigma (1), model.decode.mask_no_data (true)
+# and model.decode.tta (rot4).
 defaults:
   - override /model: dense
   - override /depth: blue
@@ -40,7 +42,7 @@ model:
     # the peaks (found on the smoothed map) ranked by the network's raw quality at the peak pixel, not by the
     # smoothed map, which favours broad weak blobs: on the last checkpoints of the five image-wise runs of
     # this recipe 89.2 % against 87.3 (every fold at least as high), then checked on runs not used to choose
-    # it: the five object-wise folds 87.3 against 85.4, cornell_full's folds 0 and 1 89.8 / 89.0 against 89.8 / 88.2
+    # it: the five object-wise folds 87.3 against 85.4, cornell_lite0's folds 0 and 1 89.8 / 89.0 against 89.8 / 88.2
     # (top-5 unchanged; evaluate decode.rank=raw; docs/results.md, "Real Cornell")
     rank: raw
 trainer:

@@ -11,7 +11,8 @@
 # `python -m src.bench step` measures 11.5 views/s against the quick tier's 53.2: 9 x 4,576 views are
 # 60 min of training steps, the 60-minute budget.
 # The earlier full tier (the quick tier's U-Net with 36 epochs: 85.8 % last-5 on fold 0 with the decoding of
-# its time; its last checkpoint decoded as now: 90.6 %) is `detector=cornell_quick trainer.max_epochs=36`.
+# its time; its last checkpoint decoded as now: 90.6 %) was `detector=cornell_quick trainer.max_epochs=36` when the
+# quick tier was width 32 with the box target, sigma 4 and flip (today's cornell_quick is not that recipe).
 # Measured with:
 #   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none data.fold=0,1,2,3,4
 # (as it was then; now experiment=cornell_full detector=cornell_lite0). On a 2-core AMD EPYC Zen 1 (AVX2 only, fp32)

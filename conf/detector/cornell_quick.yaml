@@ -8,7 +8,7 @@
 # h / w times w) but with the four quarter turns of each view averaged instead of its mirror image, the peaks
 # found on the quality map smoothed by 1 px and no quality on black borders; Adam with a cosine schedule over 9
 # epochs. Its budget is 15 minutes of training on a 2-core AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
-# Zen 2 (AVX2 only, fp32); 8.3-8.9 min on that Zen 2 on a faster day, with the step's fixes (docs/results.md, "Where a
+# Zen 2 (AVX2 only, fp32); 8.3-8.7 min on that Zen 2 on a faster day, with the step's fixes (docs/results.md, "Where a
 # training step goes").
 # Label-free, image-wise 5-fold, as it stands (each view decoded as the mean of its four quarter turns,
 # decode.tta=rot4): 87.6 % last-5, 89.2 % at the last epoch, top-5 95.0 %, GT-centred 89.3 %; one fixed grasp
@@ -17,10 +17,10 @@
 # 86.8 final, top-5 92.8, GT-centred 86.2; the first run of that tier: 86.9 % last-5, 89.2 final, top-5 94.5,
 # GT-centred 87.1, so a 5-fold mean moves by about a point last-5 between runs.
 # With the box quality target it replaced (model.quality_shape=box model.decode.sigma=4
-# model.decode.mask_no_data=false): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred 73.6 %, object-wise 86.9 %
+# model.decode.mask_no_data=false, decoded with model.decode.tta=flip): 86.5 % last-5, 87.3 % final, top-5 90.7 %, GT-centred 73.6 %, object-wise 86.9 %
 # last-5 and 87.3 final (the Gaussian target object-wise, 5 folds: 85.2 % last-5, 86.1 final, top-5 93.7, GT-centred
 # 88.7; over the ten runs top-1 is level with the box, and the Gaussian is kept for top-5 and the GT-centred crop).
-# Width 32 (model.net.channels=32, the tier until the width was measured on real AVX2 CPUs; box target) scores
+# Width 32 (model.net.channels=32, the tier until the width was measured on real AVX2 CPUs; box target, flip) scores
 # 87.6 % last-5 and 89.2 % final (5 folds, bf16 on the README's Xeon), and takes 17 min on that Zen 3 (32 min on a Zen 1)
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
 # The minutes width 24 leaves on the Zen 3, measured (box target): trainer.max_epochs=11 gave 87.1 % last-5 over
@@ -49,7 +49,7 @@ model:
     # against 85.9 (18 of the 25 last-5 validations up, 7 down), final 89.2 against 86.8, top-5 95.0 against 92.8;
     # the five object-wise ones 87.3 against 85.3 (19 up, 5 down, 1 level); on
     # 20 last checkpoints decoded again (both runs, both splits) 88.5 against 87.1, the 10 object-wise ones 87.8
-    # against 86.1 (label-free; floor 8.3 / 8.6 %; docs/results.md, "Real Cornell"); runs 8.3-8.7 min, as with flip
+    # against 86.1 (label-free; floor 8.3 / 8.6 %; docs/results.md, "Real Cornell"); runs 8.3-8.7 min (8.3-8.9 with flip)
     tta: rot4
   net:
     channels: 24        # 0.56 of width 32's FLOPs, 0.62 of its time on a 2-core Zen 3 EPYC; 1.1 points lower last-5 over the 5 image-wise folds (box target at both widths)
