@@ -66,6 +66,23 @@ def _take_tail(units: list[np.ndarray], n_target: float) -> tuple[list[np.ndarra
     return head, tail
 
 
+def _fold_bounds(sizes: Sequence[int], folds: int) -> list[int]:
+    """Where ``folds`` contiguous, near-equal blocks (by sample count) of units of these sizes start, after the first.
+
+    Each block ends with the unit whose running count first reaches its share, and every block keeps at least one
+    unit: a unit larger than a fold's share (one object with many images) would otherwise swallow the next
+    blocks' shares and leave them empty. Where no block is empty the clamp changes nothing, so such splits stay as
+    they were drawn before it."""
+    cum = np.cumsum(sizes)
+    first = np.searchsorted(cum, np.linspace(0, cum[-1], folds + 1)[1:-1], side="left") + 1
+    bounds, low = [], 1
+    for k, b in enumerate(first.tolist(), start=1):
+        b = min(max(b, low), len(sizes) - (folds - k))
+        bounds.append(b)
+        low = b + 1
+    return bounds
+
+
 def _cat(units: list[np.ndarray]) -> np.ndarray:
     return np.sort(np.concatenate(units)) if units else np.zeros(0, dtype=np.int64)
 
@@ -89,10 +106,7 @@ def make_split(n: int, kind: str = "sequential", val_fraction: float = 0.1, test
     else:
         if len(units) < folds:
             raise SplitError(f"{len(units)} {kind} units cannot fill {folds} folds")
-        # contiguous, near-equal blocks of units by sample count
-        sizes = np.cumsum([len(u) for u in units])
-        bounds = np.searchsorted(sizes, np.linspace(0, sizes[-1], folds + 1)[1:-1], side="left") + 1
-        blocks = np.split(np.arange(len(units)), bounds)
+        blocks = np.split(np.arange(len(units)), _fold_bounds([len(u) for u in units], folds))
         val = [units[i] for i in blocks[int(fold)]]
         train = [units[i] for b, blk in enumerate(blocks) if b != int(fold) for i in blk]
     if not train:

@@ -92,6 +92,43 @@ def test_kfold_sequential_blocks_by_hand():
         [[0, 1, 2, 3], [4, 5, 6], [7, 8, 9]]
 
 
+def test_object_kfold_with_an_object_larger_than_a_fold_leaves_no_fold_empty():
+    # three images, objects 1, 2, 2: seed 0 orders the objects [1], [2, 2] (checked below); 2 folds of 1.5
+    # images each. The block ending with the unit that reaches 1.5 is both objects, which left fold 1 empty and
+    # fold 0 nothing to train on; each block now keeps one object
+    objects = [1, 2, 2]
+    assert make_split(3, "object", folds=2, fold=0, object_ids=objects, seed=0).val.tolist() == [0]
+    assert make_split(3, "object", folds=2, fold=1, object_ids=objects, seed=0).val.tolist() == [1, 2]
+    # one object of 100 images beside four of one: 5 folds, each validating one object, every image once
+    objects = [0] * 100 + [1, 2, 3, 4]
+    vals = [make_split(104, "object", folds=5, fold=f, object_ids=objects, seed=s).val.tolist()
+            for s in range(4) for f in range(5)]
+    for s in range(4):
+        fold_vals = vals[5 * s:5 * s + 5]
+        assert sorted(len(v) for v in fold_vals) == [1, 1, 1, 1, 100]
+        assert sorted(i for v in fold_vals for i in v) == list(range(104))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_kfold_blocks_without_an_empty_one_are_as_drawn_before(seed):
+    # the clamp that keeps a block from being empty changes no split that had none: the blocks by the plain
+    # rule (each ends with the unit whose running count first reaches its share), computed here on the same
+    # seeded order of objects as src.data.splits draws it
+    objects = _objects(n=120, seed=seed)
+    rng = np.random.default_rng(seed)
+    keys = list(dict.fromkeys(objects))
+    order = [keys[k] for k in rng.permutation(len(keys))]
+    sizes = [objects.count(o) for o in order]
+    running = np.cumsum(sizes)
+    shares = [120 * k / 5 for k in range(1, 5)]
+    ends = [int(np.argmax(running >= t - 1e-9)) + 1 for t in shares]
+    blocks = [order[a:b] for a, b in zip([0, *ends], [*ends, len(order)])]
+    assert all(blocks)
+    for f in range(5):
+        val = make_split(120, "object", folds=5, fold=f, object_ids=objects, seed=seed).val.tolist()
+        assert val == sorted(i for i, o in enumerate(objects) if o in blocks[f])
+
+
 @pytest.mark.parametrize("kind", ["sequential", "image", "object"])
 def test_test_part_is_the_same_for_every_fold(kind):
     n, folds = 60, 4
