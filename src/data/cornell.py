@@ -185,7 +185,10 @@ def read_rectangles(path: str | os.PathLike, image_size: tuple[int, int] | None 
             f"{path}:{line_numbers[-1]}: {len(points)} point lines is not a multiple of 4 "
             f"(each rectangle is four 'x y' lines); the last rectangle is incomplete")
     corners = np.asarray(points, dtype=np.float64).reshape(-1, 4, 2)
+    missing = np.isnan(corners).any(axis=(1, 2))
     finite = np.isfinite(corners).all(axis=(1, 2))
+    # a coordinate too large for a float (1e400 reads as inf) is a typo like 1e30: centred outside any image
+    overflow = ~missing & ~finite
     with np.errstate(invalid="ignore", over="ignore"):
         proper = finite & proper_rectangles(np.nan_to_num(corners))
     inside = proper.copy()
@@ -195,15 +198,16 @@ def read_rectangles(path: str | os.PathLike, image_size: tuple[int, int] | None 
             c = np.nan_to_num(corners).mean(axis=1)
             inside &= ((c[:, 0] >= -OUTSIDE_MARGIN * w) & (c[:, 0] <= (1 + OUTSIDE_MARGIN) * w)
                        & (c[:, 1] >= -OUTSIDE_MARGIN * h) & (c[:, 1] <= (1 + OUTSIDE_MARGIN) * h))
-    dropped, degenerate = int((~finite).sum()), int((finite & ~proper).sum())
-    outside = int((proper & ~inside).sum())
+    dropped, degenerate = int(missing.sum()), int((finite & ~proper).sum())
+    outside = int((proper & ~inside).sum() + overflow.sum())
     if dropped:
         log.info("%s: dropped %d rectangle(s) with NaN coordinates", path, dropped)
     if degenerate:
         log.warning("%s: dropped %d degenerate rectangle(s) (no area, or corners that cross)", path, degenerate)
     if outside:
-        log.warning("%s: dropped %d rectangle(s) centred outside the %dx%d image (beyond %d %% of its size)",
-                    path, outside, image_size[0], image_size[1], round(100 * OUTSIDE_MARGIN))
+        size = f"the {image_size[0]}x{image_size[1]} image" if image_size is not None else "any image"
+        log.warning("%s: dropped %d rectangle(s) centred outside %s (beyond %d %% of its size)",
+                    path, outside, size, round(100 * OUTSIDE_MARGIN))
     return Rectangles(corners[inside], dropped, degenerate, outside)
 
 

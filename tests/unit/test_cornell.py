@@ -81,6 +81,21 @@ def test_degenerate_rectangles_are_dropped_and_counted(tmp_path, caplog):
     assert any("3 degenerate" in r.getMessage() for r in caplog.records)
 
 
+@pytest.mark.parametrize("image_size", [None, (640, 480)])
+def test_a_coordinate_too_large_for_a_float_is_dropped_as_outside_not_as_nan(tmp_path, caplog, image_size):
+    # 1e400 matches Cornell's number format but reads as inf: a typo like 1e30, counted with the rectangles
+    # centred outside the image, not with the NaN ones (which mean a missing rectangle)
+    path = write_text(tmp_path / "pcd0101cpos.txt",
+                      "1 2\n11 2\n11 7\n1 7\n"
+                      "1e400 10\n20 10\n20 20\n10 20\n")
+    with caplog.at_level(logging.INFO, logger="src.data.cornell"):
+        rects = read_rectangles(path, image_size=image_size)
+    assert (rects.dropped_nan, rects.dropped_degenerate, rects.dropped_outside) == (0, 0, 1)
+    np.testing.assert_array_equal(rects.corners, [[[1, 2], [11, 2], [11, 7], [1, 7]]])
+    assert not any("NaN" in r.getMessage() for r in caplog.records)
+    assert any("1 rectangle(s) centred outside" in r.getMessage() for r in caplog.records)
+
+
 @pytest.mark.parametrize("token", ["3_0_0", "inf", "-Infinity", "\u0663", "1e30e2", "0x10"])
 def test_numbers_that_no_label_file_means_are_refused_naming_the_line(tmp_path, token):
     path = write_text(tmp_path / "pcd0101cpos.txt", f"1 2\n11 2\n11 {token}\n1 7\n")
