@@ -282,6 +282,7 @@ def evaluate(cfg) -> dict[str, Any]:
     kinds = failure_kinds(preds, gts)
     recover_k = min(5, int(grasps.shape[1]))
     recovered = topk_success(grasps, gts, recover_k) & ~success
+    top_q, label_q = (None, None) if scored.label_quality is None else (scored.scores[:, 0], scored.label_quality)
     n, k = len(success), int(success.sum())
     lo, hi = wilson_interval(k, n)
     metrics = {
@@ -305,7 +306,8 @@ def evaluate(cfg) -> dict[str, Any]:
         "mean_angle_error_deg": float(np.degrees(np.nanmean(best_angle))),
         "angle_error": "per image, the smallest angle difference to any of its ground truths",
         "failures": {"n": n - k, "kinds": {c: int((kinds == c).sum()) for c in FAILURE_KINDS},
-                     "recovered_by_top_k": {str(recover_k): int(recovered.sum())}, "note": FAILURE_KINDS_NOTE},
+                     "recovered_by_top_k": {str(recover_k): int(recovered.sum())}, "note": FAILURE_KINDS_NOTE,
+                     **near_ties(top_q, label_q, ~success)},
         "crop_center": crop,
         "crop_center_note": GT_STATEMENT,
         "checkpoint_crop_center": trained_view.crop_center,
@@ -323,10 +325,13 @@ def evaluate(cfg) -> dict[str, Any]:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["image", "x", "y", "theta_deg", "w", "h", "view_x", "view_y", "view_theta_deg", "view_w", "view_h",
-                "crop_cx", "crop_cy", "best_iou", "angle_error_deg", "success", "failure"])
-    for name, o, v, c, iou, ang, ok, kind in zip(names, orig, preds, centers, best_iou, best_angle, success, kinds):
+                "crop_cx", "crop_cy", "best_iou", "angle_error_deg", "success", "failure", "top_quality",
+                "label_quality"])
+    qualities = zip(top_q, label_q) if top_q is not None else ((None, None) for _ in names)
+    for name, o, v, c, iou, ang, ok, kind, (tq, lq) in zip(names, orig, preds, centers, best_iou, best_angle, success,
+                                                            kinds, qualities):
         w.writerow([name, *_fmt_grasp(o), *_fmt_grasp(v), f"{c[0]:.3f}", f"{c[1]:.3f}", f"{iou:.5f}",
-                    f"{math.degrees(ang):.4f}", int(ok), "" if ok else kind])
+                    f"{math.degrees(ang):.4f}", int(ok), "" if ok else kind, _fmt_quality(tq), _fmt_quality(lq)])
     g = cfg.get("gallery", {}) or {}
     png = gallery_png(rgbs, positives, orig, centers, success, best_iou, best_angle, names, view,
                       int(g.get("correct", 6)), int(g.get("failures", 6)), int(g.get("columns", 3)),
@@ -340,6 +345,28 @@ def evaluate(cfg) -> dict[str, Any]:
     # all three or none: a failed write (a full disk) leaves no predictions.csv without its metrics.json
     write_record(out, metrics, also={out / "predictions.csv": buf.getvalue().encode(), out / "gallery.png": png})
     return metrics
+
+
+#: a failure is a near tie when its top peak's ranking quality is less than this above the best quality at a
+#: ground-truth centre (quality is in [0, 1])
+NEAR_TIE = 0.05
+NEAR_TIE_NOTE = ("near_ties: failures whose top peak's quality (the one the peaks are ranked by, model.decode.rank) "
+                 f"is less than {NEAR_TIE} above the best quality at any of the image's ground-truth centres: the "
+                 "network rated a labelled place about as high as the place it chose; median_gap: that difference "
+                 "over all failures (negative: a labelled place rated higher, though no peak of the smoothed map)")
+
+
+def near_ties(top_q: np.ndarray | None, label_q: np.ndarray | None, failed: np.ndarray) -> dict:
+    """``failures``' near ties (:data:`NEAR_TIE_NOTE`); nothing for a family without a quality map."""
+    if top_q is None or label_q is None:
+        return {}
+    gap = (top_q - label_q)[failed & np.isfinite(label_q)]
+    return {"near_ties": {"margin": NEAR_TIE, "n": int((gap < NEAR_TIE).sum()),
+                          "median_gap": float(np.median(gap)) if len(gap) else None, "note": NEAR_TIE_NOTE}}
+
+
+def _fmt_quality(q) -> str:
+    return "" if q is None or not np.isfinite(q) else f"{float(q):.5f}"
 
 
 def write_jacquard_output(out: Path, names, view_grasps: np.ndarray, centers, rgbs, view, k: int) -> dict:
@@ -464,7 +491,9 @@ def _main(cfg) -> None:
         kinds = ", ".join(f"{c} {v}" for c, v in f["kinds"].items() if v)
         (k, r), = f["recovered_by_top_k"].items()
         topk = f"; {r} of them right within the top {k}" if int(k) > 1 else ""    # a regressor gives one rectangle
-        print(f"failures {f['n']}: {kinds}{topk}", flush=True)
+        ties = (f"; {f['near_ties']['n']} near ties (a label's centre rated within {f['near_ties']['margin']} of the "
+                f"top peak)") if "near_ties" in f else ""
+        print(f"failures {f['n']}: {kinds}{topk}{ties}", flush=True)
 
 
 def main() -> None:

@@ -227,13 +227,15 @@ class SplitDetections:
     gts: np.ndarray                   # (N, M, 5), NaN-padded ground truths of each view
     losses: np.ndarray                # (N,) the model's eval_loss (val/loss) per view
     images: np.ndarray                # (N,) index of each view's image in its store
+    label_quality: np.ndarray | None = None   # (N,) the ranking quality at the best ground-truth centre (dense)
 
 
 @torch.no_grad()
 def detect_dataset(detector: Detector, dataset, batch_size: int = 64) -> SplitDetections:
     """Run ``detector`` over an evaluation dataset of :mod:`src.data.sampling` (``x``, ``gts``, ``image``)."""
-    grasps, scores, gts, losses, images = [], [], [], [], []
+    grasps, scores, gts, losses, images, label_q = [], [], [], [], [], []
     model = detector.model
+    at_labels = getattr(model, "label_quality", None)      # the dense family's; a regressor ranks nothing
     for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):
         raw = detector.run(batch["x"])
         g, s = model.decode(raw)
@@ -242,10 +244,13 @@ def detect_dataset(detector: Detector, dataset, batch_size: int = 64) -> SplitDe
         gts.append(batch["gts"].double().numpy())
         losses.append(model.eval_loss(raw, batch).float().cpu().numpy())
         images.append(np.asarray(batch["image"]))
+        if at_labels is not None:
+            label_q.append(at_labels(raw, batch["gts"].to(raw.device)).float().cpu().numpy())
     if not grasps:
         raise DataError("the evaluation split has no image")
     return SplitDetections(np.concatenate(grasps), np.concatenate(scores), np.concatenate(gts),
-                           np.concatenate(losses), np.concatenate(images))
+                           np.concatenate(losses), np.concatenate(images),
+                           np.concatenate(label_q) if label_q else None)
 
 
 @torch.no_grad()

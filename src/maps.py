@@ -178,6 +178,27 @@ def window_max(q: torch.Tensor, radius: int) -> torch.Tensor:
 RANKS = ("smoothed", "raw")
 
 
+def ranking_quality(maps: torch.Tensor, sigma: float, rank: str, smoothed: torch.Tensor | None = None) -> torch.Tensor:
+    """``(B, S, S)``: the quality :func:`decode_maps` orders its peaks by, ``rank``'s (the quality map smoothed by
+    ``sigma`` px, or the network's raw one); ``smoothed``: that smoothing, where the caller has it already."""
+    if rank == "raw":
+        return maps[:, 0].float()
+    return smooth(maps[:, 0].float(), sigma) if smoothed is None else smoothed
+
+
+def quality_at(quality: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+    """``(B,)``: the highest of ``quality`` (``B x S x S``) at each view's ``points`` (``B x G x 2``, x and y in
+    view pixels, NaN rows ignored), each read at its nearest pixel (pixel ``(row, col)`` at ``x = col, y = row``)
+    and clamped into the view; NaN for a view without a point."""
+    b, size = quality.shape[0], quality.shape[-1]
+    ok = torch.isfinite(points).all(-1)
+    p = torch.where(ok[..., None], points, torch.zeros_like(points)).round().clamp(0, size - 1).long()
+    values = quality.reshape(b, -1).gather(1, p[..., 1] * size + p[..., 0])
+    best = torch.where(ok, values, torch.full_like(values, -math.inf)).amax(1) if p.shape[1] else \
+        torch.full((b,), -math.inf, dtype=quality.dtype)
+    return torch.where(torch.isinf(best), torch.full_like(best, math.nan), best)
+
+
 def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance: int = 4,
                 threshold: float = 0.1, jaw_rule: str = "ratio", jaw_value: float = 0.5, angle_sigma: float = 0.0,
                 rank: str = "smoothed") -> tuple[torch.Tensor, torch.Tensor]:
@@ -195,7 +216,7 @@ def decode_maps(maps: torch.Tensor, k: int = 5, sigma: float = 2.0, min_distance
     best = flat.argmax(1, keepdim=True)
     peak = ((q >= local_max) & (q >= threshold)).reshape(b, -1)
     peak = peak.scatter(1, best, torch.ones_like(best, dtype=torch.bool))     # the top pixel always counts
-    order = flat if rank == "smoothed" else maps[:, 0].float().reshape(b, -1)
+    order = ranking_quality(maps, sigma, rank, smoothed=q).reshape(b, -1)
     score = torch.where(peak, order, torch.full_like(order, -1.0))
     top, idx = score.topk(min(k, size * size), dim=1)
     row, col = torch.div(idx, size, rounding_mode="floor"), idx % size

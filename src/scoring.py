@@ -65,6 +65,8 @@ class Scored:
     losses: np.ndarray       # (N,) the loss to the nearest ground truth
     metrics: dict[str, float]
     floor: dict | None
+    scores: np.ndarray | None = None          # (N, K) each rectangle's ranking quality
+    label_quality: np.ndarray | None = None   # (N,) that quality at the best ground-truth centre (dense family)
 
 
 def score_detector(detector: Detector, dm, parts: Sequence[str], view, topk: Sequence[int],
@@ -84,7 +86,10 @@ def score_detector(detector: Detector, dm, parts: Sequence[str], view, topk: Seq
     floor = view_floor(dm, parts, view, encoding, detector.view)
     if floor is not None:
         metrics["acc_constant"] = floor["acc"]
-    return Scored(grasps, gts, np.concatenate([f.losses for f in found]), metrics, floor)
+    label_q = [f.label_quality for f in found]
+    return Scored(grasps, gts, np.concatenate([f.losses for f in found]), metrics, floor,
+                  np.concatenate([f.scores for f in found]),
+                  None if any(q is None for q in label_q) else np.concatenate(label_q))
 
 
 def other_protocol(dm, best_path: str | None, encoding: tuple[bool, str], enabled: bool = True) -> dict[str, Any]:

@@ -36,7 +36,7 @@ from torch import nn
 
 from ..data.view import View
 from ..errors import ConfigError
-from ..maps import JAW_RULES, QUALITY_SHAPES, RANKS, decode_maps, rasterise
+from ..maps import JAW_RULES, QUALITY_SHAPES, RANKS, decode_maps, quality_at, ranking_quality, rasterise
 from .dense_nets import (ENCODER_UNET, NO_BACKBONE, AveragedNets, EncoderUNet, build_dense_net, list_dense_nets,
                          net_options)
 from .family import GraspModel, constructor_args, register_family
@@ -116,6 +116,13 @@ class DenseGraspModule(GraspModel):
 
     def decode(self, raw: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return decode_maps(self.maps(raw), **_decode_args(self.hparams.decode, float(self.jaw_ratio)))
+
+    def label_quality(self, raw: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
+        """``(B,)``: the highest quality the decoding ranks by (``decode.rank``'s map) at any of each view's
+        ground-truth centres (``gts``: ``B x G x 5`` view pixels, NaN-padded), to set beside the top peak's
+        score (``src.evaluate``'s near ties: a failure whose labelled place the network rated about as high)."""
+        args = _decode_args(self.hparams.decode, float(self.jaw_ratio))
+        return quality_at(ranking_quality(self.maps(raw), args["sigma"], args["rank"]), gts[..., :2].float())
 
     def fit_to_training_labels(self, grasps) -> None:
         """``decode.jaw_rule=data``: the jaw ratio is the training labels' median h / w."""

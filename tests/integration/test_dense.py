@@ -125,6 +125,18 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     n = m["n_images"]
     assert m["failures"]["recovered_by_top_k"] == {"5": round(m["accuracy_top_k"]["5"] * n) - m["n_correct"]}
     assert sum(m["failures"]["kinds"].values()) == m["failures"]["n"] == n - m["n_correct"]
+    # near ties: counted from the CSV's two qualities over the failures; this recipe ranks by the smoothed map, whose
+    # global maximum is always the top peak, so no ground-truth centre is rated above it
+    import csv
+    assert m["decode"]["rank"] == "smoothed"
+    rows = list(csv.DictReader(open(tmp_path / "eval" / "predictions.csv")))
+    top, lab = (np.array([float(r[c]) for r in rows]) for c in ("top_quality", "label_quality"))
+    assert np.all(lab <= top + 1e-6) and np.all((lab >= 0) & (top <= 1))
+    failed = np.array([r["success"] == "0" for r in rows])
+    ties = m["failures"]["near_ties"]
+    assert ties["n"] == int(((top - lab)[failed] < ties["margin"]).sum())
+    if failed.any():                         # (the CSV's qualities are rounded to 5 decimals)
+        assert ties["median_gap"] == pytest.approx(float(np.median((top - lab)[failed])), abs=2e-5)
     # ensemble=: the same checkpoint twice averages to its own maps exactly (the same predictions); another
     # checkpoint is named in the record; a missing member or a regressor is refused, naming it
     for name, members in (("ens_same", f"{ckpt}"), ("ens_last", f"[{run / 'checkpoints' / 'last.ckpt'}]")):
@@ -151,7 +163,6 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
                                                           "decode.jaw_value=5"])
     m5 = evaluate(cfg)
     assert m5["decode"]["jaw_rule"] == "fixed"
-    import csv
     rows = list(csv.DictReader(open(tmp_path / "eval5" / "predictions.csv")))
     assert rows and all(float(r["view_h"]) == pytest.approx(5.0, abs=1e-3) for r in rows)
 

@@ -78,6 +78,8 @@ def test_cli_reproduces_best_val_acc_and_writes_outputs(trained, synth_root, tmp
     assert f["n"] == 16 - m["n_correct"] == sum(f["kinds"].values())
     assert all((r["failure"] == "") == (r["success"] == "1") for r in rows)
     assert {c: sum(r["failure"] == c for r in rows) for c in f["kinds"]} == f["kinds"]
+    # a regressor has no quality map: no near ties, and the CSV's quality columns are empty
+    assert "near_ties" not in f and all(r["top_quality"] == r["label_quality"] == "" for r in rows)
     (k, recovered), = f["recovered_by_top_k"].items()
     assert int(k) == min(5, m["rectangles_per_image"])          # this regressor gives one rectangle: k = 1, none
     assert recovered == round(m["accuracy_top_k"][k] * 16) - m["n_correct"]
