@@ -52,6 +52,8 @@ _FAMILIES: Registry = Registry("model family", "model families")
 
 #: the model family of checkpoints written before families had names
 LEGACY_FAMILY = "regressor"
+#: how often a learning-rate schedule steps (``scheduler.interval``): once per epoch, or after every optimiser step
+SCHEDULER_INTERVALS = ("epoch", "step")
 
 
 def register_family(name: str) -> Callable[[type], type]:
@@ -81,7 +83,7 @@ def constructor_args(scope: dict) -> dict:
 SHARED_DEFAULTS: dict[str, Any] = {
     "preprocessing": None,          # the View's dict (src.data.view), saved so a checkpoint rebuilds its inputs
     "optimizer": None,              # a _target_ dict (default: Adam, lr 5e-4)
-    "scheduler": None,              # a _target_ dict, stepped once per epoch, or None
+    "scheduler": None,              # a _target_ dict (stepped per epoch, or per step with interval: step), or None
     "backbone_lr_mult": 0.1,        # the encoder's learning rate over the rest's, when it is trained
     "iou_threshold": 0.25,          # the rectangle metric
     "angle_threshold": 30.0,
@@ -320,12 +322,22 @@ class GraspModel(L.LightningModule):
     # ----------------------------------------------------------- optimiser
     def configure_optimizers(self):
         """The optimiser of ``optimizer`` (a ``_partial_`` ``_target_`` dict), and the learning-rate
-        schedule of ``scheduler`` when one is set (stepped once per epoch)."""
+        schedule of ``scheduler`` when one is set: stepped once per epoch, or after every optimiser step with
+        ``interval: step``; a ``T_max: null`` is the run's length in those units (its epochs, or its optimiser
+        steps as Lightning estimates them: ``conf/scheduler/cosine_steps.yaml``)."""
         opt = instantiate(self.hparams.optimizer)(self.param_groups())
         sched = self.hparams.get("scheduler")
         if not sched:
             return opt
-        return {"optimizer": opt, "lr_scheduler": {"scheduler": instantiate(sched)(opt), "interval": "epoch"}}
+        sched = dict(sched)
+        interval = str(sched.pop("interval", "epoch"))
+        if interval not in SCHEDULER_INTERVALS:
+            raise ConfigError(f"scheduler.interval={interval!r}: choose one of {', '.join(SCHEDULER_INTERVALS)} "
+                              f"(how often the learning-rate schedule steps)")
+        if "T_max" in sched and sched["T_max"] is None:
+            sched["T_max"] = (int(self.trainer.estimated_stepping_batches) if interval == "step"
+                              else int(self.trainer.max_epochs))
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": instantiate(sched)(opt), "interval": interval}}
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
         # the best-so-far tracker restarts from the checkpoint's own record

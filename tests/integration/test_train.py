@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from helpers import compose_cfg, event_tags, run_cli, run_module, tiny_overrides, variant_set
+from src.errors import ConfigError
 
 
 def _read_metrics(run_dir: Path) -> dict:
@@ -329,3 +330,26 @@ def test_cosine_schedule_steps_the_learning_rate_per_epoch(synth_root, tmp_path)
     record = train(cfg)
     lrs = [r["lr"] for r in record["history"]]
     assert lrs == pytest.approx([5e-4 * (1 + math.cos(math.pi * e / 3)) / 2 for e in range(3)], rel=1e-6)
+
+
+def test_cosine_steps_anneals_after_every_step_to_zero_at_the_last(synth_root, tmp_path):
+    """scheduler=cosine_steps over 3 epochs of 2 batches: T_max is the run's 6 steps, so epoch e starts after 2 e
+    steps at 5e-4 (1 + cos(pi 2 e / 6)) / 2 (the per-epoch schedule's values at those points) and the last step
+    leaves 5e-4 (1 + cos(pi)) / 2 = 0, where the per-epoch schedule would still be at 1.25e-4 (its scheduler has
+    stepped 3 times, not 6)."""
+    from src.train import train
+
+    cfg = compose_cfg(tiny_overrides(synth_root) + ["scheduler=cosine_steps", "trainer.max_epochs=3",
+                                                    "score_other_protocol=false", "record_latency=false"],
+                      run_dir=tmp_path / "run")
+    record = train(cfg)
+    assert [r["lr"] for r in record["history"]] == pytest.approx(
+        [5e-4 * (1 + math.cos(math.pi * 2 * e / 6)) / 2 for e in range(3)], rel=1e-6)
+    ck = torch.load(tmp_path / "run" / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    sched = ck["lr_schedulers"][0]
+    assert sched["T_max"] == 6 and sched["last_epoch"] == 6
+    assert ck["optimizer_states"][0]["param_groups"][0]["lr"] == pytest.approx(0.0, abs=1e-12)
+    with pytest.raises(ConfigError, match="scheduler.interval='hourly'"):
+        train(compose_cfg(tiny_overrides(synth_root) + ["scheduler=cosine_steps", "scheduler.interval=hourly",
+                                                        "score_other_protocol=false", "record_latency=false"],
+                          run_dir=tmp_path / "run2"))
