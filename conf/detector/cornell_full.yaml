@@ -16,11 +16,11 @@
 # fold 4); the 20 members alone 87.7 +- 1.6 % at the last epoch (src.evaluate ... member=k); 29.8 min a run alone on
 # the Zen 2, 25.0 on the Zen 5, 2.4 GB peak memory. Object-wise 5-fold on the Zen 5 (fp32): last-5 87.7 +- 4.6 %,
 # final 89.1 +- 4.2, top-5 95.0, GT-centred 88.3 (floors 8.6 / 40.2), against the quick tier's 87.3 / 88.3 / 93.7 /
-# 88.3, 23.5-27.4 min a run (docs/results.md, "Real Cornell"). On image-wise fold 4, where the members on shared batches
-# each scored below a network trained alone (86.6 against four seeds' 88.4), model.net.member_batches=own
-# data.batch_size=128 (each member its own 32 views of each batch) gave 89.9 % last-5 and 89.8 final against 85.8 / 86.6,
-# its members alone 88.4 on average (one run, Zen 5, fp32; epochs 182-195 s against 153-186); on fold 0, 85.8 / 88.3
-# against 86.7 / 89.1, so the tier keeps shared batches until all five folds are run both ways. With:
+# 88.3, 23.5-27.4 min a run (docs/results.md, "Real Cornell"). With batches of their own (model.net.member_batches=own
+# data.batch_size=128: each member its own 32 views of each batch, as separate runs draw them), image-wise 5-fold on the
+# Zen 5 (fp32, one run a fold): last-5 88.1 +- 1.9 %, final 89.2 +- 1.3, top-5 93.9, GT-centred 89.2, its 20 members
+# alone 87.7 +- 2.9: level with shared batches (-0.2 last-5, -0.5 final; fold by fold -0.9, -1.3, -0.6, -2.3, +4.1),
+# so the tier keeps them shared (and the step that makes 32 views, not 128). With:
 #   python -m src.train -m experiment=cornell_full data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
 defaults:
