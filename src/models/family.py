@@ -335,6 +335,9 @@ class GraspModel(L.LightningModule):
             raise ConfigError(f"scheduler.interval={interval!r}: choose one of {', '.join(SCHEDULER_INTERVALS)} "
                               f"(how often the learning-rate schedule steps)")
         if "T_max" in sched and sched["T_max"] is None:
+            if getattr(self, "_trainer", None) is None:
+                raise ConfigError("scheduler.T_max=null is the run's length, which only a Trainer fitting this model "
+                                  "knows: fit it through a Trainer, or set scheduler.T_max")
             sched["T_max"] = (int(self.trainer.estimated_stepping_batches) if interval == "step"
                               else int(self.trainer.max_epochs))
         return {"optimizer": opt, "lr_scheduler": {"scheduler": instantiate(sched)(opt), "interval": interval}}

@@ -125,8 +125,13 @@ def test_config_option_composes_and_instantiates(group, option, synth_root):
     elif group == "cache":
         assert cfg.cache.mode == option and cfg.cache.dir == "outputs/cache"
     elif group == "scheduler":
-        opt = build_module(cfg).configure_optimizers()
-        assert opt["lr_scheduler"]["scheduler"].T_max == cfg.trainer.max_epochs
+        m = build_module(cfg)
+        if cfg.scheduler.T_max is None:     # the run's steps, which a Trainer knows (test_train's cosine_steps test)
+            assert cfg.scheduler.interval == "step"
+            with pytest.raises(ConfigError, match="scheduler.T_max=null"):
+                m.configure_optimizers()
+        else:
+            assert m.configure_optimizers()["lr_scheduler"]["scheduler"].T_max == cfg.trainer.max_epochs
     elif group == "detector":
         # a recipe sets the family, backbone and view; a recipe with a torchvision backbone needs its weights
         assert cfg.model.family in ("regressor", "dense") and cfg.view.input_size >= 64
