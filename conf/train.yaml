@@ -8,7 +8,7 @@ defaults:
   - augmentation: rotate_zoom  # none | rotate | zoom | rotate_zoom (paper) | random
   - depth: blue                # blue (paper) | red | green | none | only | only1 | rgbd4
   - cache: auto                # auto | on | off: the frozen-backbone feature cache (conf/cache/)
-  - scheduler: null            # the learning-rate schedule: null (constant, the paper) | cosine (conf/scheduler/)
+  - scheduler: null            # the learning-rate schedule: null (constant, the paper) | cosine | cosine_steps (conf/scheduler/)
   - model: regressor           # regressor (the paper's) | dense (grasp maps; its network: model/net=unet | grconvnet | ggcnn | encoder_unet)
   - trainer: default
   - logger: tensorboard

@@ -351,9 +351,11 @@ def evaluate(cfg) -> dict[str, Any]:
 #: ground-truth centre (quality is in [0, 1])
 NEAR_TIE = 0.05
 NEAR_TIE_NOTE = ("near_ties: failures whose top peak's quality (the one the peaks are ranked by, model.decode.rank) "
-                 f"is less than {NEAR_TIE} above the best quality at any of the image's ground-truth centres: the "
-                 "network rated a labelled place about as high as the place it chose; median_gap: that difference "
-                 "over all failures (negative: a labelled place rated higher, though no peak of the smoothed map)")
+                 f"and the best quality at any of the image's ground-truth centres inside the view differ by less than "
+                 f"{NEAR_TIE}, either way: the network rated a labelled place about as high as the place it chose; "
+                 "label_rated_higher: failures whose best label centre the network rated above its top peak (possible "
+                 "with rank=raw: that pixel is no peak of the smoothed map); median_gap: top peak minus label centre, "
+                 "the median over the failures")
 
 
 def near_ties(top_q: np.ndarray | None, label_q: np.ndarray | None, failed: np.ndarray) -> dict:
@@ -361,7 +363,8 @@ def near_ties(top_q: np.ndarray | None, label_q: np.ndarray | None, failed: np.n
     if top_q is None or label_q is None:
         return {}
     gap = (top_q - label_q)[failed & np.isfinite(label_q)]
-    return {"near_ties": {"margin": NEAR_TIE, "n": int((gap < NEAR_TIE).sum()),
+    return {"near_ties": {"margin": NEAR_TIE, "n": int((np.abs(gap) < NEAR_TIE).sum()),
+                          "label_rated_higher": int((gap < 0).sum()),
                           "median_gap": float(np.median(gap)) if len(gap) else None, "note": NEAR_TIE_NOTE}}
 
 

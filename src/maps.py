@@ -188,11 +188,13 @@ def ranking_quality(maps: torch.Tensor, sigma: float, rank: str, smoothed: torch
 
 def quality_at(quality: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     """``(B,)``: the highest of ``quality`` (``B x S x S``) at each view's ``points`` (``B x G x 2``, x and y in
-    view pixels, NaN rows ignored), each read at its nearest pixel (pixel ``(row, col)`` at ``x = col, y = row``)
-    and clamped into the view; NaN for a view without a point."""
+    view pixels), each read at its nearest pixel (pixel ``(row, col)`` at ``x = col, y = row``); NaN rows and points
+    whose nearest pixel lies outside the view are ignored (no peak can be there), and a view without a point left
+    gives NaN."""
     b, size = quality.shape[0], quality.shape[-1]
-    ok = torch.isfinite(points).all(-1)
-    p = torch.where(ok[..., None], points, torch.zeros_like(points)).round().clamp(0, size - 1).long()
+    r = points.round()
+    ok = torch.isfinite(points).all(-1) & ((r >= 0) & (r <= size - 1)).all(-1)
+    p = torch.where(ok[..., None], r, torch.zeros_like(r)).long()
     values = quality.reshape(b, -1).gather(1, p[..., 1] * size + p[..., 0])
     best = torch.where(ok, values, torch.full_like(values, -math.inf)).amax(1) if p.shape[1] else \
         torch.full((b,), -math.inf, dtype=quality.dtype)

@@ -2,7 +2,8 @@
 # The README's first command: a label-free grasp detector trained on the embedded default (the synthetic
 # set in Cornell's format, generated on first use). Its recipe is the one that scores best on real Cornell
 # within the quick budget on a 2-core AVX2 CPU (detector=cornell_quick, docs/results.md, "Real Cornell": 86.5 %
-# label-free, image-wise 5-fold, at width 24 with the box target kept here and flip; 87.6 % with the tier's Gaussian one and rot4): a U-Net from scratch predicting grasp quality, angle and width maps on 112-px RGD
+# label-free, image-wise 5-fold, at width 24 with the box target, which this experiment keeps, decoded with flip then; 87.6 % with the tier's
+# Gaussian one and rot4): a U-Net from scratch predicting grasp quality, angle and width maps on 112-px RGD
 # views (depth in blue, as the real crops store it), 8 rotations, the crop placed by no label (the image
 # centre; 400 px of the 640 x 480 synthetic frames, where the objects stand, so that a rectangle is as large
 # against the crop as on the real 224 crops), 2 epochs of 4,576 views at twice the recipe's learning rate.

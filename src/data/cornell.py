@@ -155,7 +155,8 @@ def read_rectangles(path: str | os.PathLike, image_size: tuple[int, int] | None 
     tolerated. A rectangle with any NaN coordinate is dropped and counted
     (logged once per file), and so is a degenerate one (:func:`proper_rectangles`)
     and, given the image's ``(width, height)``, one whose centre lies farther outside
-    the image than :data:`OUTSIDE_MARGIN` of its size.
+    the image than :data:`OUTSIDE_MARGIN` of its size; a coordinate too large for a float (``1e400``) drops its
+    rectangle as outside with or without the size (a finite typo like ``1e30`` only with it).
     A line count that is not a multiple of four, or a token that is not a plain
     decimal number (``inf``, ``3_0_0`` and non-ASCII digits are not), raises
     :class:`CornellFormatError` naming the file and line.
@@ -205,9 +206,9 @@ def read_rectangles(path: str | os.PathLike, image_size: tuple[int, int] | None 
     if degenerate:
         log.warning("%s: dropped %d degenerate rectangle(s) (no area, or corners that cross)", path, degenerate)
     if outside:
-        size = f"the {image_size[0]}x{image_size[1]} image" if image_size is not None else "any image"
-        log.warning("%s: dropped %d rectangle(s) centred outside %s (beyond %d %% of its size)",
-                    path, outside, size, round(100 * OUTSIDE_MARGIN))
+        where = (f"outside the {image_size[0]}x{image_size[1]} image (beyond {round(100 * OUTSIDE_MARGIN)} % of its size)"
+                 if image_size is not None else "outside any image (a coordinate too large for a float)")
+        log.warning("%s: dropped %d rectangle(s) centred %s", path, outside, where)
     return Rectangles(corners[inside], dropped, degenerate, outside)
 
 

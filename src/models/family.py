@@ -34,6 +34,7 @@ checkpoint loads with ``weights_only=True`` in a fresh process.
 from __future__ import annotations
 
 import contextlib
+import math
 from typing import Any, Callable
 
 import lightning as L
@@ -54,6 +55,15 @@ _FAMILIES: Registry = Registry("model family", "model families")
 LEGACY_FAMILY = "regressor"
 #: how often a learning-rate schedule steps (``scheduler.interval``): once per epoch, or after every optimiser step
 SCHEDULER_INTERVALS = ("epoch", "step")
+
+
+def scheduler_interval(sched) -> str:
+    """``scheduler.interval`` of a schedule's config (``epoch`` when unset), checked."""
+    interval = str((sched or {}).get("interval", "epoch"))
+    if interval not in SCHEDULER_INTERVALS:
+        raise ConfigError(f"scheduler.interval={interval!r}: choose one of {', '.join(SCHEDULER_INTERVALS)} "
+                          f"(how often the learning-rate schedule steps)")
+    return interval
 
 
 def register_family(name: str) -> Callable[[type], type]:
@@ -120,6 +130,7 @@ class GraspModel(L.LightningModule):
         super().__init__()
         shared = {**SHARED_DEFAULTS, **shared, "optimizer": self.default_optimizer(shared.get("optimizer"))}
         shared["topk"] = list(shared["topk"] or ())
+        scheduler_interval(shared.get("scheduler"))        # a typo is refused here, before any data is read
         self.save_hyperparameters({**own, **shared, **resolved, "family": self.family})
         hp = self.hparams
         iou_threshold, angle_threshold = hp.iou_threshold, hp.angle_threshold
@@ -329,17 +340,17 @@ class GraspModel(L.LightningModule):
         sched = self.hparams.get("scheduler")
         if not sched:
             return opt
-        sched = dict(sched)
-        interval = str(sched.pop("interval", "epoch"))
-        if interval not in SCHEDULER_INTERVALS:
-            raise ConfigError(f"scheduler.interval={interval!r}: choose one of {', '.join(SCHEDULER_INTERVALS)} "
-                              f"(how often the learning-rate schedule steps)")
+        interval = scheduler_interval(sched)
+        sched = {k: v for k, v in dict(sched).items() if k != "interval"}
         if "T_max" in sched and sched["T_max"] is None:
             if getattr(self, "_trainer", None) is None:
                 raise ConfigError("scheduler.T_max=null is the run's length, which only a Trainer fitting this model "
                                   "knows: fit it through a Trainer, or set scheduler.T_max")
-            sched["T_max"] = (int(self.trainer.estimated_stepping_batches) if interval == "step"
-                              else int(self.trainer.max_epochs))
+            length = float(self.trainer.estimated_stepping_batches if interval == "step" else self.trainer.max_epochs)
+            if not math.isfinite(length) or length < 1:
+                raise ConfigError(f"scheduler.T_max=null: the run has no finite length in {interval}s to anneal over "
+                                  f"(trainer.max_epochs / trainer.max_steps); set scheduler.T_max")
+            sched["T_max"] = int(length)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": instantiate(sched)(opt), "interval": interval}}
 
     def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:

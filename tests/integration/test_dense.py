@@ -134,9 +134,26 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     assert np.all(lab <= top + 1e-6) and np.all((lab >= 0) & (top <= 1))
     failed = np.array([r["success"] == "0" for r in rows])
     ties = m["failures"]["near_ties"]
-    assert ties["n"] == int(((top - lab)[failed] < ties["margin"]).sum())
+    assert ties["n"] == int((np.abs(top - lab)[failed] < ties["margin"]).sum()) and ties["label_rated_higher"] == 0
     if failed.any():                         # (the CSV's qualities are rounded to 5 decimals)
         assert ties["median_gap"] == pytest.approx(float(np.median((top - lab)[failed])), abs=2e-5)
+    # the model's label_quality on raw maps made by hand: a quality logit of 2 at pixel (row 9, col 20), 0 elsewhere,
+    # and ground truths at that pixel's centre (x 20, y 9) and outside the view. rank=raw reads sigmoid(2) there,
+    # rank=smoothed the same map smoothed by decode.sigma at that pixel (src.maps.smooth); swapped x and y would
+    # read 0.5, the background
+    from src.maps import smooth
+    dm_model = load_model(ckpt)
+    assert dm_model.hparams.quality_loss == "bce"          # quality = sigmoid(logit)
+    s = dm_model.view.input_size
+    raw = torch.zeros(1, 4, s, s)
+    raw[0, 0, 9, 20] = 2.0
+    gts = torch.tensor([[[20.0, 9.0, 0.0, 10.0, 5.0], [-50.0, 9.0, 0.0, 10.0, 5.0]]])
+    q = torch.sigmoid(raw[:, 0])
+    dm_model.set_decode(rank="raw")
+    assert dm_model.label_quality(raw, gts).item() == pytest.approx(1 / (1 + math.exp(-2.0)), abs=1e-6)
+    dm_model.set_decode(rank="smoothed")
+    sigma = float(dm_model.hparams.decode["sigma"])
+    assert dm_model.label_quality(raw, gts).item() == pytest.approx(float(smooth(q, sigma)[0, 9, 20]), abs=1e-6)
     # ensemble=: the same checkpoint twice averages to its own maps exactly (the same predictions); another
     # checkpoint is named in the record; a missing member or a regressor is refused, naming it
     for name, members in (("ens_same", f"{ckpt}"), ("ens_last", f"[{run / 'checkpoints' / 'last.ckpt'}]")):

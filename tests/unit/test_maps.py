@@ -266,19 +266,30 @@ def test_rank_raw_orders_the_peaks_by_the_networks_own_quality():
 def test_quality_at_reads_the_best_ground_truth_centre_by_hand():
     """src.evaluate's near ties: the ranking quality at each view's ground-truth centres, the highest of them.
     A 6 x 6 map whose pixel (row r, col c) holds r * 10 + c: a centre at x = 2.4, y = 3.6 reads pixel (4, 2) = 42;
-    one at x = 4.5, y = 0.5 rounds half to even, pixel (0, 4) = 4; a centre beyond the view reads its nearest edge
-    pixel; NaN padding rows are ignored, and a view with no centre gives NaN."""
-    from src.maps import quality_at, ranking_quality
+    one at x = 4.5, y = 0.5 rounds half to even, pixel (0, 4) = 4; a centre whose nearest pixel is outside the
+    view and NaN padding rows are ignored, so a view with no centre left gives NaN."""
+    from src.maps import quality_at
 
     q = (torch.arange(6.0)[:, None] * 10 + torch.arange(6.0)[None, :]).expand(3, 6, 6).clone()
-    nan = [math.nan] * 5
-    gts = torch.tensor([[[2.4, 3.6, 0.1, 9.0, 4.0], [4.5, 0.5, 0.0, 9.0, 4.0], nan],
-                        [[-3.0, 9.0, 0.0, 9.0, 4.0], nan, nan],                      # beyond the view: pixel (5, 0)
-                        [nan, nan, nan]])
-    got = quality_at(q, gts[..., :2])
-    assert got[:2].tolist() == [42.0, 50.0] and math.isnan(got[2])
-    assert quality_at(q[:1], gts[:1, :1, :2]).tolist() == [42.0]
-    # the map the peaks are ranked by: the raw quality, or the quality smoothed as decode_maps smooths it
-    maps = torch.rand(2, 4, 16, 16)
+    nan = [math.nan] * 2
+    points = torch.tensor([[[2.4, 3.6], [4.5, 0.5], nan],
+                           [[-3.0, 9.0], [1.0, 5.4], nan],          # the first is outside: pixel (5, 1) = 51 counts
+                           [[6.0, 2.0], nan, nan]])                 # x = 6 is past the last column (5)
+    got = quality_at(q, points)
+    assert got[:2].tolist() == [42.0, 51.0] and math.isnan(got[2])
+    assert quality_at(q[:1], points[:1, 1:2]).tolist() == [4.0]    # half to even: x 4.5 -> column 4, y 0.5 -> row 0
+    assert torch.isnan(quality_at(q, torch.zeros(3, 0, 2))).all()  # no ground truth at all
+
+
+@pytest.mark.parametrize("rank", ["smoothed", "raw"])
+def test_the_top_score_is_the_ranking_quality_at_the_top_peak(rank):
+    """The contract near ties rest on: decode_maps's score of its top rectangle is ranking_quality's value at that
+    rectangle's pixel, for either ranking, so a label centre on the top peak's pixel reads the same number."""
+    from src.maps import quality_at, ranking_quality
+
+    torch.manual_seed(0)
+    maps = torch.rand(4, 4, 24, 24)
+    grasps, scores = decode_maps(maps, k=3, sigma=2.0, threshold=0.0, rank=rank)
+    at_top = quality_at(ranking_quality(maps, 2.0, rank), grasps[:, :1, :2])
+    assert torch.allclose(at_top, scores[:, 0])
     assert torch.equal(ranking_quality(maps, 2.0, "raw"), maps[:, 0])
-    assert torch.allclose(ranking_quality(maps, 2.0, "smoothed"), smooth(maps[:, 0], 2.0))
