@@ -231,11 +231,15 @@ class SplitDetections:
 
 
 @torch.no_grad()
-def detect_dataset(detector: Detector, dataset, batch_size: int = 64) -> SplitDetections:
-    """Run ``detector`` over an evaluation dataset of :mod:`src.data.sampling` (``x``, ``gts``, ``image``)."""
+def detect_dataset(detector: Detector, dataset, batch_size: int = 64,
+                   label_quality: bool = True) -> SplitDetections:
+    """Run ``detector`` over an evaluation dataset of :mod:`src.data.sampling` (``x``, ``gts``, ``image``);
+    ``label_quality=False`` skips reading the quality at the ground-truth centres (``SplitDetections.label_quality``
+    is then None), for a caller that reports no near ties."""
     grasps, scores, gts, losses, images, label_q = [], [], [], [], [], []
     model = detector.model
-    at_labels = getattr(model, "label_quality", None)      # the dense family's; a regressor ranks nothing
+    # the dense family's; a regressor ranks nothing
+    at_labels = getattr(model, "label_quality", None) if label_quality else None
     for batch in DataLoader(dataset, batch_size=batch_size, shuffle=False):
         raw = detector.run(batch["x"])
         g, s = model.decode(raw)

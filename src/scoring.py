@@ -70,11 +70,12 @@ class Scored:
 
 
 def score_detector(detector: Detector, dm, parts: Sequence[str], view, topk: Sequence[int],
-                   encoding: tuple[bool, str]) -> Scored:
+                   encoding: tuple[bool, str], label_quality: bool = True) -> Scored:
     """Run ``detector`` over ``parts`` of ``dm`` through ``view`` and score it: the one scoring path of a
     checkpoint, shared by :class:`PostFitScoring` (after a training) and ``src.evaluate``. The floor's
-    fixed grasp is the mean training target in the view the detector was trained in (``detector.view``)."""
-    found = [detect_dataset(detector, dm.eval_dataset(p, view), dm.val_batch_size) for p in parts]
+    fixed grasp is the mean training target in the view the detector was trained in (``detector.view``);
+    ``label_quality=False``: no quality read at the labels' centres (``Scored.label_quality`` None)."""
+    found = [detect_dataset(detector, dm.eval_dataset(p, view), dm.val_batch_size, label_quality) for p in parts]
     grasps = np.concatenate([f.grasps for f in found])
     width = max(f.gts.shape[1] for f in found)
     gts = np.concatenate([np.pad(f.gts, ((0, 0), (0, width - f.gts.shape[1]), (0, 0)), constant_values=np.nan)
@@ -105,7 +106,8 @@ def other_protocol(dm, best_path: str | None, encoding: tuple[bool, str], enable
     kind = "label_free" if dm.crop_center == "gt" else "gt"
     view = dm.view.replace(crop_center=LABEL_FREE_CENTER if kind == "label_free" else "gt")
     detector = Detector.from_checkpoint(best_path)
-    scored = score_detector(detector, dm, ["val"], view, detector.model.topk, encoding)
+    # the record keeps the metrics only: no near ties, so no quality read at the labels
+    scored = score_detector(detector, dm, ["val"], view, detector.model.topk, encoding, label_quality=False)
     prefix = PROTOCOL_PREFIX[kind]
     metrics = {f"{prefix}/{k}": v for k, v in scored.metrics.items()}
     log.info("%s scored %s: %s", best_path, "label-free (image-centred crop)" if kind == "label_free"

@@ -154,6 +154,19 @@ def test_dense_checkpoint_through_evaluate_predict_and_export(dense_run, synth_r
     dm_model.set_decode(rank="smoothed")
     sigma = float(dm_model.hparams.decode["sigma"])
     assert dm_model.label_quality(raw, gts).item() == pytest.approx(float(smooth(q, sigma)[0, 9, 20]), abs=1e-6)
+    # label_quality=False (the post-fit scoring, which reports no near ties) skips that read and nothing else: the
+    # same rectangles and scores, and the read, where made, is the CSV's label_quality column (the validation order)
+    from src.build import build_datamodule
+    from src.inference import Detector, detect_dataset
+    det = Detector.from_checkpoint(str(ckpt))
+    dm = build_datamodule(compose_cfg(tiny_dense_overrides(synth_root, "ggcnn") + DENSE))
+    dm.setup("fit")
+    ds = dm.eval_dataset("val", det.view)
+    read, skipped = detect_dataset(det, ds, 8), detect_dataset(det, ds, 8, label_quality=False)
+    assert skipped.label_quality is None and len(read.label_quality) == len(rows) == n
+    np.testing.assert_array_equal(read.grasps, skipped.grasps)
+    np.testing.assert_array_equal(read.scores, skipped.scores)
+    np.testing.assert_allclose(read.label_quality, lab, atol=1e-5)
     # ensemble=: the same checkpoint twice averages to its own maps exactly (the same predictions); another
     # checkpoint is named in the record; a missing member or a regressor is refused, naming it
     for name, members in (("ens_same", f"{ckpt}"), ("ens_last", f"[{run / 'checkpoints' / 'last.ckpt'}]")):
