@@ -39,7 +39,8 @@ one ``<view>_<hash>_grasps.txt`` per image (``<name>_grasps.txt`` for a
 sample that is not named ``<hash>/<view>``), lines ``x;y;theta;w;h``, theta
 in degrees with Jacquard's sign (:func:`src.data.jacquard.format_grasps`),
 the ``jacquard_grasps`` most confident rectangles first (default 1, the top
-one, as GR-ConvNet). Coordinates are in Jacquard's 1024 x 1024 frame:
+one, as GR-ConvNet; a rectangle the metric cannot match, non-finite or with
+a side <= 0, is left out and counted, ``left_out``). Coordinates are in Jacquard's 1024 x 1024 frame:
 Jacquard's images are already that size; any other image is scaled to fit
 it, ``x, y, w, h`` times ``1024 / max(width, height)`` about the top-left
 corner, theta unchanged (:func:`src.data.jacquard.frame_matrix`).
@@ -70,7 +71,7 @@ from .grasp import GT_COLOUR, PRED_COLOUR, draw_rectangles, grasps_to_corners, t
 from .inference import Detector, to_image
 from .models.dense_nets import AveragedNets
 from .metrics import (FAILURE_KINDS, FAILURE_KINDS_NOTE, best_iou_and_angle, failure_kinds, pair_scores,
-                      success_from_pairs, topk_success)
+                      scorable, success_from_pairs, topk_success)
 from .record import RECORD_NAME, write_record
 from .scoring import floor_encoding, score_detector
 from .utils import encode_png, instantiate, writable_folder
@@ -375,16 +376,18 @@ def _fmt_quality(q) -> str:
 def write_jacquard_output(out: Path, names, view_grasps: np.ndarray, centers, rgbs, view, k: int) -> dict:
     """One Jacquard grasps file per image with its ``k`` most confident rectangles (module docstring)."""
 
-    scales = set()
+    scales, left_out = set(), 0
     for i, (name, g, c) in enumerate(zip(names, view_grasps, centers)):
         m = frame_matrix(rgbs[i].shape)
         scales.add(round(float(m[0, 0]), 6))
-        frame = transform_grasps(to_image(g[:k], view.matrix(c)), m)
-        # a tanh head can give a negative size: |w|, |h| is the same rectangle, and what the reader accepts
-        frame[:, 3:] = np.abs(frame[:, 3:])
-        write_grasps(out / grasps_file_name(name), frame)
+        # a rectangle the metric cannot match in the view (a regressor's Tanh head can give a negative opening,
+        # which the warp's corners would turn into its absolute value) is left out, so that the file scores as
+        # predictions.csv's success does (a file may then hold fewer than k, or none)
+        keep = scorable(g[:k])
+        left_out += int((~keep).sum())
+        write_grasps(out / grasps_file_name(name), transform_grasps(to_image(g[:k][keep], view.matrix(c)), m))
     return {"dir": str(out), "files": len(names), "grasps_per_file": min(k, view_grasps.shape[1]),
-            "frame_scale": sorted(scales),
+            "left_out": left_out, "frame_scale": sorted(scales),
             "format": "x;y;theta;w;h per line, most confident first; theta in degrees, Jacquard's sign; "
                       "1024 x 1024 frame: image pixels times 1024 / max(width, height)"}
 

@@ -74,6 +74,14 @@ class PairScores:
     n: int                 # number of predictions
 
 
+def scorable(grasps) -> np.ndarray:
+    """Per grasp of ``(..., 5)``: is it a rectangle the metric can match (every value finite, ``w`` and ``h``
+    both > 0)? Any other has IoU 0 with everything: a negative opening is a failed prediction, not the
+    rectangle of its absolute value."""
+    g = _to_numpy(grasps)
+    return np.isfinite(g).all(-1) & (g[..., 3] > 0) & (g[..., 4] > 0)
+
+
 def pair_scores(preds, gts) -> PairScores:
     """Score every prediction against every ground truth of its image.
 
@@ -91,7 +99,7 @@ def pair_scores(preds, gts) -> PairScores:
     g = np.concatenate(g_list, 0)
     pp = p[owner]
     angle = angle_difference(pp[:, 2], g[:, 2])
-    ok = np.isfinite(pp).all(1) & (pp[:, 3] > 0) & (pp[:, 4] > 0) & (g[:, 3] > 0) & (g[:, 4] > 0)
+    ok = scorable(pp) & scorable(g)
     iou = np.zeros(len(owner))
     if ok.any():
         poly_p = shapely.polygons(grasps_to_corners(pp[ok]))

@@ -224,6 +224,18 @@ def test_jacquard_output_reads_back_to_the_rectangles(synth_root, tmp_path):
         np.testing.assert_allclose(read_grasps(f).grasps, expect, atol=0.006)   # two decimals in the file
     line = files[0].read_text().splitlines()[0]
     assert line == "%.2f;%.2f;%.2f;%.2f;%.2f" % (*expect[0, :2], math.degrees(expect[0, 2]), *expect[0, 3:])
+    assert m["jacquard_output"]["left_out"] == 0
+
+    # the second-ranked output with a negative opening: the metric cannot match it, so the files leave it out (the
+    # reader refuses a side <= 0; its absolute value would be a rectangle the metric fails) and count it
+    bent = [K_GRASPS[0][:3] + (-K_GRASPS[0][3], K_GRASPS[0][4]), K_GRASPS[1], K_GRASPS[2]]
+    ckpt = make_checkpoint(tmp_path / "neg.ckpt", bent, logits=K_LOGITS)
+    out = tmp_path / "jo_neg"
+    m = evaluate(eval_cfg([f"ckpt={ckpt}", *data_overrides(synth_root), "crop_center=image", f"out={tmp_path / 'en'}",
+                           f"jacquard_output={out}", "jacquard_grasps=3"]))
+    assert m["jacquard_output"]["left_out"] == 16
+    for f in out.iterdir():
+        np.testing.assert_allclose(read_grasps(f).grasps, expect[[0, 2]], atol=0.006)
 
     root = tmp_path / "jacquard"
     for obj in ("aaa111", "bbb222"):
