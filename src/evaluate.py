@@ -40,10 +40,10 @@ sample that is not named ``<hash>/<view>``), lines ``x;y;theta;w;h``, theta
 in degrees with Jacquard's sign (:func:`src.data.jacquard.format_grasps`),
 the ``jacquard_grasps`` most confident rectangles first (default 1, the top
 one, as GR-ConvNet; a rectangle the metric cannot match, non-finite or with
-a side <= 0, is left out and counted, ``left_out``). Coordinates are in Jacquard's 1024 x 1024 frame:
-Jacquard's images are already that size; any other image is scaled to fit
-it, ``x, y, w, h`` times ``1024 / max(width, height)`` about the top-left
-corner, theta unchanged (:func:`src.data.jacquard.frame_matrix`).
+a side <= 0, is left out and counted, ``left_out``). Coordinates are in
+Jacquard's 1024 x 1024 frame: Jacquard's images are already that size; any
+other image is scaled to fit it, ``x, y, w, h`` times ``1024 / max(width,
+height)`` about the top-left corner, theta unchanged (:func:`src.data.jacquard.frame_matrix`).
 """
 
 from __future__ import annotations
