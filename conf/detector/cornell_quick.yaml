@@ -25,8 +25,9 @@
 # (docs/results.md, "On a real AVX2-only CPU"). experiment=cornell_quick gives it Cornell's data settings.
 # The minutes width 24 leaves on the Zen 3, measured (box target): trainer.max_epochs=11 gave 87.1 % last-5 over
 # the same five folds (+0.6, within their noise) and view.input_size=128 86.4 % on fold 0 (-0.8); neither adopted.
-# With the Gaussian target and rot4, paired on a 2-core Zen 5 (fp32, the same seeds): trainer.max_epochs=12 gave
-# 89.3 % last-5 but 89.6 final against 9 epochs' 88.4 / 90.0 (the final lower on four folds of five); not adopted.
+# With the Gaussian target and rot4, paired on a 2-core Zen 5 (fp32, the same seeds; label-free, image-wise 5-fold,
+# floor 8.3 %): trainer.max_epochs=12 gave 89.3 % last-5 but 89.6 final against 9 epochs' 88.4 / 90.0 (the final
+# lower on four folds of five); not adopted.
 # Measured with:
 #   python -m src.train -m experiment=cornell_quick data.root=<Cornell crops> depth=none \
 #       data.split=image,object data.fold=0,1,2,3,4
