@@ -70,14 +70,24 @@ def pixel_grid(size: int, device=None, dtype=torch.float32) -> tuple[torch.Tenso
 
 
 def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
-              shape: str = "box") -> dict[str, torch.Tensor]:
+              shape: str = "box", union: float = 0.0) -> dict[str, torch.Tensor]:
     """Per-pixel targets of ``(B, M, 5)`` grasps in view pixels (NaN rows are padding).
 
     Returns ``quality`` (0/1 for ``shape="box"``, in [0, 1] for ``"gaussian"``), ``cos2``, ``sin2`` and
     ``width`` (``w / size``), each ``(B, size, size)`` float; angle and width are 0 where quality is 0.
+    ``weight`` is the rectangles' maximum (the quality itself for ``union=0``): what the masked angle and width
+    losses weigh each pixel by.
+
+    ``union`` > 0 makes the quality a consensus of the labels: each rectangle's own value ``v`` (its box or
+    Gaussian) counts as the chance ``union · v`` that a grasp at the pixel succeeds, and the rectangles are
+    combined as independent chances, ``1 − ∏ (1 − union · v)``: a pixel that one label covers gets ``union``, one that
+    n labels cover at their centres ``1 − (1 − union)ⁿ``, so the places several annotators marked rank above a place
+    only one did. The support (where quality, angle and width are set) is the same as with the maximum.
     """
     if shape not in QUALITY_SHAPES:
         raise ValueError(f"unknown quality shape {shape!r}; choose one of {', '.join(QUALITY_SHAPES)}")
+    if not 0 <= union <= 1:
+        raise ValueError(f"the quality union's per-label chance must lie in [0, 1], got {union}")
     g = grasps.float()
     b = g.shape[0]
     valid = torch.isfinite(g).all(-1)                                        # B, M
@@ -85,7 +95,8 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
     m = int(valid.sum(1).max()) if valid.numel() and valid.any() else 0
     if m == 0:
         zero = g.new_zeros(b, size, size)
-        return {"quality": zero, "cos2": zero.clone(), "sin2": zero.clone(), "width": zero.clone()}
+        return {"quality": zero, "cos2": zero.clone(), "sin2": zero.clone(), "width": zero.clone(),
+                "weight": zero.clone()}
     g, valid = torch.nan_to_num(g[:, :m], nan=0.0), valid[:, :m]
     x, y, theta, w, h = (g[..., i, None, None] for i in range(5))             # B, M, 1, 1
     r = torch.arange(size, device=g.device, dtype=torch.float32)
@@ -94,6 +105,7 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
     # cache (a (B, M, S, S) block at once was 5-7x slower at batch 32, 112 px, for the same numbers)
     last = torch.zeros(b, size, size, dtype=torch.long, device=g.device)
     quality = torch.zeros(b, size, size, device=g.device)
+    miss = torch.ones(b, size, size, device=g.device) if union else None     # the union's ∏ (1 − union · v)
     for k in range(m):
         along, across = grasp_frame(r[None, :], r[:, None], x[:, k], y[:, k], theta[:, k])   # B, S, S
         if shape == "gaussian":
@@ -107,21 +119,28 @@ def rasterise(grasps: torch.Tensor, size: int, quality_fraction: float = 1 / 3,
             # the highest rectangle at a pixel (the later on a tie) sets angle and width
             last.masked_fill_((value >= quality) & (value > 0), k)
             quality = torch.maximum(quality, value)
+            if union:
+                miss.mul_(1 - union * torch.where(value >= GAUSSIAN_CUTOFF, value, torch.zeros_like(value)))
         else:
             # a pixel centre on the boundary is inside (EDGE_TOL absorbs float rounding of cos/sin at right angles)
             inside = ((along.abs() <= quality_fraction * w[:, k] / 2 + EDGE_TOL)
                       & (across.abs() <= h[:, k] / 2 + EDGE_TOL) & valid[:, k, None, None])
             last.masked_fill_(inside, k)     # the last rectangle (in label order) covering a pixel sets angle and width
             quality.masked_fill_(inside, 1.0)
+            if union:
+                miss.mul_(1 - union * inside.float())
     if shape == "gaussian":
         quality = torch.where(quality >= GAUSSIAN_CUTOFF, quality, torch.zeros_like(quality))
     support = (quality > 0).float()
+    weight = quality
+    if union:
+        quality = (1 - miss) * support
 
     def pick(v):                                                               # v: B, M, 1, 1
         return v[:, :, 0, 0].gather(1, last.reshape(b, -1)).reshape(b, size, size) * support
 
     return {"quality": quality, "cos2": pick(torch.cos(2 * theta)), "sin2": pick(torch.sin(2 * theta)),
-            "width": pick(w / size)}
+            "width": pick(w / size), "weight": weight}
 
 
 def gaussian_taps(sigma: float) -> torch.Tensor:

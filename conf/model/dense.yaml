@@ -14,6 +14,7 @@ loss: mse                # on cos 2t, sin 2t and width: mse | smooth_l1
 masked: true             # angle and width losses on the grasp pixels only (true) or on every pixel
 quality_fraction: 0.333333   # the middle part of each rectangle along its opening that is a grasp pixel (GG-CNN: a third)
 quality_shape: box       # the quality target: box (1 on the grasp pixels, GG-CNN) | gaussian (a soft peak at each rectangle's centre, the box's edge at one std)
+quality_union: 0.0       # 0: the quality is the labels' maximum | p in (0, 1]: each label's value times p, combined as independent chances (1 - prod(1 - p v)): where several labels agree ranks higher
 loss_weights:            # each loss times its weight (1 each: the plain sum of GG-CNN and GR-ConvNet)
   quality: 1.0           # the quality map's loss (every pixel)
   angle: 1.0             # cos 2t and sin 2t (on the grasp pixels when masked)

@@ -66,8 +66,8 @@ class DenseGraspModule(GraspModel):
 
     def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
                  freeze: bool = False, quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
-                 quality_fraction: float = 1 / 3, quality_shape: str = "box", loss_weights: dict | None = None,
-                 decode: dict | None = None, **shared):
+                 quality_fraction: float = 1 / 3, quality_shape: str = "box", quality_union: float = 0.0,
+                 loss_weights: dict | None = None, decode: dict | None = None, **shared):
         """The dense family's own arguments; ``shared``: every family's (:data:`~.family.SHARED_DEFAULTS`)."""
         own = constructor_args(locals())
         if quality_loss not in QUALITY_LOSSES:
@@ -78,6 +78,9 @@ class DenseGraspModule(GraspModel):
             raise ConfigError(f"model.quality_fraction must be in (0, 1], got {quality_fraction}")
         if quality_shape not in QUALITY_SHAPES:
             raise ConfigError(f"unknown model.quality_shape {quality_shape!r}; choose one of {', '.join(QUALITY_SHAPES)}")
+        if not 0 <= quality_union <= 1:
+            raise ConfigError(f"model.quality_union must be in [0, 1] (0: the labels' maximum; p > 0: each label a "
+                              f"chance p, combined as a union), got {quality_union}")
         decode = checked_decode({**DECODE_DEFAULTS, **(decode or {})})
         loss_weights = checked_loss_weights({**LOSS_WEIGHT_DEFAULTS, **(loss_weights or {})})
         preprocessing = shared.get("preprocessing")
@@ -187,8 +190,8 @@ class DenseGraspModule(GraspModel):
     # ---------------------------------------------------------------- loss
     def _loss_maps(self, raw: torch.Tensor, gts: torch.Tensor, t: dict | None = None):
         """Per view: the quality loss ``(B,)``; per pixel: the angle and width losses ``(B, S, S)``, the
-        pixels' weight (the grasp pixels when masked, each by its target quality: 1 for the box shape) and its
-        sum per view."""
+        pixels' weight (the grasp pixels when masked, each by the labels' maximum there: 1 for the box shape,
+        the target quality itself without ``quality_union``) and its sum per view."""
         hp = self.hparams
         raw = raw.float()
         if t is None:
@@ -198,14 +201,15 @@ class DenseGraspModule(GraspModel):
             lq = F.binary_cross_entropy_with_logits(raw[:, 0], q, reduction="none")
         else:
             lq = MAP_LOSSES[hp.quality_loss](raw[:, 0], q, reduction="none")
-        weight = q if hp.masked else torch.ones_like(q)
+        weight = t["weight"] if hp.masked else torch.ones_like(q)
         angle = self.map_loss(raw[:, 1], t["cos2"], reduction="none") + self.map_loss(raw[:, 2], t["sin2"],
                                                                                       reduction="none")
         width = self.map_loss(raw[:, 3], t["width"], reduction="none")
         return lq.flatten(1).mean(1), angle, width, weight, weight.flatten(1).sum(1).clamp(min=1.0)
 
     def _targets(self, gts: torch.Tensor, size: int) -> dict:
-        return rasterise(gts, size, self.hparams.quality_fraction, self.hparams.quality_shape)
+        hp = self.hparams
+        return rasterise(gts, size, hp.quality_fraction, hp.quality_shape, hp.quality_union)
 
     def per_sample_loss(self, raw: torch.Tensor, gts: torch.Tensor) -> torch.Tensor:
         """``(B,)``: the quality loss plus the angle (cos 2θ and sin 2θ) and width losses of each view, each

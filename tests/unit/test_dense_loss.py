@@ -84,3 +84,31 @@ def test_a_gaussian_quality_target_enters_the_loss_with_its_mass():
 def test_an_unknown_quality_shape_is_refused_naming_the_key():
     with pytest.raises(ConfigError, match="model.quality_shape 'disc'"):
         _model(quality_shape="disc")
+
+
+def test_the_quality_union_scales_the_quality_target_and_leaves_the_angle_and_width_weights():
+    """model.quality_union=p: one label's Gaussian enters the BCE times p (the loss softplus(x) - x p mean(q));
+    the masked angle and width losses keep the labels' maximum as their weight, so with a label given twice beside
+    one given once (the union weighs the pair up) their terms equal those of the plain maximum."""
+    x = 2.0
+    raw = torch.zeros(1, 4, S, S)
+    raw[:, 0] = x
+    _, one = _model(quality_fraction=0.5, quality_shape="gaussian",
+                    quality_union=0.5).eval_loss_and_terms(raw, {"gts": _one_grasp(12.0)})
+    mass = 2 * math.pi * 3 * 3 * (1 - math.exp(-4.5))
+    assert float(one["quality"]) == pytest.approx(math.log1p(math.exp(x)) - x * 0.5 * mass / S ** 2, rel=1e-2)
+    pair = [16.0, 10.0, 0.3, 12.0, 6.0]
+    gts = torch.tensor([[pair, pair, [8.0, 24.0, 1.2, 6.0, 4.0]]])
+    raw[:, 1:] = torch.linspace(-1, 1, S * S).reshape(1, S, S)
+    _, plain = _model(quality_fraction=0.5, quality_shape="gaussian").eval_loss_and_terms(raw, {"gts": gts})
+    _, union = _model(quality_fraction=0.5, quality_shape="gaussian",
+                      quality_union=0.5).eval_loss_and_terms(raw, {"gts": gts})
+    assert float(union["angle"]) == pytest.approx(float(plain["angle"]), rel=1e-6)
+    assert float(union["width"]) == pytest.approx(float(plain["width"]), rel=1e-6)
+    assert float(union["quality"]) != pytest.approx(float(plain["quality"]), rel=1e-3)
+
+
+@pytest.mark.parametrize("p", [-0.1, 1.5])
+def test_a_quality_union_out_of_range_is_refused_naming_the_key(p):
+    with pytest.raises(ConfigError, match=r"model.quality_union must be in \[0, 1\]"):
+        _model(quality_union=p)

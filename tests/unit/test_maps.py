@@ -220,6 +220,34 @@ def test_gaussian_overlaps_and_padding_match_a_pixel_loop():
         rasterise(torch.tensor(batch, dtype=torch.float32), size, 0.5, "disc")
 
 
+def test_quality_union_by_hand():
+    """model.quality_union: each label's value times p, combined as independent chances, so a place that n labels
+    mark at their centres gets 1 - (1 - p)^n; support, angle, width and the loss weight stay the maximum's."""
+    a = [8.0, 8.0, 0.0, 8.0, 4.0]
+    b = [8.0, 8.0, 0.0, 8.0, 4.0]                    # the same rectangle again: two annotators agree
+    c = [17.0, 2.0, 0.0, 8.0, 4.0]                   # one label elsewhere, 3.5 std or more from a's pixels below
+    batch = torch.tensor([[a, b, c]], dtype=torch.float32)
+    plain = rasterise(batch, 20, 0.5, "gaussian")
+    t = rasterise(batch, 20, 0.5, "gaussian", 0.5)
+    q = t["quality"][0].numpy()
+    assert q[8, 8] == pytest.approx(0.75)                                  # 1 - 0.5 ** 2
+    assert q[2, 17] == pytest.approx(0.5, abs=1e-6)                        # c alone (a's tail is below the cutoff)
+    v = math.exp(-0.5)                                                     # 2 px along a: one std
+    assert q[8, 10] == pytest.approx(1 - (1 - 0.5 * v) ** 2, rel=1e-5)
+    np.testing.assert_array_equal(q > 0, plain["quality"][0].numpy() > 0)
+    for k in ("cos2", "sin2", "width"):
+        np.testing.assert_array_equal(t[k].numpy(), plain[k].numpy())
+    np.testing.assert_array_equal(t["weight"].numpy(), plain["quality"].numpy())
+    np.testing.assert_array_equal(plain["weight"].numpy(), plain["quality"].numpy())
+    # the box: 1 - (1 - p)^n over the n boxes covering a pixel
+    box = rasterise(torch.tensor([[[8.0, 8.0, 0.0, 6.0, 4.0], [9.0, 8.0, 0.0, 6.0, 4.0]]]), 16, 1 / 3, "box", 0.4)
+    qb = box["quality"][0].numpy()
+    assert qb[8, 8] == pytest.approx(1 - 0.6 ** 2) and qb[8, 9] == pytest.approx(1 - 0.6 ** 2)
+    assert qb[8, 7] == pytest.approx(0.4) and qb[8, 10] == pytest.approx(0.4) and qb[8, 11] == 0
+    with pytest.raises(ValueError, match="union's per-label chance must lie in"):
+        rasterise(batch, 20, 0.5, "gaussian", 1.5)
+
+
 def test_angle_sigma_reads_angle_and_width_as_the_grasp_pixels_vote():
     """decode angle_sigma: the angle and width come from the quality-weighted neighbourhood of the peak, so one
     wrong pixel at the peak is outvoted, and the background (quality 0, never trained under the masked loss)
