@@ -19,6 +19,7 @@ loss_weights:            # each loss times its weight (1 each: the plain sum of 
   quality: 1.0           # the quality map's loss (every pixel)
   angle: 1.0             # cos 2t and sin 2t (on the grasp pixels when masked)
   width: 1.0             # the opening width
+  rank: 0.0              # the quality map as one softmax over the view's pixels against the target's distribution (KL; 0: off)
 decode:
   peaks: 5               # rectangles per view, most quality first (top-1 and top-k accuracy)
   sigma: 2.0             # Gaussian smoothing of the quality map, pixels
@@ -27,6 +28,6 @@ decode:
   jaw_rule: data         # data: h = (the training labels' median h / w) * w | ratio: h = jaw_value * w (GG-CNN: 0.5) | fixed: h = jaw_value px
   jaw_value: 0.5         # for ratio and fixed (and data's value before fitting)
   mask_no_data: false    # true: no grasp quality where the view holds no data (every channel -1: black borders)
-  tta: none              # none | flip: average with the mirrored view (quality, angle, width) | flip2: and the up-down mirror | rot4: the 4 quarter turns | d4: all 8 symmetries of the square
+  tta: none              # none | flip: average with the mirrored view (quality, angle, width) | flip2: and the up-down mirror | rot4: the 4 quarter turns | rot8: the 8 turns by 45 degrees (resampled) | d4: all 8 symmetries of the square
   angle_sigma: 0.0       # > 0: angle and width read as quality-weighted Gaussian means (px) around the peak, not the one pixel
   rank: smoothed         # the peaks' order: smoothed (the smoothed quality map's value) | raw (the network's quality at the peak pixel)

@@ -35,6 +35,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from ..data.view import View
+from ..data.viewops import minmax
 from ..errors import ConfigError
 from ..maps import JAW_RULES, QUALITY_SHAPES, RANKS, decode_maps, quality_at, ranking_quality, rasterise
 from .dense_nets import (ENCODER_UNET, NO_BACKBONE, AveragedNets, EncoderUNet, build_dense_net, list_dense_nets,
@@ -48,21 +49,26 @@ MAP_LOSSES = {"mse": F.mse_loss, "smooth_l1": F.smooth_l1_loss}
 DECODE_DEFAULTS = {"peaks": 5, "sigma": 2.0, "min_distance": 4, "threshold": 0.1, "jaw_rule": "data",
                    "jaw_value": 0.5, "mask_no_data": False, "tta": "none", "angle_sigma": 0.0, "rank": "smoothed"}
 #: test-time augmentation (``decode.tta``): the views besides the plain one, each as (quarter turns, mirrored
-#: left-right first), whose maps are put back (:func:`put_back`) and averaged. flip2's second view, a left-right
-#: mirror turned a half turn, is the up-down mirror; d4 is the square's eight symmetries
+#: left-right first[, turned by 45 degrees before]), whose maps are put back (:func:`put_back`) and averaged.
+#: flip2's second view, a left-right mirror turned a half turn, is the up-down mirror; d4 is the square's eight
+#: symmetries; rot8 the eight 45-degree turns the rotation augmentation trains on (:func:`diagonal_turn`)
 TTA_VIEWS = {"none": (), "flip": ((0, True),), "flip2": ((0, True), (2, True)),
              "rot4": ((1, False), (2, False), (3, False)),
+             "rot8": ((1, False), (2, False), (3, False), (0, False, True), (1, False, True), (2, False, True),
+                      (3, False, True)),
              "d4": ((1, False), (2, False), (3, False), (0, True), (1, True), (2, True), (3, True))}
 #: jaw rules of the model: those of src.maps, and ``data``: the ratio h / w measured on the training labels
 DENSE_JAW_RULES = (*JAW_RULES, "data")
-#: the weights of the three losses (model.loss_weights): 1 each is the plain sum GG-CNN and GR-ConvNet train with
-LOSS_WEIGHT_DEFAULTS = {"quality": 1.0, "angle": 1.0, "width": 1.0}
+#: the weights of the losses (model.loss_weights): 1 each for the three maps is the plain sum GG-CNN and GR-ConvNet
+#: train with; ``rank`` (0: off) weighs the view's quality map as one distribution over its pixels against the
+#: target's (:func:`rank_loss`)
+LOSS_WEIGHT_DEFAULTS = {"quality": 1.0, "angle": 1.0, "width": 1.0, "rank": 0.0}
 
 
 @register_family("dense")
 class DenseGraspModule(GraspModel):
     checkpoint_prefixes = ("net.",)
-    loss_term_names = tuple(LOSS_WEIGHT_DEFAULTS)       # quality, angle, width: train/loss_quality, ...
+    loss_term_names = tuple(LOSS_WEIGHT_DEFAULTS)       # quality, angle, width, rank: train/loss_quality, ...
 
     def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
                  freeze: bool = False, quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
@@ -225,15 +231,20 @@ class DenseGraspModule(GraspModel):
             parts = [self._loss_and_terms(r, gts, terms, t) for r in raw]
             loss = torch.stack([p[0] for p in parts]).mean(0)
             return loss, {k: torch.stack([p[1][k] for p in parts]).mean(0) for k in parts[0][1]}
-        w = self.hparams.loss_weights
+        w = {**LOSS_WEIGHT_DEFAULTS, **self.hparams.loss_weights}
+        if t is None:
+            t = self._targets(gts, raw.shape[-1])
         lq, angle, width, weight, norm = self._loss_maps(raw, gts, t)
         rest = w["angle"] * angle + w["width"] * width
         loss = w["quality"] * lq + (rest * weight).flatten(1).sum(1) / norm
+        lr = rank_loss(raw[:, 0].float(), t["quality"]) if w["rank"] or terms else None
+        if w["rank"]:
+            loss = loss + w["rank"] * lr
         if not terms:
             return loss, {}
         with torch.no_grad():
             return loss, {"quality": lq, "angle": (angle * weight).flatten(1).sum(1) / norm,
-                          "width": (width * weight).flatten(1).sum(1) / norm}
+                          "width": (width * weight).flatten(1).sum(1) / norm, "rank": lr.detach()}
 
     def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
         return self.per_sample_loss(raw, batch["gts"]).mean()
@@ -271,39 +282,82 @@ def quarter_turns(x: torch.Tensor, k: int) -> torch.Tensor:
     return x
 
 
-def tta_view(x: torch.Tensor, turns: int, mirror: bool) -> torch.Tensor:
+def diagonal_turn(x: torch.Tensor, sign: float, fill: float = 0.0) -> torch.Tensor:
+    """``x`` (``B x C x S x S``) turned about its centre by ``sign`` · 45°, counter-clockwise on screen for
+    ``sign = 1`` as :func:`quarter_turns` (the pixel at centred ``(x, y)`` goes to ``(x cos φ + y sin φ,
+    −x sin φ + y cos φ)``, y down), resampled bilinear; what comes from outside the square is ``fill``. Its
+    sampling grid is built from the input's own size with plain tensor operations, so that ONNX export
+    takes it (no ``affine_grid``)."""
+    s = x.shape[-1]
+    c = math.sqrt(0.5)
+    u = (torch.arange(s, dtype=x.dtype, device=x.device) * 2 + 1) / s - 1       # pixel centres, align_corners=False
+    gx, gy = u[None, :].expand(s, s), u[:, None].expand(s, s)
+    # the output pixel (x', y') reads the input at the inverse turn: (x' cos φ − y' sin φ, x' sin φ + y' cos φ)
+    grid = torch.stack([c * gx - sign * c * gy, sign * c * gx + c * gy], -1)
+    grid = grid.unsqueeze(0).expand(x.shape[0], s, s, 2)
+    out = F.grid_sample(x - fill, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
+    return out + fill
+
+
+def tta_view(x: torch.Tensor, turns: int, mirror: bool, diagonal: bool = False) -> torch.Tensor:
     """A square view under one symmetry of the square: mirrored left-right (when ``mirror``), then turned
-    by ``turns`` quarter turns (:func:`quarter_turns`)."""
+    by ``turns`` quarter turns (:func:`quarter_turns`). ``diagonal``: turned by 45° first (:func:`diagonal_turn`),
+    as the rotation augmentation turns a training view, the corners it brings in black (-1 in every channel,
+    what a black border is after Eq. 4) and each channel scaled to [-1, 1] again (Eq. 4, as a training view is
+    after its warp)."""
+    if diagonal:
+        x = minmax(diagonal_turn(x, 1.0, fill=-1.0))
     return quarter_turns(x.flip(-1) if mirror else x, turns)
 
 
-def put_back(raw: torch.Tensor, turns: int, mirror: bool) -> torch.Tensor:
-    """The raw maps of :func:`tta_view` ``(x, turns, mirror)``, put back in the view's frame: turned back,
-    un-mirrored, and the angle mapped back. A mirror turns θ into -θ (sin 2θ negated, cos 2θ even); a quarter
-    turn adds ±90° to θ, so 180° to 2θ, and negates both cos 2θ and sin 2θ whichever its direction; quality
-    and width are scalars and keep their values."""
+def put_back(raw: torch.Tensor, turns: int, mirror: bool, diagonal: bool = False) -> torch.Tensor:
+    """The raw maps of :func:`tta_view` ``(x, turns, mirror, diagonal)``, put back in the view's frame: turned
+    back, un-mirrored, and the angle mapped back. A mirror turns θ into -θ (sin 2θ negated, cos 2θ even); a
+    quarter turn adds ±90° to θ, so 180° to 2θ, and negates both cos 2θ and sin 2θ whichever its direction;
+    quality and width are scalars and keep their values. ``diagonal``: then turned back by 45° (resampled, what
+    lay outside the turned square 0) and 2θ turned back by 90°; :func:`tta_averaged` weighs such maps by
+    :func:`diagonal_coverage`."""
     out = quarter_turns(raw, -turns)
     if mirror:
         out = out.flip(-1)
     odd = turns % 2 == 1
     cos_sign, sin_sign = (-1.0 if odd else 1.0), (-1.0 if odd != bool(mirror) else 1.0)
-    if cos_sign == sin_sign == 1.0:
-        return out
-    return torch.cat([out[:, :1], cos_sign * out[:, 1:2], sin_sign * out[:, 2:3], out[:, 3:]], 1)
+    if cos_sign != 1.0 or sin_sign != 1.0:
+        out = torch.cat([out[:, :1], cos_sign * out[:, 1:2], sin_sign * out[:, 2:3], out[:, 3:]], 1)
+    if diagonal:
+        # a view turned by φ = 45° holds a grasp at θ − φ (its direction turns with its pixels), so the view's θ
+        # is θ' + φ and 2θ = 2θ' + 90°: (cos 2θ, sin 2θ) = (−sin 2θ', cos 2θ')
+        out = diagonal_turn(out, -1.0)
+        out = torch.cat([out[:, :1], -out[:, 2:3], out[:, 1:2], out[:, 3:]], 1)
+    return out
+
+
+def diagonal_coverage(x: torch.Tensor) -> torch.Tensor:
+    """``1 x 1 x S x S``: how much of each pixel of an ``S``-square view a 45°-turned view, turned back, covers
+    (1 inside the turned square, 0 at the view's corners, which it never saw; bilinear in between)."""
+    s = x.shape[-1]
+    return diagonal_turn(diagonal_turn(x.new_ones(1, 1, s, s), 1.0), -1.0).clamp(0, 1)
 
 
 def tta_averaged(net: nn.Module, x: torch.Tensor, views: tuple = ()) -> torch.Tensor:
-    """``net(x)``, averaged with its outputs on each of ``views`` (``(turns, mirror)`` pairs, put back
+    """``net(x)``, averaged with its outputs on each of ``views`` (``(turns, mirror[, diagonal])``, put back
     by :func:`put_back`): test-time augmentation. Quality is averaged as logits, the angle as its
-    (cos 2θ, sin 2θ) vector, the width as a number. The view and its transformed copies go through the
-    network as one batch (one forward; in eval mode each image's maps do not depend on the others')."""
+    (cos 2θ, sin 2θ) vector, the width as a number; a 45°-turned view's maps count at each pixel by how much of
+    it the turned view saw (:func:`diagonal_coverage`), so the view's corners are the other views' mean. The
+    view and its transformed copies go through the network as one batch (one forward; in eval mode each
+    image's maps do not depend on the others')."""
     if not views:
         return net(x)
-    raws = net(torch.cat([x, *(tta_view(x, turns, mirror) for turns, mirror in views)])).chunk(1 + len(views))
-    out = raws[0]
-    for raw, (turns, mirror) in zip(raws[1:], views):
-        out = out + put_back(raw, turns, mirror)
-    return out / (1 + len(views))
+    raws = net(torch.cat([x, *(tta_view(x, *v) for v in views)])).chunk(1 + len(views))
+    out, weight = raws[0], 1.0
+    cover = diagonal_coverage(x) if any(len(v) > 2 and v[2] for v in views) else None
+    for raw, v in zip(raws[1:], views):
+        back = put_back(raw, *v)
+        if len(v) > 2 and v[2]:
+            out, weight = out + cover * back, weight + cover
+        else:
+            out, weight = out + back, weight + 1.0
+    return out / weight
 
 
 class _TTAveraged(nn.Module):
@@ -346,8 +400,21 @@ class _MaskNoData(nn.Module):
         return mask_no_data(self.net(x), x, self.quality_loss)
 
 
+def rank_loss(quality: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """``(B,)``: each view's quality map ``(B, S, S)``, as logits of one distribution over its pixels (a softmax),
+    against the target quality normalised to a distribution: their KL divergence, ``Σ t (log t − log softmax)``,
+    0 when the map ranks the pixels as the labels weigh them. Where BCE judges each pixel alone, this judges
+    the pixels against each other, as top-1 does (the highest peak wins); a view without labels adds 0."""
+    z = quality.flatten(1)
+    mass = target.flatten(1).sum(1, keepdim=True)
+    p = target.flatten(1) / mass.clamp(min=1e-12)
+    logp = torch.log(p.clamp(min=1e-30))
+    kl = (p * (logp - torch.log_softmax(z, 1))).sum(1)
+    return torch.where(mass[:, 0] > 0, kl, torch.zeros_like(kl))
+
+
 def checked_loss_weights(weights: dict) -> dict:
-    """``model.loss_weights``, checked: the three known keys, each a finite number >= 0, not all 0."""
+    """``model.loss_weights``, checked: the known keys, each a finite number >= 0, not all 0."""
     unknown = sorted(set(weights) - set(LOSS_WEIGHT_DEFAULTS))
     if unknown:
         raise ConfigError(f"unknown model.loss_weights key(s) {', '.join(unknown)}; known: "

@@ -448,6 +448,78 @@ def test_put_back_returns_each_symmetric_views_maps_by_hand():
             torch.testing.assert_close(put_back(view, turns, mirror), ref, atol=1e-5, rtol=0)
 
 
+def test_put_back_returns_a_45_degree_views_maps_by_hand():
+    """``decode.tta=rot8``'s views turned by 45° (counter-clockwise on screen, then mirrored and turned as
+    ``tta_view`` does): the maps of a grasp rasterised where the turn puts it, put back, are the grasp's own. By
+    hand (x right, y down, about the centre m = (S - 1) / 2): a turn by φ sends (x - m, y - m) to
+    ((x - m) cos φ + (y - m) sin φ, -(x - m) sin φ + (y - m) cos φ) and θ to θ - φ. Angle and width are constant
+    over one rectangle, so they come back exactly; the quality is resampled twice (bilinear), so to 0.05, with
+    its peak on the same pixel."""
+    from src.maps import rasterise
+    from src.models.dense import put_back
+
+    s, m, c = 48, 23.5, math.sqrt(0.5)
+
+    def maps(gr):
+        t = rasterise(torch.tensor([[gr]]), s, 0.5, "gaussian")
+        return torch.stack([t["quality"], t["cos2"], t["sin2"], t["width"]], 1)
+
+    g = [20.0, 27.0, math.radians(25.0), 14.0, 7.0]
+    ref = maps(g)
+    inner = ref[0, 0] > 0.3
+    assert inner.sum() > 20 and ref[0, 2, inner].abs().min() > 0.5
+    for turns in range(4):
+        for mirror in (False, True):
+            x, y, th, w, h = g
+            x, y, th = (x - m) * c + (y - m) * c + m, -(x - m) * c + (y - m) * c + m, th - math.pi / 4
+            if mirror:
+                x, th = s - 1 - x, -th
+            for _ in range(turns):
+                x, y, th = y, s - 1 - x, th - math.pi / 2
+            back = put_back(maps([x, y, th, w, h]), turns, mirror, True)
+            torch.testing.assert_close(back[0, 1:, inner], ref[0, 1:, inner], atol=1e-4, rtol=0)
+            assert (back[0, 0] - ref[0, 0]).abs().max() < 0.05
+            assert int(back[0, 0].argmax()) == int(ref[0, 0].argmax())
+
+
+def test_rot8_averages_the_45_degree_views_where_they_saw_the_view():
+    """``decode.tta=rot8``: the view's corners, which a 45°-turned view never saw (coverage 0), are the mean of the
+    four quarter turns alone (rot4's maps there exactly). The identity as the network, on a bump symmetric under
+    every turn (its peak 1 on the centre pixel of an odd square, -1 far off: Eq. 4 leaves it as it is): quality
+    and width come back as the bump (to resampling), and cos 2θ and sin 2θ average to 0 exactly, each turn's
+    sign cancelled by another's. Export's network gives the same maps."""
+    from src.models.dense import TTA_VIEWS, DenseGraspModule, diagonal_coverage, tta_averaged
+
+    torch.manual_seed(0)
+    conv = torch.nn.Sequential(torch.nn.Conv2d(3, 8, 3, padding=1), torch.nn.Tanh(), torch.nn.Conv2d(8, 4, 3, padding=1))
+    x = torch.rand(2, 3, 33, 33) * 2 - 1
+    with torch.no_grad():
+        r4, r8 = tta_averaged(conv, x, TTA_VIEWS["rot4"]), tta_averaged(conv, x, TTA_VIEWS["rot8"])
+    cover = diagonal_coverage(x)[0, 0]
+    assert float(cover[0, 0]) == 0.0 and float(cover[16, 16]) == pytest.approx(1.0)
+    corner = cover == 0
+    assert corner.sum() > 20
+    torch.testing.assert_close(r8[..., corner], r4[..., corner], atol=1e-6, rtol=0)
+    assert (r8[..., ~corner] - r4[..., ~corner]).abs().max() > 1e-3         # elsewhere the turned views count
+    r = torch.arange(33.0) - 16
+    bump = 2 * torch.exp(-(r[None, :] ** 2 + r[:, None] ** 2) / (2 * 4.0 ** 2)) - 1
+    v = bump.expand(1, 4, 33, 33).clone()
+    with torch.no_grad():
+        out = tta_averaged(torch.nn.Identity(), v, TTA_VIEWS["rot8"])
+    inside = (r[None, :] ** 2 + r[:, None] ** 2) < 10 ** 2
+    assert (out[0, 0][inside] - bump[inside]).abs().max() < 0.05
+    assert (out[0, 3][inside] - bump[inside]).abs().max() < 0.05
+    torch.testing.assert_close(out[:, 1:3], torch.zeros_like(out[:, 1:3]), atol=1e-6, rtol=0)
+    kw = dict(net={"name": "unet", "channels": 4}, preprocessing={"input_size": 32, "crop_size": 32, "crop_center": "image",
+                                                         "depth": "none"}, backbone_autocast="off")
+    model = DenseGraspModule(**kw, decode={"tta": "rot8"}).eval()
+    w = torch.rand(1, 3, 32, 32) * 2 - 1
+    with torch.no_grad():
+        expect = tta_averaged(model.net, w, TTA_VIEWS["rot8"])
+        torch.testing.assert_close(model(w), expect, atol=1e-5, rtol=1e-5)
+        torch.testing.assert_close(model.export_parts()[0](w), expect, atol=1e-5, rtol=1e-5)
+
+
 def test_flip_tta_averages_by_hand_and_export_does_the_same():
     """A network that commutes with every symmetry of the square (a 1x1 convolution) sees no difference
     between θ and -θ, or θ and θ + 90°: with ``decode.tta=flip`` quality, cos 2θ and width are its own and

@@ -38,18 +38,19 @@ def test_the_loss_is_the_weighted_sum_of_its_three_parts(weights):
 def test_the_logged_terms_are_the_unweighted_parts_and_weight_to_the_loss():
     weights = {"quality": 2.0, "angle": 0.5, "width": 3.0}
     loss, terms = _model(loss_weights=weights).eval_loss_and_terms(torch.zeros(1, 4, S, S), {"gts": _one_grasp(12.0)})
-    assert set(terms) == {"quality", "angle", "width"}
+    # rank is logged with weight 0 (off by default) and adds nothing to the loss
+    assert set(terms) == {"quality", "angle", "width", "rank"}
     assert float(terms["quality"]) == pytest.approx(math.log(2), rel=1e-6)
     assert float(terms["angle"]) == pytest.approx(1.0, rel=1e-6)
     assert float(terms["width"]) == pytest.approx((12.0 / S) ** 2, rel=1e-6)
-    assert float(loss) == pytest.approx(sum(weights[k] * float(v) for k, v in terms.items()), rel=1e-6)
+    assert float(loss) == pytest.approx(sum(weights.get(k, 0.0) * float(v) for k, v in terms.items()), rel=1e-6)
 
 
 def test_the_weights_are_saved_with_the_model_and_the_defaults_fill_the_rest():
     model = _model(loss_weights={"width": 0.25})
-    assert model.hparams.loss_weights == {"quality": 1.0, "angle": 1.0, "width": 0.25}
+    assert model.hparams.loss_weights == {"quality": 1.0, "angle": 1.0, "width": 0.25, "rank": 0.0}
     cfg = compose_cfg(["model=dense", "model.loss_weights.angle=2"])
-    assert build_module(cfg).hparams.loss_weights == {"quality": 1.0, "angle": 2.0, "width": 1.0}
+    assert build_module(cfg).hparams.loss_weights == {"quality": 1.0, "angle": 2.0, "width": 1.0, "rank": 0.0}
 
 
 @pytest.mark.parametrize("weights,words", [
@@ -57,6 +58,7 @@ def test_the_weights_are_saved_with_the_model_and_the_defaults_fill_the_rest():
     ({"angle": -1.0}, "model.loss_weights.angle must be a finite number >= 0"),
     ({"width": "wide"}, "model.loss_weights.width must be a number"),
     ({"quality": 0, "angle": 0, "width": 0}, "all 0"),
+    ({"rank": -1.0}, "model.loss_weights.rank must be a finite number >= 0"),
 ])
 def test_a_bad_weight_is_refused_naming_the_key(weights, words):
     with pytest.raises(ConfigError, match=words.replace("(", r"\(").replace(")", r"\)")):
@@ -112,3 +114,33 @@ def test_the_quality_union_scales_the_quality_target_and_leaves_the_angle_and_wi
 def test_a_quality_union_out_of_range_is_refused_naming_the_key(p):
     with pytest.raises(ConfigError, match=r"model.quality_union must be in \[0, 1\]"):
         _model(quality_union=p)
+
+
+def test_the_rank_loss_is_the_kl_divergence_of_the_pixel_distributions_by_hand():
+    """model.loss_weights.rank: the quality logits as a softmax over the view's pixels against the target quality
+    normalised. With every logit 0 the softmax is uniform, 1 / S², and a box target of n equal pixels is 1 / n
+    on each, so the KL divergence is ln(S² / n); with logit a on the target's pixels, 0 elsewhere, it is
+    ln((n e^a + S² - n) / n) - a. A view without labels adds 0."""
+    from src.maps import rasterise
+    from src.models.dense import rank_loss
+
+    gts = _one_grasp(12.0)
+    q = rasterise(gts, S, 1 / 3)["quality"]
+    n = float(q.sum())
+    assert n > 10
+    assert float(rank_loss(torch.zeros(1, S, S), q)) == pytest.approx(math.log(S * S / n), rel=1e-5)
+    a = 3.0
+    z = a * q
+    by_hand = math.log((n * math.exp(a) + S * S - n) / n) - a
+    assert float(rank_loss(z, q)) == pytest.approx(by_hand, rel=1e-5)
+    assert float(rank_loss(torch.randn(1, S, S), torch.zeros(1, S, S))) == 0.0
+    # in the loss: weight r adds r times it, and the logged term is the same value
+    raw = torch.zeros(1, 4, S, S)
+    raw[:, 0] = z
+    base = _model().per_sample_loss(raw, gts)
+    loss, terms = _model(loss_weights={"rank": 0.5}).eval_loss_and_terms(raw, {"gts": gts})
+    assert float(terms["rank"]) == pytest.approx(by_hand, rel=1e-5)
+    assert float(loss) == pytest.approx(float(base) + 0.5 * by_hand, rel=1e-5)
+    # and only the rank term when the others weigh 0 (the check for all-0 weights counts it)
+    only = _model(loss_weights={"quality": 0.0, "angle": 0.0, "width": 0.0, "rank": 1.0}).per_sample_loss(raw, gts)
+    assert float(only) == pytest.approx(by_hand, rel=1e-5)
