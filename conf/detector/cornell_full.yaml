@@ -10,6 +10,8 @@
 # against 89.2 and 89.3 alone, object-wise 88.5 against 88.3 and 87.3 (docs/results.md, "Two runs averaged");
 # the former full tier (frozen ImageNet Lite0 with a U-Net decoder, now detector=cornell_lite0) scored 87.7 %
 # last-5 and 90.0 % final image-wise, no more than one quick network, and takes 92 min on a Zen 1.
+# Everything else is the quick tier's, so since the quick tier took the ranking loss (model.loss_weights.rank) each
+# member trains with it too; the figures below were measured before it and not again (25-30 min a fold on a Zen 5).
 # Measured, label-free, image-wise 5-fold, one run each, fp32 (folds 0-3 on a 2-core AMD EPYC Zen 2, fold 4 on a
 # 2-core Zen 5 with backbone_autocast=off): last-5 88.3 +- 2.0 %, final 89.6 +- 1.9, top-5 94.7, GT-centred 89.5
 # (floors 8.3 / 40.6), against the quick tier's 87.6 / 89.2 / 95.0 / 89.3: +0.7 last-5 (+1.7 over folds 0-3, -3.2 on

@@ -6,12 +6,17 @@
 # rotated crops themselves have), BCE on quality and masked MSE on angle and width,
 # decoded as _cornell.yaml says (peaks ranked by the raw quality, the angle vote, jaws h = the labels' median
 # h / w times w) but with the four quarter turns of each view averaged instead of its mirror image, the peaks
-# found on the quality map smoothed by 1 px and no quality on black borders; Adam with a cosine schedule over 9
-# epochs. Its budget is 15 minutes of training on a 2-core AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
+# found on the quality map smoothed by 1 px and no quality on black borders; beside BCE a ranking loss (the
+# quality map as one softmax over the view's pixels against the target's distribution, weight 0.1); Adam with a
+# cosine schedule over 9 epochs.
+# As it stands, label-free, image-wise 5-fold, on a 2-core AMD EPYC Zen 5 (fp32, model.backbone_autocast=off; one
+# fixed grasp 8.3 %): 91.6 % last-5, 91.8 % at the last epoch, top-5 96.4 %, GT-centred 92.0 % (floor 40.7 %),
+# 6.0-6.7 min a run.
+# Without the ranking loss, the same seeds on that CPU: 88.4 / 90.0 / 94.8 / 89.5 (docs/results.md, "Real Cornell"). Its budget is 15 minutes of training on a 2-core AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
 # Zen 2 (AVX2 only, fp32); 8.3-8.7 min on that Zen 2 on a faster day, with the step's fixes (docs/results.md, "Where a
 # training step goes").
-# Label-free, image-wise 5-fold, as it stands (each view decoded as the mean of its four quarter turns,
-# decode.tta=rot4): 87.6 % last-5, 89.2 % at the last epoch, top-5 95.0 %, GT-centred 89.3 %; one fixed grasp
+# Before the ranking loss, label-free, image-wise 5-fold on a 2-core Zen 2 (AVX2 only, fp32; each view decoded as the
+# mean of its four quarter turns, decode.tta=rot4): 87.6 % last-5, 89.2 % at the last epoch, top-5 95.0 %, GT-centred 89.3 %; one fixed grasp
 # 8.3 / 40.7 %; object-wise 87.3 % last-5, 88.3 % final (floor 8.6 %). The same image-wise trainings decoded with
 # the mirror image (decode.tta=flip, the tier before): 85.9 % last-5,
 # 86.8 final, top-5 92.8, GT-centred 86.2; the first run of that tier: 86.9 % last-5, 89.2 final, top-5 94.5,
@@ -42,6 +47,12 @@ model:
   # last-5 86.9 % against the box target's 86.5, final 89.2 against 87.3 (four folds up), top-5 94.5 against 90.7
   # (every fold up); decode.sigma=1 chosen on fold 0's last checkpoint (0.922 against 0.891 at 2 and 0.867 at 4)
   quality_shape: gaussian
+  loss_weights:
+    # the pixel-ranking loss: the quality logits as one softmax over the view's pixels, KL against the target's
+    # distribution, beside BCE (src.models.dense.rank_loss). Weight 0.1 set before any run, not tuned. Paired with the
+    # tier without it (the same seeds; label-free, image-wise 5-fold, 2-core Zen 5, fp32, floor 8.3 %): last-5 91.6 %
+    # against 88.4 (every fold up), final 91.8 against 90.0, top-5 96.4 against 94.8; 21 of the 25 last-5 validations up
+    rank: 0.1
   decode:
     sigma: 1.0
     # no grasp quality where the view holds no data (black borders): label-free the same on each of the five

@@ -276,6 +276,9 @@ def test_cornell_tiers_are_label_free_five_fold_runs_of_their_recipes():
             == {k: v for k, v in lite0.model.decode.items() if k not in own})
     assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("gaussian", 1.0, True)
     assert (lite0.model.quality_shape, lite0.model.decode.sigma, lite0.model.decode.mask_no_data) == ("box", 4.0, False)
+    # the pixel-ranking loss beside BCE, measured on the quick tier only (the former full tier trains without it)
+    assert (quick.model.loss_weights.rank, lite0.model.loss_weights.rank) == (0.1, 0.0)
+    assert {k: v for k, v in quick.model.loss_weights.items() if k != "rank"} == {"quality": 1.0, "angle": 1.0, "width": 1.0}
     assert (quick.model.net.name, quick.backbone.name) == ("unet", "none")
     assert (lite0.model.net.name, lite0.backbone.name, lite0.backbone.freeze) == ("encoder_unet", "efficientnet_lite0", True)
     assert lite0.detector_name == "cornell_lite0"
