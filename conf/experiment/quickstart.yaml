@@ -15,7 +15,8 @@
 # ahead in a thread (a later session): 0.763 held out, 2 min 47 s on a 2-core AMD EPYC Zen 2, generation included.
 # Each view decoded as the mean of its four quarter turns, as the tier now decodes (decode.tta=rot4, inherited; the
 # same training): 0.775 held out (0.708 on the 89 validation images), 2 min 46 s on that Zen 2.
-# The tier's Gaussian quality target is left out: at 2 epochs it scores lower (0.720 held out), see model: below.
+# The tier's Gaussian quality target and its ranking loss are left out: at 2 epochs each scores lower (0.720 and 0.715
+# held out), see model: below.
 # The recipe it replaced, chosen on the synthetic set, is `detector=unet` (RGB-D at 128 px, continuous
 # rotations and zooms; 58.6 % label-free on the same real folds).
 defaults:
@@ -31,6 +32,10 @@ model:
   # Cornell fold 0 its first two epochs decoded with sigma 1 scored 0.531 / 0.734, with sigma 4 0.734 / 0.789
   # (the same Gaussian checkpoint decoded with sigma 4: 0.736 held out, still below the box's 0.759)
   quality_shape: box
+  loss_weights:
+    # without the tier's ranking loss: at this budget, with the box target, it scored 0.715 on the 885 held-out images
+    # (val/acc 0.596) against 0.756 (0.697) without it, on a 2-core AMD EPYC Zen 5, fp32 (model.backbone_autocast=off)
+    rank: 0.0
   decode:
     sigma: 4.0
     mask_no_data: false

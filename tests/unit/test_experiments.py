@@ -316,6 +316,8 @@ def test_quickstart_trains_the_real_data_recipe_on_the_synthetic_set():
     # the box target and its decoding (0.759 held out against the Gaussian's 0.720 decoded with sigma 1, 0.736 with 4)
     assert (quick.model.quality_shape, quick.model.decode.sigma, quick.model.decode.mask_no_data) == ("box", 4.0, False)
     assert (real.model.quality_shape, real.model.decode.sigma, real.model.decode.mask_no_data) == ("gaussian", 1.0, True)
+    # and the tier's ranking loss: with the box target at 2 epochs 0.715 held out against 0.756 without it
+    assert (quick.model.loss_weights.rank, real.model.loss_weights.rank) == (0.0, 0.1)
     assert {k: v for k, v in quick.model.decode.items() if k not in ("sigma", "mask_no_data")} == \
         {k: v for k, v in real.model.decode.items() if k not in ("sigma", "mask_no_data")}
     # the tier's quarter-turn averaging it does take (the same checkpoint held out: 0.775 against 0.763 with flip)
