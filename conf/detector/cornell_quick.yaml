@@ -12,7 +12,8 @@
 # As it stands, label-free, image-wise 5-fold, on a 2-core AMD EPYC Zen 5 (fp32, model.backbone_autocast=off; one
 # fixed grasp 8.3 %): 91.6 % last-5, 91.8 % at the last epoch, top-5 96.4 %, GT-centred 92.0 % (floor 40.7 %),
 # 6.0-6.7 min a run; object-wise 90.3 % last-5, 90.6 % final, top-5 95.4 %, GT-centred 91.6 % (floor 8.6 / 40.2 %).
-# Without the ranking loss, the same seeds on that CPU: 88.4 / 90.0 / 94.8 / 89.5 (docs/results.md, "Real Cornell"). Its budget is 15 minutes of training on a 2-core AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
+# Without the ranking loss, the same seeds on that CPU: 88.4 / 90.0 / 94.8 / 89.5 (docs/results.md, "Real Cornell").
+# Its budget is 15 minutes of training on a 2-core AVX2 CPU: a run took 10.6-11.0 min on a 2-core AMD EPYC Zen 3 (box target; the same step) and 11.8-15.7 on a
 # Zen 2 (AVX2 only, fp32); 8.3-8.7 min on that Zen 2 on a faster day, with the step's fixes (docs/results.md, "Where a
 # training step goes").
 # Before the ranking loss, label-free, image-wise 5-fold on a 2-core Zen 2 (AVX2 only, fp32; each view decoded as the
