@@ -68,7 +68,6 @@ LOSS_WEIGHT_DEFAULTS = {"quality": 1.0, "angle": 1.0, "width": 1.0, "rank": 0.0}
 @register_family("dense")
 class DenseGraspModule(GraspModel):
     checkpoint_prefixes = ("net.",)
-    loss_term_names = tuple(LOSS_WEIGHT_DEFAULTS)       # quality, angle, width, rank: train/loss_quality, ...
 
     def __init__(self, net: dict | str | None = None, backbone: str = NO_BACKBONE, pretrained: bool = False,
                  freeze: bool = False, quality_loss: str = "bce", loss: str = "mse", masked: bool = True,
@@ -101,6 +100,12 @@ class DenseGraspModule(GraspModel):
         # the jaw / opening ratio of jaw_rule=data, measured on the training labels when fitting starts
         # (saved with the weights); jaw_value until then
         self.register_buffer("jaw_ratio", torch.tensor(float(decode["jaw_value"])))
+
+    @property
+    def loss_term_names(self) -> tuple[str, ...]:
+        """The loss's terms, logged as ``train/loss_quality``, ...: quality, angle and width, and ``rank`` when its
+        weight is above 0 (a term the loss does not use is neither computed nor logged)."""
+        return tuple(k for k in LOSS_WEIGHT_DEFAULTS if k != "rank" or self.hparams.loss_weights["rank"])
 
     # ------------------------------------------------------------- forward
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -194,14 +199,13 @@ class DenseGraspModule(GraspModel):
         return self.maps(raw)[:, 0]
 
     # ---------------------------------------------------------------- loss
-    def _loss_maps(self, raw: torch.Tensor, gts: torch.Tensor, t: dict | None = None):
+    def _loss_maps(self, raw: torch.Tensor, t: dict):
         """Per view: the quality loss ``(B,)``; per pixel: the angle and width losses ``(B, S, S)``, the
         pixels' weight (the grasp pixels when masked, each by the labels' maximum there: 1 for the box shape,
-        the target quality itself without ``quality_union``) and its sum per view."""
+        the target quality itself without ``quality_union``) and its sum per view; ``t``: the view's targets
+        (:meth:`_targets`)."""
         hp = self.hparams
         raw = raw.float()
-        if t is None:
-            t = self._targets(gts, raw.shape[-1])
         q = t["quality"]
         if hp.quality_loss == "bce":
             lq = F.binary_cross_entropy_with_logits(raw[:, 0], q, reduction="none")
@@ -231,20 +235,22 @@ class DenseGraspModule(GraspModel):
             parts = [self._loss_and_terms(r, gts, terms, t) for r in raw]
             loss = torch.stack([p[0] for p in parts]).mean(0)
             return loss, {k: torch.stack([p[1][k] for p in parts]).mean(0) for k in parts[0][1]}
-        w = {**LOSS_WEIGHT_DEFAULTS, **self.hparams.loss_weights}
+        w = self.hparams.loss_weights       # the defaults filled in (__init__)
         if t is None:
             t = self._targets(gts, raw.shape[-1])
-        lq, angle, width, weight, norm = self._loss_maps(raw, gts, t)
+        lq, angle, width, weight, norm = self._loss_maps(raw, t)
         rest = w["angle"] * angle + w["width"] * width
         loss = w["quality"] * lq + (rest * weight).flatten(1).sum(1) / norm
-        lr = rank_loss(raw[:, 0].float(), t["quality"]) if w["rank"] or terms else None
-        if w["rank"]:
-            loss = loss + w["rank"] * lr
+        # the ranking term only where it weighs: computed and logged then, neither at weight 0
+        ranked = rank_loss(raw[:, 0].float(), t["quality"]) if w["rank"] else None
+        if ranked is not None:
+            loss = loss + w["rank"] * ranked
         if not terms:
             return loss, {}
         with torch.no_grad():
-            return loss, {"quality": lq, "angle": (angle * weight).flatten(1).sum(1) / norm,
-                          "width": (width * weight).flatten(1).sum(1) / norm, "rank": lr.detach()}
+            out = {"quality": lq, "angle": (angle * weight).flatten(1).sum(1) / norm,
+                   "width": (width * weight).flatten(1).sum(1) / norm}
+            return loss, out if ranked is None else {**out, "rank": ranked.detach()}
 
     def loss(self, raw: torch.Tensor, batch: dict) -> torch.Tensor:
         return self.per_sample_loss(raw, batch["gts"]).mean()

@@ -38,8 +38,8 @@ def test_the_loss_is_the_weighted_sum_of_its_three_parts(weights):
 def test_the_logged_terms_are_the_unweighted_parts_and_weight_to_the_loss():
     weights = {"quality": 2.0, "angle": 0.5, "width": 3.0}
     loss, terms = _model(loss_weights=weights).eval_loss_and_terms(torch.zeros(1, 4, S, S), {"gts": _one_grasp(12.0)})
-    # rank is logged with weight 0 (off by default) and adds nothing to the loss
-    assert set(terms) == {"quality", "angle", "width", "rank"}
+    # rank (weight 0 by default) is neither computed nor logged
+    assert set(terms) == {"quality", "angle", "width"}
     assert float(terms["quality"]) == pytest.approx(math.log(2), rel=1e-6)
     assert float(terms["angle"]) == pytest.approx(1.0, rel=1e-6)
     assert float(terms["width"]) == pytest.approx((12.0 / S) ** 2, rel=1e-6)
@@ -140,6 +140,7 @@ def test_the_rank_loss_is_the_kl_divergence_of_the_pixel_distributions_by_hand()
     base = _model().per_sample_loss(raw, gts)
     loss, terms = _model(loss_weights={"rank": 0.5}).eval_loss_and_terms(raw, {"gts": gts})
     assert float(terms["rank"]) == pytest.approx(by_hand, rel=1e-5)
+    assert "rank" in _model(loss_weights={"rank": 0.5}).loss_term_names and "rank" not in _model().loss_term_names
     assert float(loss) == pytest.approx(float(base) + 0.5 * by_hand, rel=1e-5)
     # and only the rank term when the others weigh 0 (the check for all-0 weights counts it)
     only = _model(loss_weights={"quality": 0.0, "angle": 0.0, "width": 0.0, "rank": 1.0}).per_sample_loss(raw, gts)

@@ -408,7 +408,7 @@ def test_members_are_trained_side_by_side_each_on_its_own_loss():
         own.append(one.loss(one(x), batch))
     _assert_the_mean_of_the_members_losses(two, ones, two.loss(raw, batch), own)
     per_view, terms = two.eval_loss_and_terms(raw.detach(), batch)
-    assert per_view.shape == (3,) and set(terms) == {"quality", "angle", "width", "rank"}     # rank: logged, weight 0
+    assert per_view.shape == (3,) and set(terms) == {"quality", "angle", "width"}
     two.eval()
     with torch.no_grad():
         want = (ones[0].eval()(x) + ones[1].eval()(x)) / 2
